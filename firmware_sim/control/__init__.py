@@ -1,0 +1,1 @@
+"""Control primitives shared by the MCU programs."""

@@ -1,0 +1,1 @@
+"""MCU1: the 50 Hz IMU attitude/altitude program."""

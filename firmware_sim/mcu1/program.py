@@ -1,0 +1,129 @@
+"""MCU1's program: the 50 Hz IMU attitude/altitude loop of seed 000 (section VI).
+
+Every release (50 Hz on MCU1's own clock, phased after the IMU sample has crossed the serial
+line): fold the newest IMU sample into the attitude filter, then
+- the attitude sPD (57)–(59) with Table I gains a1..a6 and σ_a, turned into body torques by the
+  linearising law (48): τ = J·W_η·τ̃ + Ω × JΩ + k_f Ω (the Coriolis/gyroscopic and friction
+  terms), with the lateral rotors' Δτ removed by the mixer;
+- the altitude sPD (69) with b5, b6 and σ_b on MCU2's filtered z (over CAN), divided by
+  cos θ cos φ so the vertical component is what (69) asks for;
+- mixing to PWM for M1–M4, and the attitude frame to MCU2 on the CAN bus.
+The −b·u_x, −b·u_y terms of (58)–(59) and the −b·ū of (69) need u_x, u_y: MCU2 sends them.
+With `remix_on_lateral` (default) MCU1's CAN receive interrupt re-runs the mixer at once with
+the last wanted wrench, so the lateral rotors' extra lift is compensated within the CAN latency
+instead of up to one 20 ms period later — with Table I's slow attitude gains (a4 = 0.3 s⁻²)
+that delay alone tilts the aircraft by degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import can
+
+from firmware_sim import can_frames
+from firmware_sim.config import ControlGains, Mcu1Params
+from firmware_sim.imu_frame import ImuFrameDecoder, ImuScales
+from firmware_sim.mcu1.altitude_loop import altitude_thrust
+from firmware_sim.mcu1.attitude_estimator import AttitudeEstimator
+from firmware_sim.mcu1.attitude_loop import attitude_spd, linearising_torque
+from firmware_sim.mcu1.mixer import MainRotorMixer, lateral_thrusts
+from firmware_sim.vehicle.params import VehicleParams
+from protocol.records import AltitudeEstimate, ImuSample, LateralCommand
+
+
+class Mcu1:
+    """Attitude and altitude controller fed by the IMU; drives M1..M4."""
+
+    def __init__(self, params: Mcu1Params, gains: ControlGains, vehicle: VehicleParams,
+                 mixer: MainRotorMixer, scales: ImuScales,
+                 set_pwm: Callable[[int, int], None],
+                 send_can: Callable[[int, can.Message], None],
+                 setpoint: tuple[float, float, float], setpoint_yaw: float,
+                 field_yaw_rad: float = 0.0) -> None:
+        self.p = params
+        self.gains = gains
+        self.mass = vehicle.mass_kg
+        self.g = vehicle.gravity_m_s2
+        self.J = vehicle.inertia()
+        self.kf = vehicle.friction_nm_per_rad_s
+        self.kdz = vehicle.drag_n_per_m_s[2]
+        self.mixer = mixer
+        self.set_pwm = set_pwm
+        self.send_can = send_can
+        self.decoder = ImuFrameDecoder(scales)
+        self.estimator = AttitudeEstimator(params.estimator, self.g, field_yaw_rad)
+        self.z_d = setpoint[2]
+        self.psi_d = setpoint_yaw
+        self.latest_imu: ImuSample | None = None
+        self._used_imu_t: int | None = None
+        self.lateral = LateralCommand(0, 0.0, 0.0)
+        self.altitude: AltitudeEstimate | None = None
+        self.stale_imu = 0
+        self.can_rejected = 0
+        self.seq = 0
+        self.last_pwm: list[int] = []
+        self.last_tilt_comp = 1.0
+        self._last_wrench: tuple[float, tuple[float, float, float]] | None = None
+
+    # -- inputs ----------------------------------------------------------------------------
+    def on_imu_bytes(self, now_us: int, data: bytes) -> None:
+        """Serial-port receive: parse frames, keep the newest sample."""
+        for s in self.decoder.feed(data):
+            self.latest_imu = s
+
+    def on_can(self, now_us: int, msg: can.Message) -> None:
+        """CAN receive from MCU2: lateral forces and altitude estimate."""
+        try:
+            rec = can_frames.decode(msg, now_us)
+        except ValueError:
+            self.can_rejected += 1
+            return
+        if isinstance(rec, LateralCommand):
+            self.lateral = rec
+            if self.p.remix_on_lateral and self._last_wrench is not None:
+                self._mix(*self._last_wrench)
+        elif isinstance(rec, AltitudeEstimate):
+            self.altitude = rec
+        else:
+            self.can_rejected += 1
+
+    def _mix(self, fz: float, tau: tuple[float, float, float]) -> None:
+        lat = lateral_thrusts(self.lateral.u_x, self.lateral.u_y)
+        pwm = self.mixer.pwm(self.mixer.thrusts(fz, tau, lat))
+        for i, v in enumerate(pwm):
+            self.set_pwm(i, v)
+        self.last_pwm = pwm
+
+    # -- the 50 Hz loop --------------------------------------------------------------------
+    def attitude_loop(self, now_us: int) -> None:
+        """One release of the attitude/altitude loop (`now_us` is session time)."""
+        s = self.latest_imu
+        if s is None:
+            return
+        if s.t_us == self._used_imu_t:
+            self.stale_imu += 1
+        else:
+            self.estimator.update(s)
+            self._used_imu_t = s.t_us
+        euler = self.estimator.euler
+        _, theta, phi = euler
+        g = self.gains
+        t_tilde = attitude_spd(euler, self.estimator.euler_rates, self.psi_d,
+                               (g.a1, g.a2, g.a3, g.a4, g.a5, g.a6), g.sigma_a)
+        tau = linearising_torque(t_tilde, euler, self.estimator.rates, self.J, self.kf)
+        # Altitude (69) on MCU2's estimate, extrapolated to now; hover thrust until it exists.
+        u = self.mass * self.g
+        alt = self.altitude
+        if alt is not None:
+            age = (now_us - alt.t_us) * 1e-6
+            u = altitude_thrust(alt.z_m + alt.vz_m_s * age, alt.vz_m_s, self.z_d, g.b5, g.b6,
+                                g.sigma_b, self.mass, self.g, self.kdz)
+        tilt = max(math.cos(theta) * math.cos(phi), 0.5)
+        self.last_tilt_comp = tilt
+        fz = u / tilt
+        self._last_wrench = (fz, tau)
+        self._mix(fz, tau)
+        self.seq += 1
+        self.send_can(now_us, can_frames.attitude_frame(euler[0], theta, phi, self.seq))

@@ -1,0 +1,1 @@
+"""MCU2: the vision-rate lateral program."""

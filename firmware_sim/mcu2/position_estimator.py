@@ -1,0 +1,79 @@
+"""MCU2's latency-aware position filter (filterpy Kalman filter on position and velocity).
+
+A fix arrives long after its camera exposure (capture, vision processing, modem). The filter
+therefore lives at *exposure time*: each fix is folded in at its own exposure stamp (predict
+from the previous exposure, then update), and the controller gets the state extrapolated from
+that exposure to *now* with the accelerations commanded meanwhile. A fix older than the
+filter's time (reordered by the link) cannot be used and is counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+
+@dataclass
+class PositionEstimate:
+    """Position and velocity (scenario frame) at `t_us`."""
+
+    t_us: int
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+
+
+def _transition(dt: float) -> tuple[np.ndarray, np.ndarray]:
+    F = np.eye(6)
+    F[0, 3] = F[1, 4] = F[2, 5] = dt
+    B = np.zeros((6, 3))
+    B[0, 0] = B[1, 1] = B[2, 2] = 0.5 * dt * dt
+    B[3, 0] = B[4, 1] = B[5, 2] = dt
+    return F, B
+
+
+class LatencyAwarePositionFilter:
+    """Constant-velocity Kalman filter driven by the commanded acceleration."""
+
+    def __init__(self, accel_noise_m_s2: float, measurement_noise_m: float) -> None:
+        self.q = accel_noise_m_s2
+        kf = KalmanFilter(dim_x=6, dim_z=3)
+        kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])
+        kf.R = np.eye(3) * measurement_noise_m**2
+        kf.P = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+        self.kf = kf
+        self.t_us: int | None = None
+        self.rejected_old = 0
+        self.fixes = 0
+
+    def update(self, exposure_us: int, position: tuple[float, float, float],
+               accel_cmd: tuple[float, float, float]) -> bool:
+        """Fold in a fix taken at `exposure_us`; False if it is older than the filter."""
+        kf = self.kf
+        if self.t_us is None:
+            kf.x = np.array([*position, 0.0, 0.0, 0.0])
+            self.t_us = exposure_us
+            self.fixes += 1
+            return True
+        if exposure_us <= self.t_us:
+            self.rejected_old += 1
+            return False
+        dt = (exposure_us - self.t_us) * 1e-6
+        F, B = _transition(dt)
+        G = B  # white acceleration noise enters like the control input
+        Q = G @ G.T * self.q**2
+        kf.predict(u=np.asarray(accel_cmd), B=B, F=F, Q=Q)
+        kf.update(np.asarray(position))
+        self.t_us = exposure_us
+        self.fixes += 1
+        return True
+
+    def estimate_at(self, t_us: int, accel_cmd: tuple[float, float, float]) -> PositionEstimate:
+        """The state extrapolated from the last exposure to `t_us`."""
+        assert self.t_us is not None, "no fix yet"
+        dt = max(0, t_us - self.t_us) * 1e-6
+        F, B = _transition(dt)
+        x = F @ self.kf.x + B @ np.asarray(accel_cmd)
+        return PositionEstimate(t_us, (float(x[0]), float(x[1]), float(x[2])),
+                                (float(x[3]), float(x[4]), float(x[5])))

@@ -1,0 +1,115 @@
+"""MCU2's program: the vision-rate lateral loop of seed 000 (section VI-B).
+
+On each position measurement (one per camera frame, ~18 FPS / 55 ms, arriving by modem):
+the latency-aware Kalman filter estimates position and velocity *now*; the position sPD
+(67)–(68) with b1..b4 and σ_b gives the horizontal forces in the scenario frame, with the drag
+term compensated; they are rotated into the body frame by MCU1's yaw (received over CAN) and
+realised by the lateral rotors, each pair pushing one way (u_x = f5 − f7, u_y = f8 − f6).
+MCU2 then tells MCU1 the forces it applied (for (58)–(59), (69)) and the filtered altitude.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import can
+
+from firmware_sim import can_frames
+from firmware_sim.config import ControlGains, Mcu2Params
+from firmware_sim.mcu1.mixer import lateral_thrusts
+from firmware_sim.mcu2.lateral_loop import position_spd
+from firmware_sim.mcu2.position_estimator import LatencyAwarePositionFilter, PositionEstimate
+from firmware_sim.vehicle.params import VehicleParams
+from firmware_sim.vehicle.rotors import LATERAL, MotorMap
+from protocol.frames import euler_zyx_to_R
+from protocol.records import AttitudeEstimate, PositionMeasurement
+
+
+class Mcu2:
+    """Lateral position controller fed by position fixes; drives M5..M8."""
+
+    def __init__(self, params: Mcu2Params, gains: ControlGains, vehicle: VehicleParams,
+                 maps: list[MotorMap], set_pwm: Callable[[int, int], None],
+                 send_can: Callable[[int, can.Message], None],
+                 setpoint: tuple[float, float, float]) -> None:
+        self.p = params
+        self.gains = gains
+        self.mass = vehicle.mass_kg
+        self.kd = vehicle.drag_n_per_m_s
+        self.maps = {i: maps[i] for i in LATERAL}
+        self.set_pwm = set_pwm
+        self.send_can = send_can
+        self.setpoint = setpoint
+        self.filter = LatencyAwarePositionFilter(params.accel_noise_m_s2,
+                                                 params.measurement_noise_m)
+        self.euler = (0.0, 0.0, 0.0)  # MCU1's (ψ, θ, φ), over CAN
+        self.g = vehicle.gravity_m_s2
+        self.accel_cmd = (0.0, 0.0, 0.0)
+        self.u = (0.0, 0.0)
+        self.last_estimate: PositionEstimate | None = None
+        self.last_pwm: list[int] = []
+        self.can_rejected = 0
+        self.used_fixes = 0
+
+    def on_can(self, now_us: int, msg: can.Message) -> None:
+        """CAN receive from MCU1: its attitude (for the yaw rotation)."""
+        try:
+            rec = can_frames.decode(msg, now_us)
+        except ValueError:
+            self.can_rejected += 1
+            return
+        if isinstance(rec, AttitudeEstimate):
+            self.euler = rec.euler_rad
+        else:
+            self.can_rejected += 1
+
+    def body_forces(self, fx: float, fy: float) -> tuple[float, float]:
+        """Body-frame (u_x, u_y) whose inertial horizontal force, together with the main
+        thrust's, is (fx, fy) — eqs. (51)–(52) solved for u_x, u_y.
+
+        The paper's simplification (64)–(65) drops the main thrust's horizontal part u·sin θ
+        ("for T large enough the angles are small"); with the slow attitude gains of Table I a
+        1° tilt would then push the aircraft by g·sin 1° ≈ 0.17 m/s², a 14 cm offset at
+        b2 = 1.2. The aircraft is fully actuated, so MCU2 cancels that part with MCU1's attitude
+        (received over CAN) and the thrust MCU1 commands (m g / cos θ cos φ).
+        """
+        psi, theta, phi = self.euler
+        if not self.p.rotate_by_yaw:
+            psi = 0.0
+        if not self.p.compensate_tilt:
+            c, s = math.cos(psi), math.sin(psi)
+            return c * fx + s * fy, -s * fx + c * fy
+        R = euler_zyx_to_R(psi, theta, phi)
+        u_z = self.mass * self.g / max(math.cos(theta) * math.cos(phi), 0.5)
+        bx, by = fx - R[0, 2] * u_z, fy - R[1, 2] * u_z
+        a, b, c, d = R[0, 0], R[0, 1], R[1, 0], R[1, 1]
+        det = a * d - b * c
+        return (d * bx - b * by) / det, (-c * bx + a * by) / det
+
+    def lateral_loop(self, now_us: int, meas: PositionMeasurement) -> None:
+        """One release, triggered by a position fix."""
+        if not self.filter.update(meas.exposure_us, meas.position_m, self.accel_cmd):
+            return
+        self.used_fixes += 1
+        est = self.filter.estimate_at(now_us, self.accel_cmd)
+        self.last_estimate = est
+        g = self.gains
+        (x, y, z), (vx, vy, vz) = est.position, est.velocity
+        xd, yd, _ = self.setpoint
+        # (67)–(68): sPD in the scenario frame, accelerations then forces (drag compensated).
+        ax, ay = position_spd((x, y), (vx, vy), (xd, yd), (g.b1, g.b2, g.b3, g.b4), g.sigma_b)
+        fx = self.mass * ax + self.kd[0] * vx
+        fy = self.mass * ay + self.kd[1] * vy
+        u_x, u_y = self.body_forces(fx, fy)
+        f = lateral_thrusts(u_x, u_y)
+        pwm = [self.maps[i].pwm_for_thrust(fi) for i, fi in zip(LATERAL, f, strict=True)]
+        for i, v in zip(LATERAL, pwm, strict=True):
+            self.set_pwm(i, v)
+        self.last_pwm = pwm
+        # What the rotors will actually push (after saturation) is what MCU1 must compensate.
+        fa = [min(fi, self.maps[i].max_thrust_n) for i, fi in zip(LATERAL, f, strict=True)]
+        self.u = (fa[0] - fa[2], fa[3] - fa[1])
+        self.accel_cmd = (ax, ay, 0.0)
+        self.send_can(now_us, can_frames.lateral_frame(*self.u))
+        self.send_can(now_us, can_frames.altitude_frame(z, vz))

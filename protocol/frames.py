@@ -1,0 +1,128 @@
+"""Frame conventions and the conversions between them — the one place they live.
+
+Paper frame (seed 000): inertial frame I with z **up**; body frame B with x toward the front
+main rotor M1, y toward the left rotor M4, z up. Attitude η = (ψ, θ, φ): Euler Z–Y–X, ψ about
+z, θ about y, φ about x; R (eq. 24) maps body vectors to inertial ones.
+
+MAVLink uses NED (x north, y east, z down) for the local frame and FRD (forward, right, down)
+for the body. With the scenario's x axis taken as north, paper → NED is the fixed rotation
+diag(1, −1, −1) for positions/velocities and paper body → FRD is the same diag(1, −1, −1);
+Euler angles then map as roll' = φ, pitch' = −θ, yaw' = −ψ.
+
+Cameras use OpenCV's frame: x right in the image, y down, z along the optical axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+PAPER_TO_NED = np.diag([1.0, -1.0, -1.0])
+
+
+def euler_zyx_to_R(psi: float, theta: float, phi: float) -> np.ndarray:
+    """Rotation body → inertial from Z–Y–X Euler angles, eq. (24)."""
+    cps, sps = math.cos(psi), math.sin(psi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cph, sph = math.cos(phi), math.sin(phi)
+    return np.array(
+        [
+            [cps * cth, cps * sth * sph - sps * cph, cps * sth * cph + sps * sph],
+            [sps * cth, sps * sth * sph + cps * cph, sps * sth * cph - cps * sph],
+            [-sth, cth * sph, cth * cph],
+        ]
+    )
+
+
+def R_to_euler_zyx(R: np.ndarray) -> tuple[float, float, float]:
+    """Inverse of eq. (24): (ψ, θ, φ) from a body → inertial rotation matrix."""
+    theta = -math.asin(max(-1.0, min(1.0, float(R[2, 0]))))
+    psi = math.atan2(float(R[1, 0]), float(R[0, 0]))
+    phi = math.atan2(float(R[2, 1]), float(R[2, 2]))
+    return psi, theta, phi
+
+
+def quat_to_R(q: tuple[float, float, float, float]) -> np.ndarray:
+    """Unit quaternion (w, x, y, z), body → inertial, to a rotation matrix."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def euler_zyx_to_quat(psi: float, theta: float, phi: float) -> tuple[float, float, float, float]:
+    """Z–Y–X Euler angles to the unit quaternion (w, x, y, z) of the same rotation."""
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def quat_to_euler_zyx(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """Unit quaternion (w, x, y, z) to Z–Y–X Euler angles (ψ, θ, φ)."""
+    w, x, y, z = q
+    s = 2.0 * (w * y - z * x)
+    theta = math.asin(max(-1.0, min(1.0, s)))
+    psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    return psi, theta, phi
+
+
+def euler_rates_to_body_rates(
+    psi_dot: float, theta_dot: float, phi_dot: float, theta: float, phi: float
+) -> tuple[float, float, float]:
+    """Ω = W_η η̇ (the paper's Jacobian, section V): Euler rates → body rates (p, q, r)."""
+    sth, cth = math.sin(theta), math.cos(theta)
+    sph, cph = math.sin(phi), math.cos(phi)
+    p = phi_dot - psi_dot * sth
+    q = theta_dot * cph + psi_dot * cth * sph
+    r = psi_dot * cth * cph - theta_dot * sph
+    return p, q, r
+
+
+def body_rates_to_euler_rates(
+    p: float, q: float, r: float, theta: float, phi: float
+) -> tuple[float, float, float]:
+    """η̇ = W_η⁻¹ Ω: body rates → (ψ̇, θ̇, φ̇). Singular at θ = ±90°."""
+    sph, cph = math.sin(phi), math.cos(phi)
+    cth = math.cos(theta)
+    tth = math.tan(theta)
+    psi_dot = (q * sph + r * cph) / cth
+    theta_dot = q * cph - r * sph
+    phi_dot = p + (q * sph + r * cph) * tth
+    return psi_dot, theta_dot, phi_dot
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to (−π, π]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def paper_to_ned(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Inertial paper-frame vector (z up) to NED (and body paper → FRD: the same map)."""
+    return (v[0], -v[1], -v[2])
+
+
+def ned_to_paper(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """NED vector to the paper's inertial frame (the map is its own inverse)."""
+    return (v[0], -v[1], -v[2])
+
+
+def paper_euler_to_mavlink(psi: float, theta: float, phi: float) -> tuple[float, float, float]:
+    """Paper (ψ, θ, φ) → MAVLink (roll, pitch, yaw) in NED/FRD, radians."""
+    return (phi, -theta, wrap_pi(-psi))
+
+
+def mavlink_euler_to_paper(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """MAVLink (roll, pitch, yaw) → paper (ψ, θ, φ)."""
+    return (wrap_pi(-yaw), -pitch, roll)

@@ -1,0 +1,207 @@
+"""The link model: when (and whether) a message sent on a wire arrives.
+
+One model serves every wire of the system — the IMU serial line, the CAN bus, the USB video
+link and the modem. A message of n bytes sent at t is delivered at
+
+    t_deliver = t_tx_end + propagation + jitter,   t_tx_end = max(t, channel busy) + n·bits/baud
+
+i.e. bytes queue FIFO behind earlier bytes on the channel (serialisation), then travel. Loss is
+independent (Bernoulli) or bursty (Gilbert–Elliott); duplication and reordering are options;
+two links may share one `Channel` (half duplex). The model is a pure function of the send times
+and a seeded RNG, so runs on `SimClock` repeat bit for bit; the same code runs on `WallClock`.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """Every field of one wire's model (all times µs)."""
+
+    baud: float = 0.0  # bit/s on the wire; 0 = serialisation not modelled
+    bits_per_byte: float = 10.0  # 8N1 UART = 10; CAN frames set their own bit count
+    overhead_bytes: int = 0  # framing bytes added to every message
+    propagation_us: int = 0
+    jitter: str = "none"  # none | normal | lognormal | empirical
+    jitter_mean_us: float = 0.0  # normal: mean; lognormal: mean of the delay added
+    jitter_std_us: float = 0.0
+    jitter_table_us: tuple[float, ...] = ()  # empirical: samples drawn uniformly
+    loss: str = "none"  # none | bernoulli | gilbert_elliott
+    loss_probability: float = 0.0  # bernoulli
+    ge_p_good_to_bad: float = 0.0  # Gilbert–Elliott transition probabilities per message
+    ge_p_bad_to_good: float = 1.0
+    ge_loss_good: float = 0.0
+    ge_loss_bad: float = 1.0
+    duplicate_probability: float = 0.0
+    reorder_probability: float = 0.0  # a reordered message may overtake earlier ones
+    in_order: bool = True  # jitter never reorders unless reorder_probability > 0
+
+    def __post_init__(self) -> None:
+        if self.baud < 0:
+            raise ValueError("baud must be ≥ 0")
+        if self.bits_per_byte <= 0:
+            raise ValueError("bits_per_byte must be > 0")
+        if self.propagation_us < 0:
+            raise ValueError("propagation_us must be ≥ 0")
+        if self.jitter not in ("none", "normal", "lognormal", "empirical"):
+            raise ValueError(f"jitter must be none|normal|lognormal|empirical, not {self.jitter!r}")
+        if self.jitter == "empirical" and not self.jitter_table_us:
+            raise ValueError("jitter = 'empirical' needs jitter_table_us")
+        if self.loss not in ("none", "bernoulli", "gilbert_elliott"):
+            raise ValueError(f"loss must be none|bernoulli|gilbert_elliott, not {self.loss!r}")
+        for name in ("loss_probability", "ge_p_good_to_bad", "ge_p_bad_to_good", "ge_loss_good",
+                     "ge_loss_bad", "duplicate_probability", "reorder_probability"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be within [0, 1]")
+
+    def serialisation_us(self, nbytes: int) -> int:
+        """Time the bytes of one message occupy the wire, rounded up to whole µs."""
+        if self.baud <= 0:
+            return 0
+        return math.ceil((nbytes + self.overhead_bytes) * self.bits_per_byte * 1e6 / self.baud)
+
+
+@dataclass
+class Channel:
+    """A physical channel; links sharing one (half duplex) queue behind each other's bytes."""
+
+    busy_until_us: int = 0
+
+
+@dataclass
+class Delivery:
+    """One message's fate on a link (the timing report is built from these)."""
+
+    send_us: int
+    tx_start_us: int
+    tx_end_us: int
+    deliver_us: int | None  # None = lost
+    nbytes: int
+    duplicate: bool = False
+
+
+@dataclass
+class LinkStats:
+    """Counters of one link."""
+
+    sent: int = 0
+    delivered: int = 0
+    lost: int = 0
+    duplicated: int = 0
+    bytes: int = 0
+
+
+def _stable_seed(seed: int, name: str) -> int:
+    return (int(seed) * 1_000_003 + zlib.crc32(name.encode())) & 0xFFFFFFFF
+
+
+class Link:
+    """A one-directional wire with its own seeded RNG and delivery records."""
+
+    def __init__(self, name: str, config: LinkConfig, seed: int = 0,
+                 channel: Channel | None = None, keep_records: bool = True) -> None:
+        self.name = name
+        self.config = config
+        self.channel = channel if channel is not None else Channel()
+        self.rng = np.random.default_rng(_stable_seed(seed, name))
+        self.stats = LinkStats()
+        self.records: list[Delivery] = []
+        self.keep_records = keep_records
+        self._last_deliver_us = 0
+        self._ge_bad = False
+        if config.jitter == "lognormal" and config.jitter_mean_us > 0:
+            m, s = config.jitter_mean_us, max(config.jitter_std_us, 1e-9)
+            self._ln_sigma = math.sqrt(math.log(1.0 + (s * s) / (m * m)))
+            self._ln_mu = math.log(m) - 0.5 * self._ln_sigma**2
+        else:
+            self._ln_sigma = self._ln_mu = 0.0
+
+    # -- the model -------------------------------------------------------------------------
+    def _jitter_us(self) -> float:
+        c = self.config
+        if c.jitter == "none":
+            return 0.0
+        if c.jitter == "normal":
+            return max(0.0, self.rng.normal(c.jitter_mean_us, c.jitter_std_us))
+        if c.jitter == "lognormal":
+            if c.jitter_mean_us <= 0:
+                return 0.0
+            return float(self.rng.lognormal(self._ln_mu, self._ln_sigma))
+        table = c.jitter_table_us
+        return float(table[int(self.rng.integers(len(table)))])
+
+    def _lost(self) -> bool:
+        c = self.config
+        if c.loss == "none":
+            return False
+        if c.loss == "bernoulli":
+            return bool(self.rng.random() < c.loss_probability)
+        # Gilbert–Elliott: two-state Markov chain stepped once per message.
+        if self._ge_bad:
+            if self.rng.random() < c.ge_p_bad_to_good:
+                self._ge_bad = False
+        elif self.rng.random() < c.ge_p_good_to_bad:
+            self._ge_bad = True
+        p = c.ge_loss_bad if self._ge_bad else c.ge_loss_good
+        return bool(self.rng.random() < p)
+
+    def send(self, now_us: int, nbytes: int) -> list[int]:
+        """Model one message of `nbytes` sent at `now_us`; return its delivery time(s).
+
+        An empty list means lost; two entries mean duplicated. The channel stays busy for the
+        message's serialisation time whether or not it is lost (the bytes were on the wire).
+        """
+        c = self.config
+        ch = self.channel
+        tx_start = now_us if now_us > ch.busy_until_us else ch.busy_until_us
+        tx_end = tx_start + c.serialisation_us(nbytes)
+        ch.busy_until_us = tx_end
+        self.stats.sent += 1
+        self.stats.bytes += nbytes
+        if self._lost():
+            self.stats.lost += 1
+            if self.keep_records:
+                self.records.append(Delivery(now_us, tx_start, tx_end, None, nbytes))
+            return []
+        deliver = tx_end + c.propagation_us + int(round(self._jitter_us()))
+        reordered = c.reorder_probability > 0 and self.rng.random() < c.reorder_probability
+        if c.in_order and not reordered and deliver < self._last_deliver_us:
+            deliver = self._last_deliver_us
+        if not reordered:
+            self._last_deliver_us = max(self._last_deliver_us, deliver)
+        times = [deliver]
+        self.stats.delivered += 1
+        if self.keep_records:
+            self.records.append(Delivery(now_us, tx_start, tx_end, deliver, nbytes))
+        if c.duplicate_probability > 0 and self.rng.random() < c.duplicate_probability:
+            dup = deliver + c.serialisation_us(nbytes)
+            times.append(dup)
+            self.stats.duplicated += 1
+            if self.keep_records:
+                self.records.append(Delivery(now_us, tx_start, tx_end, dup, nbytes, True))
+        return times
+
+    def latencies_us(self) -> np.ndarray:
+        """Send → delivery latency of every delivered, non-duplicate message."""
+        return np.array(
+            [r.deliver_us - r.send_us for r in self.records
+             if r.deliver_us is not None and not r.duplicate],
+            dtype=np.int64,
+        )
+
+
+PRESETS: dict[str, LinkConfig] = {
+    "ideal": LinkConfig(),
+    # A 9600-baud serial modem (8N1), a few ms of radio turnaround.
+    "modem9600": LinkConfig(baud=9600, bits_per_byte=10, propagation_us=5000),
+    # A SiK-style 57600-baud telemetry radio: TDM framing adds delay and jitter.
+    "sik57600": LinkConfig(baud=57600, bits_per_byte=10, propagation_us=10000,
+                           jitter="lognormal", jitter_mean_us=4000, jitter_std_us=3000),
+}

@@ -1,0 +1,81 @@
+"""Wires inside one process: the link model decides *when*, a real transport carries the bytes.
+
+A `SerialWire` moves its bytes through a pyserial port when given a URL (`loop://`, a pty, any
+pyserial URL) or hands them over in memory when the URL is empty (pyserial's `loop://` queues
+every byte separately: ~0.5 µs a byte, a tenth of an in-process session's time); a `CanWire`
+moves its frames through a python-can bus (the `virtual` interface by default), at the delivery
+time the `Link` model computes on the scheduler's clock. So the IMU line and the
+CAN bus are real byte/frame paths with modelled timing, deterministic on `SimClock`.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+
+import can
+import serial
+
+from protocol.link import Link
+from protocol.scheduler import PRIO_DELIVERY, Scheduler
+
+_CHANNELS = itertools.count()
+
+
+class SerialWire:
+    """A serial line: bytes written at t reach the receiver's `on_bytes` at the modelled time."""
+
+    def __init__(self, link: Link, scheduler: Scheduler, on_bytes: Callable[[int, bytes], None],
+                 url: str = "") -> None:
+        self.link = link
+        self.scheduler = scheduler
+        self.on_bytes = on_bytes
+        self.port = serial.serial_for_url(url, timeout=0) if url else None
+
+    def write(self, now_us: int, data: bytes) -> None:
+        """Send `data` now; it arrives after serialisation + delay (or never, if lost)."""
+        for t in self.link.send(now_us, len(data)):
+            self.scheduler.at(t, self._deliver, data, priority=PRIO_DELIVERY)
+
+    def _deliver(self, data: bytes) -> None:
+        if self.port is not None:
+            self.port.write(data)
+            data = self.port.read(len(data))
+        self.on_bytes(self.scheduler.clock.now_us(), data)
+
+    def close(self) -> None:
+        if self.port is not None:
+            self.port.close()
+
+
+class CanWire:
+    """One node-to-node direction of a CAN bus; frames are sent on the bus at delivery time."""
+
+    # Standard 11-bit frame: ~47 bits of framing around 8·DLC data bits, ignoring stuffing.
+    FRAME_OVERHEAD_BITS = 47
+
+    def __init__(self, link: Link, scheduler: Scheduler,
+                 on_frame: Callable[[int, can.Message], None],
+                 interface: str = "virtual", channel: str | None = None) -> None:
+        self.link = link
+        self.scheduler = scheduler
+        self.on_frame = on_frame
+        ch = channel if channel is not None else f"sitl-can-{next(_CHANNELS)}"
+        self.tx = can.Bus(interface=interface, channel=ch, receive_own_messages=False)
+        self.rx = can.Bus(interface=interface, channel=ch, receive_own_messages=False)
+
+    def send(self, now_us: int, msg: can.Message) -> None:
+        """Queue a frame on the bus now; the receiver gets it at the modelled time."""
+        nbytes = (self.FRAME_OVERHEAD_BITS + 8 * len(msg.data) + 7) // 8
+        for t in self.link.send(now_us, nbytes):
+            self.scheduler.at(t, self._deliver, msg, priority=PRIO_DELIVERY)
+
+    def _deliver(self, msg: can.Message) -> None:
+        self.tx.send(msg)
+        got = self.rx.recv(timeout=0)
+        if got is not None:
+            self.on_frame(self.scheduler.clock.now_us(), got)
+
+    def close(self) -> None:
+        self.tx.shutdown()
+        self.rx.shutdown()

@@ -1,0 +1,75 @@
+"""`sitl` — the emulator's command line.
+
+    sitl run --mode inprocess --duration S --seed N --out DIR [--config FILE] [--set k=v]...
+
+A bad configuration (unknown key, wrong type, out-of-range value) or a bad flag exits with
+status 2 and a message naming the key, and starts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from protocol.config import ConfigError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="fly one session and write its directory")
+    run.add_argument("--mode", choices=["inprocess"], default="inprocess")
+    run.add_argument("--duration", type=float, help="seconds of flight (session.duration_s)")
+    run.add_argument("--seed", type=int, help="random seed (session.seed)")
+    run.add_argument("--out", default="runs/latest", help="session directory to write")
+    run.add_argument("--config", help="TOML file (default: embedded paper defaults)")
+    run.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="SECTION.KEY=VALUE", help="override one config value")
+    return p
+
+
+def _print_summary(s: dict, out: str) -> None:
+    h = s["hover"]
+    r = s["rates_hz"]
+    settle = "never" if h["settle_time_s"] is None else f"{h['settle_time_s']:.2f} s"
+    print(f"session {s['mode']}  seed {s['seed']}  {s['sim_time_s']:.1f} s simulated in "
+          f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:.1f}x real time)")
+    print(f"position source: {s['position_source']}"
+          + ("  (IDEAL SENSOR: truth + noise, not vision)"
+             if s["position_source"] == "ideal" else ""))
+    print(f"hover about {s['setpoint_m']} m: settle {settle}, rms_xy {h['rms_xy_m']*1000:.1f} mm,"
+          f" rms_z {h['rms_z_m']*1000:.1f} mm, max tilt {h['max_tilt_deg']:.2f} deg")
+    print("final position: [" + ", ".join(f"{v:.3f}" for v in h["final_position_m"]) + "] m")
+    print(f"rates: physics {r['physics']:.1f} Hz, imu {r['imu']:.3f} Hz, attitude loop "
+          f"{r['attitude_loop']:.3f} Hz, lateral loop {r['lateral_loop']:.3f} Hz")
+    print(f"written: {out}/summary.json, {out}/truth.csv")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from firmware_sim.config import load_config
+    from tools.session import InProcessSession
+
+    overrides = list(args.overrides)
+    if args.duration is not None:
+        overrides.append(f"session.duration_s={args.duration}")
+    if args.seed is not None:
+        overrides.append(f"session.seed={args.seed}")
+    cfg = load_config(args.config, overrides)
+    summary = InProcessSession(cfg, args.out).run()
+    _print_summary(summary, args.out)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return cmd_run(args)
+    except ConfigError as e:
+        print(f"sitl: {e}", file=sys.stderr)
+        return 2
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
