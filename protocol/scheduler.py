@@ -50,7 +50,7 @@ class Task:
 
     def __init__(self, name: str, fn: Callable[[int], Any], period_us: int | None,
                  phase_us: int, budget_us: int | None, view: ClockView, priority: int,
-                 record: bool) -> None:
+                 record: bool, batch: bool = False) -> None:
         if period_us is not None and period_us <= 0:
             raise ValueError(f"task {name!r}: period must be > 0 µs")
         self.name = name
@@ -64,6 +64,7 @@ class Task:
         self.k = 0  # index of the next periodic release
         self.overruns = 0  # execution past the next release (or past the budget)
         self.missed = 0  # started at or after the following deadline
+        self.batch = batch  # on SimClock, run consecutive releases without the queue
 
     def local_deadline(self, k: int) -> int:
         assert self.period_us is not None
@@ -85,12 +86,17 @@ class Scheduler:
     def add_periodic(self, name: str, period_us: int, fn: Callable[[int], Any], *,
                      phase_us: int = 0, budget_us: int | None = None,
                      view: ClockView | None = None, priority: int = PRIO_CONTROL,
-                     record: bool = True) -> Task:
-        """Add a task released at phase + k·period of `view`'s local clock; fn(now_us)."""
+                     record: bool = True, batch: bool = False) -> Task:
+        """Add a task released at phase + k·period of `view`'s local clock; fn(now_us).
+
+        `batch` (for the physics step): on `SimClock`, releases that come before every other
+        queued event run back to back without going through the queue — same order, same
+        records, a few µs less per release.
+        """
         if name in self.tasks:
             raise ValueError(f"duplicate task name {name!r}")
         task = Task(name, fn, int(period_us), int(phase_us), budget_us, view or ClockView(),
-                    priority, record)
+                    priority, record, batch)
         self.tasks[name] = task
         now = self.clock.now_us()
         # First release: the first deadline at or after now.
@@ -142,29 +148,39 @@ class Scheduler:
                 item(*payload)
                 continue
             task = item
-            c0 = perf()
-            if task.period_us is None:
-                task.fn(now, payload)
-            else:
-                task.fn(now)
-            c1 = perf()
-            end = now if simulated else clock.now_us()
-            if task.period_us is not None:
-                task.k += 1
-                nxt = task.view.session_us(task.local_deadline(task.k))
-                if end > nxt:
+            while True:
+                c0 = perf()
+                if task.period_us is None:
+                    task.fn(now, payload)
+                else:
+                    task.fn(now)
+                c1 = perf()
+                end = now if simulated else clock.now_us()
+                nxt = 0
+                if task.period_us is not None:
+                    task.k += 1
+                    nxt = task.view.session_us(task.local_deadline(task.k))
+                    if end > nxt:
+                        task.overruns += 1
+                    if now >= nxt:
+                        task.missed += 1
+                if task.budget_us is not None and (c1 - c0) // 1000 > task.budget_us:
                     task.overruns += 1
-                if now >= nxt:
-                    task.missed += 1
+                rec = task.records
+                if rec is not None:
+                    rec.planned.append(t)
+                    rec.start.append(now)
+                    rec.end.append(end)
+                    rec.cpu_ns.append(c1 - c0)
+                if task.period_us is None:
+                    break
+                if (task.batch and simulated and nxt <= t_end_us and not self.stopped
+                        and (not heap or (nxt, prio) < (heap[0][0], heap[0][1]))):
+                    t = nxt
+                    now = clock.sleep_until(t)
+                    continue
                 self._push(nxt, prio, task, None)
-            if task.budget_us is not None and (c1 - c0) // 1000 > task.budget_us:
-                task.overruns += 1
-            rec = task.records
-            if rec is not None:
-                rec.planned.append(t)
-                rec.start.append(now)
-                rec.end.append(end)
-                rec.cpu_ns.append(c1 - c0)
+                break
         if not self.stopped:
             clock.sleep_until(t_end_us)
 

@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.config import SessionConfig
 from firmware_sim.imu_frame import ImuScales, encode
 from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.mcu1.program import Mcu1
@@ -38,6 +37,7 @@ from protocol.scheduler import (
     Scheduler,
 )
 from protocol.wire import CanWire, SerialWire
+from tools.config import SessionConfig
 from tools.hover_figures import hover_figures
 
 TRUTH_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "psi_rad",
@@ -142,7 +142,8 @@ class InProcessSession:
 
         # The task table.
         self.truth = TruthLog(self.out / "truth.csv" if self.out else None)
-        s.add_periodic("physics", dt_us, self._physics, phase_us=dt_us, priority=PRIO_PHYSICS)
+        s.add_periodic("physics", dt_us, self._physics, phase_us=dt_us, priority=PRIO_PHYSICS,
+                       batch=True)
         s.add_periodic("imu", cfg.imu.period_us, self._imu_sample, phase_us=cfg.imu.phase_us,
                        priority=PRIO_SENSOR)
         s.add_periodic("attitude_loop", int(round(1e6 / cfg.mcu1.loop_rate_hz)),

@@ -46,7 +46,7 @@ def _print_summary(s: dict, out: str) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from firmware_sim.config import load_config
+    from tools.config import load_config
     from tools.session import InProcessSession
 
     overrides = list(args.overrides)

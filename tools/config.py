@@ -1,0 +1,104 @@
+"""The session configuration: one tree of frozen dataclasses, loaded from TOML.
+
+`configs/paper.toml` reproduces seed 000 (Table I gains, Table II saturations, the setpoint
+(0, 1.40, 0.60) m, 50 Hz IMU, 55 ms frames). The same defaults are embedded here, so a session
+runs with no file at all; a file or `--set section.key=value` overrides only what it names.
+Each section's dataclass lives with the side that owns it (vehicle: `firmware_sim`, ground
+station: `groundstation`, wires: `protocol`); this module only assembles the tree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from firmware_sim.config import (
+    ControlGains,
+    IdealSensorParams,
+    Mcu1Params,
+    Mcu2Params,
+)
+from firmware_sim.vehicle.imu import ImuParams
+from firmware_sim.vehicle.params import RotorParams, VehicleParams
+from protocol.config import ConfigError, apply_overrides, build, load_toml
+from protocol.link import LinkConfig
+
+POSITION_SOURCES = ("ideal",)
+
+
+@dataclass(frozen=True)
+class SessionParams:
+    """What to run: length, seed, integration and logging rates, where positions come from."""
+
+    duration_s: float = 30.0
+    seed: int = 7
+    physics_rate_hz: float = 1000.0
+    truth_rate_hz: float = 100.0
+    # "ideal" = truth + Gaussian noise: an IDEAL POSITION SENSOR standing in for vision.
+    position_source: str = "ideal"
+    settle_window_s: float = 10.0
+    settle_tolerance_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.duration_s <= 0:
+            raise ValueError("duration_s must be > 0")
+        if self.physics_rate_hz <= 0:
+            raise ValueError("physics_rate_hz must be > 0")
+        if 1e6 % self.physics_rate_hz:
+            raise ValueError("physics_rate_hz must divide 1 s into whole µs")
+        if self.truth_rate_hz <= 0:
+            raise ValueError("truth_rate_hz must be > 0")
+        if self.position_source not in POSITION_SOURCES:
+            raise ValueError(f"position_source must be one of {POSITION_SOURCES}, "
+                             f"not {self.position_source!r}")
+        if self.settle_window_s < 0 or self.settle_tolerance_m <= 0:
+            raise ValueError("settle_window_s must be ≥ 0 and settle_tolerance_m > 0")
+
+
+@dataclass(frozen=True)
+class ScenarioParams:
+    """The hover experiment of section VII: setpoint and the airborne start offset."""
+
+    setpoint_m: tuple[float, float, float] = (0.0, 1.40, 0.60)
+    setpoint_yaw_deg: float = 0.0
+    initial_offset_m: tuple[float, float, float] = (0.10, -0.10, -0.05)
+    initial_yaw_deg: float = 5.0
+
+
+def _imu_link() -> LinkConfig:
+    return LinkConfig(baud=115200, bits_per_byte=10, propagation_us=100)
+
+
+def _can_link() -> LinkConfig:
+    return LinkConfig(baud=500_000, bits_per_byte=8, propagation_us=0)
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """Everything a session needs."""
+
+    session: SessionParams = field(default_factory=SessionParams)
+    scenario: ScenarioParams = field(default_factory=ScenarioParams)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    rotors: RotorParams = field(default_factory=RotorParams)
+    imu: ImuParams = field(default_factory=ImuParams)
+    imu_link: LinkConfig = field(default_factory=_imu_link)
+    can: LinkConfig = field(default_factory=_can_link)
+    control: ControlGains = field(default_factory=ControlGains)
+    mcu1: Mcu1Params = field(default_factory=Mcu1Params)
+    mcu2: Mcu2Params = field(default_factory=Mcu2Params)
+    ideal_sensor: IdealSensorParams = field(default_factory=IdealSensorParams)
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
+                table: dict[str, Any] | None = None) -> SessionConfig:
+    """Embedded defaults ← TOML file ← `--set` overrides; raises ConfigError naming the key."""
+    data: dict[str, Any] = dict(table or {})
+    if path is not None:
+        data = load_toml(path)
+    data = apply_overrides(data, overrides or [])
+    cfg = build(SessionConfig, data)
+    if not isinstance(cfg, SessionConfig):  # pragma: no cover - build always returns cls
+        raise ConfigError("config", "not a session configuration")
+    return cfg
