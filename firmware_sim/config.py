@@ -48,8 +48,8 @@ class Mcu1Params:
     estimator: AttitudeEstimatorParams = field(default_factory=AttitudeEstimatorParams)
 
     def __post_init__(self) -> None:
-        if self.loop_rate_hz <= 0:
-            raise ValueError("loop_rate_hz must be > 0")
+        if self.loop_rate_hz <= 0 or round(1e6 / self.loop_rate_hz) < 1:
+            raise ValueError("loop_rate_hz must be > 0 and give a period of at least 1 µs")
         if self.loop_phase_us < 0:
             raise ValueError("loop_phase_us must be ≥ 0")
 
@@ -67,8 +67,9 @@ class Mcu2Params:
     compensate_tilt: bool = True
 
     def __post_init__(self) -> None:
-        if self.accel_noise_m_s2 <= 0 or self.measurement_noise_m <= 0:
-            raise ValueError("accel_noise_m_s2 and measurement_noise_m must be > 0")
+        for name in ("accel_noise_m_s2", "measurement_noise_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0")
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,36 @@ class IdealSensorParams:
     def __post_init__(self) -> None:
         if self.period_us <= 0:
             raise ValueError("period_us must be > 0")
-        if self.noise_m < 0 or self.latency_us < 0:
-            raise ValueError("noise_m and latency_us must be ≥ 0")
+        for name in ("noise_m", "latency_us"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be ≥ 0")
 
 
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """The stereo rig's exposure schedule and image degradations (rig geometry: paper default).
+
+    pixel_noise_px: σ of an i.i.d. Gaussian displacement of every target vertex before
+    drawing (the sweepable "pixel noise"); image_noise: σ of additive per-pixel noise in grey
+    levels; blur_sigma_px: Gaussian blur; brightness_gain/offset: exposure change.
+    """
+
+    period_us: int = 55_000
+    phase_us: int = 0
+    pixel_noise_px: float = 0.0
+    image_noise: float = 2.0
+    blur_sigma_px: float = 0.0
+    brightness_gain: float = 1.0
+    brightness_offset: float = 0.0
+    bytes_per_pixel: int = 2  # YUY2 over USB, as the paper's webcams stream
+
+    def __post_init__(self) -> None:
+        if self.period_us <= 0:
+            raise ValueError("period_us must be > 0")
+        for name in ("pixel_noise_px", "image_noise", "blur_sigma_px"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be ≥ 0")
+        if self.bytes_per_pixel <= 0:
+            raise ValueError("bytes_per_pixel must be > 0")

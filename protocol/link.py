@@ -47,8 +47,9 @@ class LinkConfig:
             raise ValueError("baud must be ≥ 0")
         if self.bits_per_byte <= 0:
             raise ValueError("bits_per_byte must be > 0")
-        if self.propagation_us < 0:
-            raise ValueError("propagation_us must be ≥ 0")
+        for name in ("propagation_us", "overhead_bytes", "jitter_std_us"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be ≥ 0")
         if self.jitter not in ("none", "normal", "lognormal", "empirical"):
             raise ValueError(f"jitter must be none|normal|lognormal|empirical, not {self.jitter!r}")
         if self.jitter == "empirical" and not self.jitter_table_us:

@@ -10,7 +10,7 @@ angles (24); the aircraft cannot sink below z = 0 (ground contact).
 The step is written in scalar Python on purpose: for 3-vectors that is several times faster
 than numpy, and a 1 kHz plant must cost only a few µs per step for ≥ 50× real time.
 Integration: exact first-order motor lag, velocity-Verlet translation (exact for the step's
-constant acceleration), semi-implicit rates, exact rotation for the step's constant Ω.
+constant acceleration), midpoint (RK2) body rates, rotation by the step's mean rate.
 """
 
 from __future__ import annotations
@@ -171,20 +171,29 @@ class Aircraft:
         for c, i in zip(self._gyro_coef, MAIN, strict=True):
             hz += c * om[i]
         gx, gy = q * hz, -p * hz
-        # J Ω̇ = τ − Ω × JΩ − τ_g − τ_f  (37), (47)
+        # J Ω̇ = τ − Ω × JΩ − τ_g − τ_f  (37), (47), integrated by the midpoint rule (RK2):
+        # forward Euler would pump energy into a free tumble (+0.3 % in 10 s at 1 kHz).
         pd = (tx - (q * r * (Jz - Jy)) - gx - kf[0] * p) / Jx
         qd = (ty - (r * p * (Jx - Jz)) - gy - kf[1] * q) / Jy
         rd = (tz - (p * q * (Jy - Jx)) - kf[2] * r) / Jz
+        h = 0.5 * dt
+        pm, qm, rm = p + pd * h, q + qd * h, r + rd * h
+        gx, gy = qm * hz, -pm * hz
+        pd = (tx - (qm * rm * (Jz - Jy)) - gx - kf[0] * pm) / Jx
+        qd = (ty - (rm * pm * (Jx - Jz)) - gy - kf[1] * qm) / Jy
+        rd = (tz - (pm * qm * (Jy - Jx)) - kf[2] * rm) / Jz
+        p0, q0, r0 = p, q, r
         p += pd * dt
         q += qd * dt
         r += rd * dt
 
-        # Exact rotation for constant Ω over the step: q ← q ⊗ exp(Ω dt / 2).
-        wn = math.sqrt(p * p + q * q + r * r)
+        # Rotation by the step's mean rate: q ← q ⊗ exp(Ω̄ dt / 2), Ω̄ = (Ω₀ + Ω₁) / 2.
+        wx, wy, wz = 0.5 * (p0 + p), 0.5 * (q0 + q), 0.5 * (r0 + r)
+        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
         if wn > 1e-12:
             half = 0.5 * wn * dt
             s = math.sin(half) / wn
-            ew, ex, ey, ez = math.cos(half), p * s, q * s, r * s
+            ew, ex, ey, ez = math.cos(half), wx * s, wy * s, wz * s
             qw, qx, qy, qz = (
                 qw * ew - qx * ex - qy * ey - qz * ez,
                 qw * ex + qx * ew + qy * ez - qz * ey,

@@ -40,8 +40,8 @@ class ImuParams:
     serial_url: str = ""
 
     def __post_init__(self) -> None:
-        if self.rate_hz <= 0:
-            raise ValueError("rate_hz must be > 0")
+        if self.rate_hz <= 0 or round(1e6 / self.rate_hz) < 1:
+            raise ValueError("rate_hz must be > 0 and give a period of at least 1 µs")
         for name in ("gyro_range_dps", "accel_range_g", "mag_range_gauss"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0")

@@ -53,10 +53,12 @@ class VehicleParams:
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if isinstance(value, float) and value < 0:
+            values = value if isinstance(value, tuple) else (value,)
+            if any(isinstance(v, float) and v < 0 for v in values):
                 raise ValueError(f"{name} must be ≥ 0")
-        if self.arm_length_m <= 0 or self.lateral_arm_m <= 0:
-            raise ValueError("arm lengths must be > 0")
+        for name in ("arm_length_m", "lateral_arm_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0")
 
     @property
     def mass_kg(self) -> float:
@@ -118,7 +120,8 @@ class RotorParams:
                      "lateral_max_speed_rad_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0")
-        if self.main_time_constant_s <= 0 or self.lateral_time_constant_s <= 0:
-            raise ValueError("motor time constants must be > 0")
+        for name in ("main_time_constant_s", "lateral_time_constant_s"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0")
         if not self.pwm_min_us < self.pwm_max_us:
             raise ValueError("pwm_min_us must be < pwm_max_us")

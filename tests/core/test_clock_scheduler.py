@@ -1,0 +1,355 @@
+"""Clocks and the rate scheduler: integer-µs time that never runs backwards, per-computer clock
+views that invert exactly, and releases at exactly phase + k·period (absolute deadlines)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from protocol.clock import ClockView, SimClock, WallClock, s_to_us, us_to_s
+from protocol.scheduler import (
+    PRIO_CONTROL,
+    PRIO_DELIVERY,
+    PRIO_LOG,
+    PRIO_PHYSICS,
+    PRIO_SENSOR,
+    Scheduler,
+)
+
+HOUR_US = 3_600_000_000
+
+
+# -- clocks ---------------------------------------------------------------------------------
+def test_s_us_conversions_round_to_nearest() -> None:
+    assert s_to_us(0.055) == 55_000
+    assert s_to_us(1.0000004) == 1_000_000
+    assert s_to_us(1.0000006) == 1_000_001
+    assert us_to_s(20_000) == 0.02
+
+
+def test_simclock_never_goes_backwards() -> None:
+    c = SimClock(start_us=500)
+    assert c.now_us() == 500
+    assert c.sleep_until(1_000) == 1_000
+    assert c.sleep_until(200) == 1_000  # a deadline in the past does not rewind
+    assert c.now_us() == 1_000
+    rng = np.random.default_rng(1)
+    last = c.now_us()
+    for t in rng.integers(0, 10**9, 2000):
+        reached = c.sleep_until(int(t))
+        assert reached >= last
+        assert reached >= t
+        assert isinstance(reached, int)
+        last = reached
+
+
+def test_wallclock_sleep_until_reaches_deadline() -> None:
+    c = WallClock()
+    for wait_us in (0, 300, 2_000, 5_000):
+        t0 = time.monotonic()
+        deadline = c.now_us() + wait_us
+        reached = c.sleep_until(deadline)
+        elapsed_us = (time.monotonic() - t0) * 1e6
+        assert reached >= deadline
+        assert c.now_us() >= deadline
+        # Generous bound: a loaded CI host may be late, but not by 50 ms.
+        assert elapsed_us < wait_us + 50_000
+        assert reached - deadline < 50_000
+    # A deadline in the past returns at once.
+    now = c.now_us()
+    assert c.sleep_until(now - 10_000) >= now
+
+
+def test_wallclock_is_monotonic() -> None:
+    c = WallClock()
+    readings = [c.now_us() for _ in range(10_000)]
+    assert all(b >= a for a, b in zip(readings, readings[1:], strict=False))
+
+
+VIEWS = [
+    ClockView(),
+    ClockView(offset_us=12_345),
+    ClockView(offset_us=-777),
+    ClockView(drift_ppm=100.0),
+    ClockView(drift_ppm=-100.0),
+    ClockView(offset_us=4_321, drift_ppm=100.0),
+    ClockView(offset_us=-9_999, drift_ppm=-100.0),
+    ClockView(offset_us=50, drift_ppm=37.5),
+]
+
+
+def _sample_times() -> list[int]:
+    rng = np.random.default_rng(42)
+    ts = [0, 1, 9_999, 10_000, 10_001, 1_000_000, HOUR_US - 1, HOUR_US]
+    ts += [int(t) for t in rng.integers(0, HOUR_US, 3000)]
+    return ts
+
+
+@pytest.mark.parametrize("view", VIEWS, ids=repr)
+def test_clockview_local_is_offset_plus_drift(view: ClockView) -> None:
+    """local = offset + session·(1 + drift), floored to whole µs."""
+    for t in _sample_times():
+        exact = view.offset_us + t + t * view.drift_ppm / 1e6
+        assert exact - 1 < view.local_us(t) <= exact + 1e-6
+    # Over one hour a ±100 ppm crystal is ±360 ms off.
+    if view.drift_ppm:
+        assert view.local_us(HOUR_US) - view.offset_us - HOUR_US == int(
+            HOUR_US * view.drift_ppm / 1e6)
+
+
+@pytest.mark.parametrize("view", VIEWS, ids=repr)
+def test_clockview_session_us_is_exact_inverse(view: ClockView) -> None:
+    """session_us(L) is the earliest session µs whose local time has reached L."""
+    for t in _sample_times():
+        local = view.local_us(t)
+        s = view.session_us(local)
+        # The earliest session time showing this local reading: never after t, same reading.
+        assert s <= t
+        assert view.local_us(s) == local
+        assert view.local_us(s - 1) < local
+        if view.drift_ppm >= 0:
+            # Local time is strictly increasing: the inverse is exact.
+            assert s == t
+        else:
+            # A slow crystal repeats one local µs every 1/|drift| µs: at most 1 µs early.
+            assert t - s <= 1
+    # Arbitrary local readings (also ones skipped by a fast crystal).
+    rng = np.random.default_rng(7)
+    for local in rng.integers(0, HOUR_US, 2000):
+        local = int(local)
+        s = view.session_us(local)
+        assert view.local_us(s) >= local
+        if s > 0:
+            assert view.local_us(s - 1) < local
+
+
+# -- the scheduler ------------------------------------------------------------------------
+def test_periodic_releases_at_exact_absolute_deadlines_over_600_s() -> None:
+    clock = SimClock()
+    sched = Scheduler(clock)
+    seen: dict[str, list[int]] = {"fast": [], "imu": [], "camera": []}
+    clock_at_call: list[bool] = []
+
+    def make(name: str):
+        def fn(now: int) -> None:
+            seen[name].append(now)
+            clock_at_call.append(clock.now_us() == now)
+        return fn
+
+    spec = {"fast": (1000, 0), "imu": (20_000, 3_000), "camera": (55_000, 7_777)}
+    for name, (period, phase) in spec.items():
+        sched.add_periodic(name, period, make(name), phase_us=phase)
+    t_end = 600_000_000
+    sched.run_until(t_end)
+    assert clock.now_us() == t_end
+    assert all(clock_at_call)
+    for name, (period, phase) in spec.items():
+        n = (t_end - phase) // period + 1
+        expected = phase + period * np.arange(n, dtype=np.int64)
+        rec = sched.tasks[name].records
+        planned = np.frombuffer(rec.planned, dtype=np.int64)
+        start = np.frombuffer(rec.start, dtype=np.int64)
+        assert len(rec) == n
+        np.testing.assert_array_equal(planned, expected)
+        np.testing.assert_array_equal(start, planned)  # SimClock: start == planned
+        np.testing.assert_array_equal(np.asarray(seen[name]), expected)
+        assert sched.tasks[name].missed == 0
+        assert sched.tasks[name].overruns == 0
+        assert sched.achieved_rate_hz(name) == pytest.approx(1e6 / period, rel=1e-12)
+
+
+def test_first_release_after_a_late_add_keeps_the_phase_grid() -> None:
+    clock = SimClock(start_us=1_234_567)
+    sched = Scheduler(clock)
+    got: list[int] = []
+    sched.add_periodic("t", 20_000, got.append, phase_us=3_000)
+    sched.run_until(1_400_000)
+    assert got[0] == 1_243_000  # first deadline 3000 + k·20000 at or after now
+    assert all((t - 3_000) % 20_000 == 0 for t in got)
+    assert np.all(np.diff(got) == 20_000)
+
+
+def test_drifting_view_task_rate_is_100_ppm_fast() -> None:
+    clock = SimClock()
+    sched = Scheduler(clock)
+    view = ClockView(offset_us=2_500, drift_ppm=100.0)
+    sched.add_periodic("mcu", 20_000, lambda t: None, phase_us=3_000, view=view)
+    sched.add_periodic("ref", 20_000, lambda t: None, phase_us=3_000)
+    sched.run_until(600_000_000)
+    rate = sched.achieved_rate_hz("mcu")
+    ref = sched.achieved_rate_hz("ref")
+    assert ref == pytest.approx(50.0, rel=1e-12)
+    assert (rate / 50.0 - 1.0) * 1e6 == pytest.approx(100.0, abs=1.0)
+    # Every release happens when the MCU's own clock reaches phase + k·period (its deadline),
+    # not a µs later; a fast crystal may skip the exact reading, never the deadline.
+    rec = sched.tasks["mcu"].records
+    deadlines = 3_000 + 20_000 * np.arange(len(rec))
+    for t, deadline in zip(rec.start, deadlines, strict=True):
+        assert view.local_us(t) >= deadline
+        assert view.local_us(t - 1) < deadline
+    # 600 s on a +100 ppm crystal: the MCU's loop ran 600 s × 50 Hz × 1e-4 = 3 releases more.
+    assert len(rec) - len(sched.tasks["ref"].records) == 3
+
+
+def test_triggered_task_runs_at_trigger_time_with_payload() -> None:
+    clock = SimClock()
+    sched = Scheduler(clock)
+    got: list[tuple[int, object, int]] = []
+    task = sched.add_triggered("lateral", lambda t, p: got.append((t, p, clock.now_us())))
+    sched.trigger(task, 95_000, {"fix": 2})
+    sched.trigger(task, 40_000, {"fix": 1})
+    sched.trigger(task, 150_000, None)
+    sched.run_until(100_000)
+    assert got == [(40_000, {"fix": 1}, 40_000), (95_000, {"fix": 2}, 95_000)]
+    sched.run_until(200_000)
+    assert got[-1] == (150_000, None, 150_000)
+    rec = task.records
+    assert list(rec.planned) == [40_000, 95_000, 150_000]
+    assert list(rec.start) == list(rec.planned)
+
+
+def test_one_shot_event_runs_once_at_its_time() -> None:
+    clock = SimClock()
+    sched = Scheduler(clock)
+    got: list[tuple[int, str]] = []
+    sched.at(2_257, lambda s: got.append((clock.now_us(), s)), "frame")
+    sched.run_until(10_000)
+    sched.run_until(20_000)
+    assert got == [(2_257, "frame")]
+
+
+def test_same_instant_runs_in_priority_order() -> None:
+    clock = SimClock()
+    sched = Scheduler(clock)
+    order: list[tuple[int, str]] = []
+    # Added in the worst order: the priorities, not insertion, must decide.
+    sched.add_periodic("log", 10_000, lambda t: order.append((t, "log")), priority=PRIO_LOG)
+    sched.add_periodic("control", 10_000, lambda t: order.append((t, "control")),
+                       priority=PRIO_CONTROL)
+    sched.add_periodic("sensor", 10_000, lambda t: order.append((t, "sensor")),
+                       priority=PRIO_SENSOR)
+    sched.add_periodic("physics", 10_000, lambda t: order.append((t, "physics")),
+                       priority=PRIO_PHYSICS)
+    for k in range(5):
+        sched.at(k * 10_000, lambda t: order.append((t, "delivery")), k * 10_000,
+                 priority=PRIO_DELIVERY)
+    sched.run_until(40_000)
+    want = ["physics", "delivery", "sensor", "control", "log"]
+    assert [name for _, name in order] == want * 5
+    assert [t for t, _ in order] == [k * 10_000 for k in range(5) for _ in want]
+    assert PRIO_PHYSICS < PRIO_DELIVERY < PRIO_SENSOR < PRIO_CONTROL < PRIO_LOG
+
+
+def test_equal_priority_ties_run_in_insertion_order() -> None:
+    sched = Scheduler(SimClock())
+    order: list[str] = []
+    for name in ("b", "a", "c"):
+        sched.add_periodic(name, 1_000, lambda t, n=name: order.append(n))
+    sched.run_until(2_000)
+    assert order == ["b", "a", "c"] * 3
+
+
+def test_stop_ends_the_run_after_the_current_event() -> None:
+    clock = SimClock()
+    sched = Scheduler(clock)
+    ran: list[int] = []
+
+    def fn(t: int) -> None:
+        ran.append(t)
+        if t == 5_000:
+            sched.stop()
+
+    sched.add_periodic("t", 1_000, fn)
+    sched.add_periodic("later", 1_000, lambda t: ran.append(-t), phase_us=500)
+    sched.run_until(1_000_000)
+    assert ran[-1] == 5_000
+    assert max(ran) == 5_000
+    assert clock.now_us() == 5_000  # the clock is not run on to the end
+    sched.run_until(2_000_000)
+    assert ran[-1] == 5_000
+
+
+def test_duplicate_task_names_are_rejected() -> None:
+    sched = Scheduler(SimClock())
+    sched.add_periodic("imu", 20_000, lambda t: None)
+    with pytest.raises(ValueError, match="imu"):
+        sched.add_periodic("imu", 10_000, lambda t: None)
+    with pytest.raises(ValueError, match="imu"):
+        sched.add_triggered("imu", lambda t, p: None)
+    sched.add_triggered("lateral", lambda t, p: None)
+    with pytest.raises(ValueError, match="lateral"):
+        sched.add_periodic("lateral", 10_000, lambda t: None)
+
+
+@pytest.mark.parametrize("period", [0, -1, -20_000])
+def test_nonpositive_period_is_rejected(period: int) -> None:
+    sched = Scheduler(SimClock())
+    with pytest.raises(ValueError, match="period"):
+        sched.add_periodic("bad", period, lambda t: None)
+    assert "bad" not in sched.tasks
+
+
+def test_late_start_on_wallclock_is_recorded() -> None:
+    """On WallClock the scheduler records when each release really started (start ≥ planned)."""
+    clock = WallClock()
+    sched = Scheduler(clock)
+    base = clock.now_us() + 1_000
+    sched.add_periodic("t", 2_000, lambda t: None, phase_us=base)
+    sched.run_until(base + 10_000)
+    rec = sched.tasks["t"].records
+    assert len(rec) == 6
+    assert list(rec.planned) == [base + 2_000 * k for k in range(6)]
+    assert all(s >= p for s, p in zip(rec.start, rec.planned, strict=True))
+    assert all(e >= s for e, s in zip(rec.end, rec.start, strict=True))
+
+
+def _busy_table(batch: bool) -> tuple[Scheduler, list[tuple[int, str]]]:
+    clock = SimClock()
+    sched = Scheduler(clock)
+    log: list[tuple[int, str]] = []
+    sched.add_periodic("physics", 1_000, lambda t: log.append((t, "physics")), phase_us=1_000,
+                       priority=PRIO_PHYSICS, batch=batch)
+    sched.add_periodic("imu", 20_000, lambda t: log.append((t, "imu")), priority=PRIO_SENSOR)
+    lateral = sched.add_triggered("lateral", lambda t, p: log.append((t, f"lateral{p}")))
+
+    def camera(t: int) -> None:
+        log.append((t, "camera"))
+        sched.trigger(lateral, t + 40_000, t)  # a fix delivered 40 ms later
+        sched.at(t + 2_257, lambda: log.append((clock.now_us(), "wire")))
+
+    sched.add_periodic("camera", 55_000, camera, priority=PRIO_SENSOR)
+    sched.add_periodic("mcu1", 20_000, lambda t: log.append((t, "mcu1")), phase_us=3_000,
+                       view=ClockView(offset_us=17, drift_ppm=-100.0))
+    return sched, log
+
+
+def test_batched_physics_releases_keep_order_and_records() -> None:
+    """`batch` only skips the queue: the flight of events and the records are unchanged."""
+    a, log_a = _busy_table(batch=False)
+    b, log_b = _busy_table(batch=True)
+    for t_end in (123_456, 2_000_000, 10_000_000):
+        a.run_until(t_end)
+        b.run_until(t_end)
+        assert log_a == log_b
+        assert a.clock.now_us() == b.clock.now_us() == t_end
+    for name in a.tasks:
+        ra, rb = a.tasks[name].records, b.tasks[name].records
+        assert list(ra.planned) == list(rb.planned)
+        assert list(ra.start) == list(rb.start)
+    assert len(b.tasks["physics"].records) == 10_000
+
+
+def test_batched_task_stops_with_the_scheduler() -> None:
+    sched = Scheduler(SimClock())
+    ran: list[int] = []
+
+    def fn(t: int) -> None:
+        ran.append(t)
+        if t == 7_000:
+            sched.stop()
+
+    sched.add_periodic("physics", 1_000, fn, phase_us=1_000, batch=True)
+    sched.run_until(1_000_000)
+    assert ran == [1_000 * k for k in range(1, 8)]
