@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_sim.config import (
+    CameraParams,
     ControlGains,
     IdealSensorParams,
     Mcu1Params,
@@ -21,10 +22,11 @@ from firmware_sim.config import (
 )
 from firmware_sim.vehicle.imu import ImuParams
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
+from groundstation.config import VisionParams
 from protocol.config import ConfigError, apply_overrides, build, load_toml
 from protocol.link import LinkConfig
 
-POSITION_SOURCES = ("ideal",)
+POSITION_SOURCES = ("stereo", "ideal")
 
 
 @dataclass(frozen=True)
@@ -35,8 +37,9 @@ class SessionParams:
     seed: int = 7
     physics_rate_hz: float = 1000.0
     truth_rate_hz: float = 100.0
+    # "stereo" = rendered stereo pairs through the ground station's vision pipeline;
     # "ideal" = truth + Gaussian noise: an IDEAL POSITION SENSOR standing in for vision.
-    position_source: str = "ideal"
+    position_source: str = "stereo"
     settle_window_s: float = 10.0
     settle_tolerance_m: float = 0.05
 
@@ -47,13 +50,15 @@ class SessionParams:
             raise ValueError("physics_rate_hz must be > 0")
         if 1e6 % self.physics_rate_hz:
             raise ValueError("physics_rate_hz must divide 1 s into whole µs")
-        if self.truth_rate_hz <= 0:
-            raise ValueError("truth_rate_hz must be > 0")
+        if self.truth_rate_hz <= 0 or round(1e6 / self.truth_rate_hz) < 1:
+            raise ValueError("truth_rate_hz must be > 0 and give a period of at least 1 µs")
         if self.position_source not in POSITION_SOURCES:
             raise ValueError(f"position_source must be one of {POSITION_SOURCES}, "
                              f"not {self.position_source!r}")
-        if self.settle_window_s < 0 or self.settle_tolerance_m <= 0:
-            raise ValueError("settle_window_s must be ≥ 0 and settle_tolerance_m > 0")
+        if self.settle_window_s < 0:
+            raise ValueError("settle_window_s must be ≥ 0")
+        if self.settle_tolerance_m <= 0:
+            raise ValueError("settle_tolerance_m must be > 0")
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,16 @@ def _can_link() -> LinkConfig:
     return LinkConfig(baud=500_000, bits_per_byte=8, propagation_us=0)
 
 
+def _video_link() -> LinkConfig:
+    # USB 2.0 webcams: ~24 MB/s isochronous payload, plus a driver/capture delay.
+    return LinkConfig(baud=192e6, bits_per_byte=8, propagation_us=2000)
+
+
+def _modem_link() -> LinkConfig:
+    # The paper gives no modem figures: a 57600-baud 8N1 serial radio with 5 ms turnaround.
+    return LinkConfig(baud=57600, bits_per_byte=10, propagation_us=5000)
+
+
 @dataclass(frozen=True)
 class SessionConfig:
     """Everything a session needs."""
@@ -89,6 +104,10 @@ class SessionConfig:
     mcu1: Mcu1Params = field(default_factory=Mcu1Params)
     mcu2: Mcu2Params = field(default_factory=Mcu2Params)
     ideal_sensor: IdealSensorParams = field(default_factory=IdealSensorParams)
+    camera: CameraParams = field(default_factory=CameraParams)
+    video_link: LinkConfig = field(default_factory=_video_link)
+    vision: VisionParams = field(default_factory=VisionParams)
+    modem: LinkConfig = field(default_factory=_modem_link)
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None,

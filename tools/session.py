@@ -26,7 +26,10 @@ from firmware_sim.vehicle.dynamics import Aircraft
 from firmware_sim.vehicle.ideal_position_sensor import IdealPositionSensor
 from firmware_sim.vehicle.imu import Imu
 from firmware_sim.vehicle.rotors import motor_maps
+from firmware_sim.vehicle.stereo_rig import RenderOptions, StereoRig
+from groundstation.vision_processor import VisionProcessor
 from protocol.clock import ClockView, SimClock, s_to_us
+from protocol.frames import euler_zyx_to_R
 from protocol.link import Channel, Link, LinkConfig
 from protocol.records import PositionMeasurement
 from protocol.scheduler import (
@@ -36,9 +39,14 @@ from protocol.scheduler import (
     PRIO_SENSOR,
     Scheduler,
 )
+from protocol.target import TargetGeometry
 from protocol.wire import CanWire, SerialWire
 from tools.config import SessionConfig
 from tools.hover_figures import hover_figures
+
+# MAVLink 2 VISION_POSITION_ESTIMATE without its extension fields: 10-byte header, 32-byte
+# payload (usec, x, y, z, roll, pitch, yaw), 2-byte CRC.
+VISION_POSITION_ESTIMATE_BYTES = 44
 
 TRUTH_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "psi_rad",
                  "theta_rad", "phi_rad", "p_rad_s", "q_rad_s", "r_rad_s"] + [
@@ -134,11 +142,16 @@ class InProcessSession:
 
         # Position source → MCU2.
         self.position_source = cfg.session.position_source
-        ideal = cfg.ideal_sensor
-        self.ideal = IdealPositionSensor(ideal.noise_m, child_rng(seed, "ideal_sensor"))
-        self.position_link = self._link("position_source",
-                                        LinkConfig(propagation_us=ideal.latency_us))
         self.measurements: list[PositionMeasurement] = []
+        self.vision_errors: list[float] = []
+        self.vision_cpu_ms: list[float] = []
+        if self.position_source == "ideal":
+            ideal = cfg.ideal_sensor
+            self.ideal = IdealPositionSensor(ideal.noise_m, child_rng(seed, "ideal_sensor"))
+            self.position_link = self._link("position_source",
+                                            LinkConfig(propagation_us=ideal.latency_us))
+        else:
+            self._build_stereo_path()
 
         # The task table.
         self.truth = TruthLog(self.out / "truth.csv" if self.out else None)
@@ -150,8 +163,13 @@ class InProcessSession:
                        lambda t: self.mcu1.attitude_loop(self.mcu1_clock.local_us(t)),
                        phase_us=cfg.mcu1.loop_phase_us, view=self.mcu1_clock,
                        priority=PRIO_CONTROL)
-        s.add_periodic("position_source", ideal.period_us, self._ideal_fix,
-                       phase_us=ideal.phase_us, priority=PRIO_SENSOR)
+        if self.position_source == "ideal":
+            s.add_periodic("position_source", cfg.ideal_sensor.period_us, self._ideal_fix,
+                           phase_us=cfg.ideal_sensor.phase_us, priority=PRIO_SENSOR)
+        else:
+            s.add_periodic("camera", cfg.camera.period_us, self._expose,
+                           phase_us=cfg.camera.phase_us, priority=PRIO_SENSOR)
+            self.vision_task = s.add_triggered("vision", self._vision, priority=PRIO_CONTROL)
         self.lateral_task = s.add_triggered("lateral_loop", self._lateral, priority=PRIO_CONTROL)
         truth_period = int(round(1e6 / cfg.session.truth_rate_hz))
         s.add_periodic("truth_log", truth_period, lambda t: self.truth.row(t, self.plant),
@@ -181,6 +199,58 @@ class InProcessSession:
         meas = self.ideal.measure(t_us, self.plant.pos)
         self.measurements.append(meas)
         for t in self.position_link.send(t_us, 0):
+            self.sched.trigger(self.lateral_task, t, meas)
+
+    def _build_stereo_path(self) -> None:
+        """Stereo rig on the aircraft → USB video link → ground PC vision → modem → MCU2."""
+        cfg = self.cfg
+        cam = cfg.camera
+        opts = RenderOptions(pixel_noise_px=cam.pixel_noise_px, image_noise=cam.image_noise,
+                             blur_sigma_px=cam.blur_sigma_px,
+                             brightness_gain=cam.brightness_gain,
+                             brightness_offset=cam.brightness_offset)
+        self.rig = StereoRig.paper_default(options=opts)
+        self.render_rng = child_rng(cfg.session.seed, "camera")
+        self.vision = VisionProcessor(self.rig.calibration(), TargetGeometry(),
+                                      cfg.vision.inlier_threshold_px)
+        self.video_link = self._link("video", cfg.video_link)
+        self.modem_link = self._link("modem_up", cfg.modem)
+        w, h = self.rig.left.width, self.rig.left.height
+        self.frame_bytes = 2 * w * h * cam.bytes_per_pixel
+        self.truth_at_exposure: dict[int, tuple[float, float, float]] = {}
+
+    def _expose(self, t_us: int) -> None:
+        """Camera exposure: render the pair the aircraft's cameras see now."""
+        p = self.plant
+        R = np.array(p.rotation())
+        left, right = self.rig.render_pair(R, np.array(p.pos), self.render_rng)
+        self.truth_at_exposure[t_us] = tuple(p.pos)
+        for t in self.video_link.send(t_us, self.frame_bytes):
+            self.sched.trigger(self.vision_task, t, (t_us, left, right))
+
+    def _vision(self, t_us: int, frame: tuple[int, np.ndarray, np.ndarray]) -> None:
+        """Ground PC: locate the aircraft; after the modelled processing time, send the fix."""
+        exposure, left, right = frame
+        # With `vision.use_attitude_prior` the ground PC takes the attitude from the vehicle's
+        # ATTITUDE telemetry (MCU1's estimate), never from the simulator's truth.
+        est = self.mcu1.estimator
+        prior = (euler_zyx_to_R(*est.euler)
+                 if est.initialised and self.cfg.vision.use_attitude_prior else None)
+        res = self.vision.process(exposure, left, right, prior)
+        self.vision_cpu_ms.append(res.cpu_ms)
+        truth = self.truth_at_exposure.pop(exposure, None)
+        if res.measurement is None:
+            return
+        if truth is not None:
+            self.vision_errors.append(float(np.linalg.norm(
+                np.asarray(res.measurement.position_m) - np.asarray(truth))))
+        self.measurements.append(res.measurement)
+        send_at = t_us + int(round(self.cfg.vision.processing_ms * 1000))
+        self.sched.at(send_at, self._modem_send, res.measurement)
+
+    def _modem_send(self, meas: PositionMeasurement) -> None:
+        now = self.clock.now_us()
+        for t in self.modem_link.send(now, VISION_POSITION_ESTIMATE_BYTES):
             self.sched.trigger(self.lateral_task, t, meas)
 
     def _lateral(self, t_us: int, meas: PositionMeasurement) -> None:
@@ -216,7 +286,7 @@ class InProcessSession:
                               np.array(self.truth.euler), cfg.scenario.setpoint_m,
                               cfg.session.settle_window_s, cfg.session.settle_tolerance_m)
         rate = self.sched.achieved_rate_hz
-        return {
+        out = {
             "mode": self.mode,
             "seed": cfg.session.seed,
             "sim_time_s": sim,
@@ -230,7 +300,6 @@ class InProcessSession:
                 "imu": rate("imu"),
                 "attitude_loop": rate("attitude_loop"),
                 "lateral_loop": rate("lateral_loop"),
-                "position_source": rate("position_source"),
             },
             "counters": {
                 "imu_frames": self.mcu1.decoder.frames,
@@ -241,3 +310,23 @@ class InProcessSession:
                 "position_fixes_too_old": self.mcu2.filter.rejected_old,
             },
         }
+        rates = out["rates_hz"]
+        if self.position_source == "ideal":
+            rates["position_source"] = rate("position_source")
+        else:
+            rates["position_source"] = rate("camera")
+            rates["camera"] = rate("camera")
+            rates["vision"] = rate("vision")
+            err = np.array(self.vision_errors) if self.vision_errors else np.array([np.nan])
+            cpu = np.array(self.vision_cpu_ms) if self.vision_cpu_ms else np.array([np.nan])
+            out["vision"] = {
+                "frames": self.vision.frames,
+                "located": self.vision.located,
+                "not_found": dict(self.vision.not_found),
+                "rms_error_m": float(np.sqrt(np.mean(err**2))),
+                "p99_error_m": float(np.percentile(err, 99)),
+                "processing_ms": {"median": float(np.median(cpu)),
+                                  "p99": float(np.percentile(cpu, 99))},
+                "modelled_processing_ms": self.cfg.vision.processing_ms,
+            }
+        return out

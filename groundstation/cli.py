@@ -1,0 +1,299 @@
+"""The ground station's command line: `groundstation locate` and `groundstation calibrate`.
+
+    groundstation locate --left L.png --right R.png --calibration C.yaml [--target T.toml]
+        Detect the target's 8 vertices in both images and print ONE JSON object: position_m,
+        yaw_deg, points_m, inliers, reprojection_error_px, fundamental_residual_px, time_ms
+        (detection + geometry, excluding file I/O).
+    groundstation calibrate --pairs DIR --pattern 9x6 --square 0.025 --out C.yaml
+        Stereo calibration from chessboard pairs DIR/left_*.png, DIR/right_*.png; prints the
+        RMS reprojection error.
+
+A sample input to try `locate` at once: `python -m tools.render_sample --out DIR` (it needs the
+simulator, so it lives in tools/, not here: the ground station imports only `protocol`).
+
+Exit status: 0 success; 1 target not found / not located / calibration failed (one line on
+stderr says which image and why); 2 unusable input (missing or corrupt image, mismatched image
+sizes, image size not the calibration's, calibration file with a missing or bad key, bad target
+file, bad arguments); 3 an internal error. Never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import tomllib
+from collections.abc import Sequence
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from groundstation.frame_source import FileFrameSource, FrameSourceError, read_image
+from groundstation.vision.calibration import (
+    CalibrationError,
+    StereoCalibration,
+    calibrate_stereo,
+    load_calibration,
+    save_calibration,
+)
+from groundstation.vision.detection import detect_target_vertices
+from groundstation.vision.stereo_pipeline import locate_from_points
+from protocol.target import TargetGeometry
+
+PROG = "groundstation"
+
+
+class UsageError(Exception):
+    """Unusable input: exit status 2."""
+
+
+class NotFound(Exception):
+    """The target (or a calibration board) was not found: exit status 1."""
+
+
+# --------------------------------------------------------------------------------------------
+# Target file
+# --------------------------------------------------------------------------------------------
+
+
+def load_target(path: str | Path) -> TargetGeometry:
+    """TargetGeometry from a TOML file of its fields (top level, or under a [target] table).
+
+    Unknown keys and bad values are UsageErrors naming the key.
+    """
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise UsageError(f"target file not found: {p}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"cannot read target file {p}: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"target file {p} is not valid TOML: {exc}") from exc
+    if set(data) == {"target"} and isinstance(data["target"], dict):
+        data, prefix = data["target"], "target."
+    else:
+        prefix = ""
+    known = {f.name: f for f in fields(TargetGeometry)}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in known:
+            raise UsageError(f"target file {p}: unknown key '{prefix}{key}' "
+                             f"(known: {', '.join(known)})")
+        kwargs[key] = _target_value(p, prefix + key, key, value)
+    try:
+        return TargetGeometry(**kwargs)
+    except ValueError as exc:
+        raise UsageError(f"target file {p}: {exc}") from exc
+
+
+def _target_value(p: Path, full_key: str, key: str, value: Any) -> Any:
+    def bad(what: str) -> UsageError:
+        return UsageError(f"target file {p}: key '{full_key}' must be {what}")
+
+    def number(v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise bad("a finite number" if key.endswith("_m") else "numbers")
+        return float(v)
+
+    if key == "centre_m":
+        if not isinstance(value, list) or len(value) != 3:
+            raise bad("a list of 3 numbers (m)")
+        return tuple(number(v) for v in value)
+    if key == "rotation":
+        if not (isinstance(value, list) and len(value) == 3
+                and all(isinstance(c, list) and len(c) == 3 for c in value)):
+            raise bad("3 columns of 3 numbers (the target axes in the scenario frame)")
+        cols = tuple(tuple(number(v) for v in c) for c in value)
+        R = np.array(cols, dtype=float).T
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise bad("a rotation (orthonormal columns, right-handed)")
+        return cols
+    v = number(value)
+    if v <= 0:
+        raise bad("a positive number (m)")
+    return v
+
+
+# --------------------------------------------------------------------------------------------
+# locate
+# --------------------------------------------------------------------------------------------
+
+
+def _json_number(x: float) -> float | None:
+    return None if not math.isfinite(float(x)) else float(x)
+
+
+def cmd_locate(args: argparse.Namespace) -> int:
+    """Detect, triangulate, print one JSON object (see the module docstring)."""
+    try:
+        calib = load_calibration(args.calibration)
+    except CalibrationError as exc:
+        raise UsageError(str(exc)) from exc
+    target = load_target(args.target) if args.target else TargetGeometry()
+    try:
+        left = read_image(args.left)
+        right = read_image(args.right)
+    except FrameSourceError as exc:
+        raise UsageError(str(exc)) from exc
+    if left.shape != right.shape:
+        raise UsageError(f"image sizes differ: {args.left} is {left.shape[1]}×{left.shape[0]}, "
+                         f"{args.right} is {right.shape[1]}×{right.shape[0]}")
+    w, h = calib.image_size
+    if (left.shape[1], left.shape[0]) != (w, h):
+        raise UsageError(f"images are {left.shape[1]}×{left.shape[0]} but the calibration "
+                         f"{args.calibration} is for {w}×{h}")
+
+    t0 = time.perf_counter()
+    det_l = detect_target_vertices(left, calib.K1, calib.D1)
+    if not det_l.found:
+        raise NotFound(f"target not found in the left image {args.left}: "
+                       f"{det_l.reason.removeprefix('not found: ')}")
+    det_r = detect_target_vertices(right, calib.K2, calib.D2)
+    if not det_r.found:
+        raise NotFound(f"target not found in the right image {args.right}: "
+                       f"{det_r.reason.removeprefix('not found: ')}")
+    fix = locate_from_points(det_l.vertices_px, det_r.vertices_px, calib, target,
+                             inlier_threshold_px=args.inlier_threshold)
+    elapsed_ms = (time.perf_counter() - t0) * 1e3
+    if fix is None:
+        raise NotFound("target found in both images but not located: fewer than 6 vertex "
+                       "pairs agree with the calibrated epipolar geometry (wrong calibration "
+                       "or left/right swapped?)")
+    out = {
+        "position_m": [float(v) for v in fix.position_m],
+        "yaw_deg": math.degrees(fix.yaw_rad),
+        "points_m": [[_json_number(v) for v in row] for row in fix.points_m],
+        "inliers": int(fix.inliers),
+        "reprojection_error_px": float(fix.reprojection_error_px),
+        "fundamental_residual_px": float(fix.fundamental_residual_px),
+        "vertices_left_px": det_l.vertices_px.tolist(),
+        "vertices_right_px": det_r.vertices_px.tolist(),
+        "frame": "body origin" if calib.R_BL is not None else "left camera centre",
+        "time_ms": elapsed_ms,
+    }
+    print(json.dumps(out))
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# calibrate
+# --------------------------------------------------------------------------------------------
+
+
+def _parse_pattern(text: str) -> tuple[int, int]:
+    try:
+        cols, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"pattern must be COLSxROWS inner corners, e.g. 9x6, got {text!r}") from exc
+    if cols < 2 or rows < 2:
+        raise argparse.ArgumentTypeError("pattern needs at least 2x2 inner corners")
+    return cols, rows
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from exc
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Chessboard stereo calibration of a directory of pairs; writes the YAML file."""
+    try:
+        source = FileFrameSource.from_directory(args.pairs)
+        pairs = [(cv2.cvtColor(f.left, cv2.COLOR_BGR2GRAY), cv2.cvtColor(f.right,
+                                                                          cv2.COLOR_BGR2GRAY))
+                 for f in source]
+    except FrameSourceError as exc:
+        raise UsageError(str(exc)) from exc
+    mount: StereoCalibration | None = None
+    if args.mount_from:
+        try:
+            mount = load_calibration(args.mount_from)
+        except CalibrationError as exc:
+            raise UsageError(str(exc)) from exc
+        if mount.R_BL is None:
+            raise UsageError(f"{args.mount_from} has no camera mount (keys R_BL, T_BL)")
+    try:
+        calib, rms = calibrate_stereo(
+            pairs, args.pattern, args.square,
+            R_BL=None if mount is None else mount.R_BL,
+            T_BL=None if mount is None else mount.T_BL)
+    except CalibrationError as exc:
+        raise NotFound(f"calibration failed: {exc}") from exc
+    try:
+        save_calibration(args.out, calib)
+    except CalibrationError as exc:
+        raise UsageError(str(exc)) from exc
+    print(f"RMS reprojection error {rms:.4f} px over {len(pairs)} pair(s); "
+          f"baseline {float(np.linalg.norm(calib.T)):.5f} m; wrote {args.out}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# main
+# --------------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for documentation and tests)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="Ground station of the eight-rotor stereo SITL (seed 000).")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("locate", help="locate the aircraft from one stereo pair of images")
+    p.add_argument("--left", required=True, help="left camera image")
+    p.add_argument("--right", required=True, help="right camera image")
+    p.add_argument("--calibration", required=True, help="stereo calibration (OpenCV YAML)")
+    p.add_argument("--target", help="TOML file with TargetGeometry fields (default: paper's)")
+    p.add_argument("--inlier-threshold", type=_positive_float, default=2.0,
+                   help="Sampson distance (px) above which a vertex pair is rejected")
+    p.set_defaults(func=cmd_locate)
+
+    c = sub.add_parser("calibrate", help="stereo calibration from chessboard image pairs")
+    c.add_argument("--pairs", required=True, help="directory of left_*.png / right_*.png")
+    c.add_argument("--pattern", required=True, type=_parse_pattern,
+                   help="inner corners COLSxROWS, e.g. 9x6")
+    c.add_argument("--square", required=True, type=_positive_float, help="square size (m)")
+    c.add_argument("--out", required=True, help="calibration file to write (YAML)")
+    c.add_argument("--mount-from", help="copy the camera mount R_BL, T_BL from this file")
+    c.set_defaults(func=cmd_calibrate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (never raises, never a traceback)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed its usage message
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    try:
+        return int(args.func(args))
+    except UsageError as exc:
+        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except NotFound as exc:
+        print(f"{PROG} {args.command}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 — the contract is "never a traceback"
+        print(f"{PROG} {args.command}: internal error: {type(exc).__name__}: {exc}",
+              file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""The ground PC's per-frame job: a stereo pair in, a position fix (or a clean "not found") out.
+
+Detection of the target's 8 vertices in each image (`vision.detection`), then the paper's
+stereo chain (`vision.stereo_pipeline`: inliers under the calibrated epipolar geometry,
+Hartley–Sturm correction, linear triangulation, pose from the known target). The fix carries
+the frame's *exposure* stamp, which MCU2's latency-aware filter needs. The ground station knows
+the aircraft only through these frames: it never reads the simulator's truth.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from groundstation.vision.calibration import StereoCalibration
+from groundstation.vision.detection import detect_target_vertices
+from groundstation.vision.stereo_pipeline import StereoFix, locate_from_points
+from protocol.records import PositionMeasurement
+from protocol.target import TargetGeometry
+
+
+@dataclass
+class VisionResult:
+    """Outcome of one stereo pair."""
+
+    exposure_us: int
+    measurement: PositionMeasurement | None
+    fix: StereoFix | None
+    reason: str  # "ok" or why the target was not found
+    cpu_ms: float  # host time spent on detection + geometry
+
+
+class VisionProcessor:
+    """Stateless per-pair pipeline with counters."""
+
+    def __init__(self, calib: StereoCalibration, target: TargetGeometry,
+                 inlier_threshold_px: float = 2.0) -> None:
+        self.calib = calib
+        self.target = target
+        self.inlier_threshold_px = inlier_threshold_px
+        self.frames = 0
+        self.located = 0
+        self.not_found: dict[str, int] = {}
+
+    def process(self, exposure_us: int, left: np.ndarray, right: np.ndarray,
+                attitude_prior: np.ndarray | None = None) -> VisionResult:
+        """Locate the aircraft in one stereo pair.
+
+        `attitude_prior` (R world←body, from the vehicle's ATTITUDE telemetry) lets the fit
+        estimate only the translation: from one 0.40 m target at 1.4 m, a full 6-DoF fit
+        confuses a small camera tilt with a sideways slide (≈ 0.1 m lateral noise at 0.5 px),
+        while with the IMU's attitude the lateral error is ≈ 2 mm — the paper's split too:
+        vision for position, the IMU for attitude.
+        """
+        t0 = time.perf_counter()
+        self.frames += 1
+        dl = detect_target_vertices(left)
+        dr = detect_target_vertices(right) if dl.vertices_px is not None else None
+        fix = None
+        if dl.vertices_px is None:
+            reason = f"left image: {dl.reason}"
+        elif dr is None or dr.vertices_px is None:
+            reason = f"right image: {dr.reason if dr else 'not processed'}"
+        else:
+            fix = locate_from_points(dl.vertices_px, dr.vertices_px, self.calib, self.target,
+                                     self.inlier_threshold_px, attitude_prior=attitude_prior)
+            reason = "ok" if fix is not None else "not found: too few epipolar inliers"
+        cpu_ms = (time.perf_counter() - t0) * 1e3
+        if fix is None:
+            key = reason.split(":", 1)[-1].strip()
+            self.not_found[key] = self.not_found.get(key, 0) + 1
+            return VisionResult(exposure_us, None, None, reason, cpu_ms)
+        self.located += 1
+        p = fix.position_m
+        meas = PositionMeasurement(exposure_us, (float(p[0]), float(p[1]), float(p[2])),
+                                   float(fix.yaw_rad), "stereo")
+        return VisionResult(exposure_us, meas, fix, "ok", cpu_ms)
