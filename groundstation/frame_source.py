@@ -158,7 +158,7 @@ class CameraFrameSource:
         self._clock = clock_us if clock_us is not None else (lambda: time.monotonic_ns() // 1000)
         self._caps: list[cv2.VideoCapture] = []
         for idx in indices:
-            cap = cv2.VideoCapture(idx)
+            cap = _open_quietly(idx)
             if not cap.isOpened():
                 self.close()
                 raise FrameSourceError(
@@ -187,6 +187,20 @@ class CameraFrameSource:
         for cap in self._caps:
             cap.release()
         self._caps = []
+
+
+def _open_quietly(index: int | str) -> cv2.VideoCapture:
+    """cv2.VideoCapture(index) without OpenCV's backend warnings on stderr (a failure is
+    reported by CameraFrameSource itself, in one clear line)."""
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is None:
+        return cv2.VideoCapture(index)
+    level = log.getLogLevel()
+    log.setLogLevel(min(level, log.LOG_LEVEL_ERROR))
+    try:
+        return cv2.VideoCapture(index)
+    finally:
+        log.setLogLevel(level)
 
 
 FrameLike = StereoFrame | tuple[int, np.ndarray, np.ndarray]

@@ -112,8 +112,7 @@ class PinholeCamera:
     def project_ideal(self, points_camera: Array) -> Array:
         """Distortion-free pinhole projection of camera-frame points (N, 3) → (N, 2)."""
         X = np.asarray(points_camera, dtype=float).reshape(-1, 3)
-        z = X[:, 2]
-        return np.column_stack([self.fx * X[:, 0] / z + self.cx, self.fy * X[:, 1] / z + self.cy])
+        return X[:, :2] / X[:, 2:3] * (self.fx, self.fy) + (self.cx, self.cy)
 
     def ideal_to_distorted(self, uv_ideal: Array) -> Array:
         """Ideal (undistorted) pixel coordinates (N, 2) → distorted pixel coordinates."""

@@ -5,9 +5,9 @@ white rectangle, same centre and orientation (protocol.target.TargetGeometry), i
 mid-grey background.
 
 Rendering model — why not cv2.fillPoly(LINE_AA)? OpenCV's anti-aliased polygon fill grows the
-polygon by roughly 0.7 px and its edge ramp is not linear in the sub-pixel offset (measured on
-OpenCV 5.1: an edge moved by ¼ px changes the boundary pixel by 53 → 18 → 0/173 → 109 grey
-levels). The detector is benchmarked at ≪ 0.1 px, so the renderer must be better than that.
+polygon by about half a pixel per side and its edge ramp is not linear in the sub-pixel offset
+(measured on OpenCV 5.1: an edge moved by ¼ px changes the boundary pixel by 53 → 18 → 0/173 →
+109 grey levels). The detector is benchmarked at ≪ 0.1 px, so the renderer must be better than that.
 Here every pixel gets the exact *area* of its 1×1 footprint covered by a straight edge (a box
 filter, what an ideal sensor pixel integrates): for a half-plane with unit normal n the covered
 fraction is the CDF of |n_x|·U₁ + |n_y|·U₂, U ~ U(−½, ½), a trapezoid whose CDF has a closed
@@ -15,6 +15,13 @@ form (`_halfplane_coverage`). A convex polygon's coverage is the product of its 
 coverages — exact along every edge, a close approximation only in the pixel or two at each
 corner. All projected polygons are convex: they are convex planar polygons clipped in 3-D
 against the camera's near plane (Sutherland–Hodgman) and then projected by a pinhole.
+
+Cost ∝ perimeter, not area: cv2.fillConvexPoly paints each interior, and only the pixels an
+edge can touch (a 3-pixel band along it) are recomputed analytically and overwritten. For the
+target's nested layers (board ⊃ red ⊃ white) kept ≥ a few pixels apart, each band pixel needs
+only its own edge and small patches around the vertices need their polygon's edges — the fast
+path of `render_convex_layers`; anything else (touching polygons, chessboards) takes the
+general path, which evaluates every band pixel against every polygon.
 
 Lens distortion: the view is rendered as an ideal pinhole image on a canvas large enough to
 cover the whole distorted field of view, then every real (distorted) pixel pulls its value from
@@ -71,6 +78,13 @@ class TargetScene:
     def vertices_world(self) -> Array:
         """The 8 target vertices (8, 3) in the contract order of protocol.target."""
         return self.target.vertices_world()
+
+    @cached_property
+    def world_points(self) -> Array:
+        """Board corners then the 8 target vertices, (12, 3), computed once (read-only)."""
+        pts = np.vstack([self.board_world(), self.vertices_world()])
+        pts.setflags(write=False)
+        return pts
 
 
 # --------------------------------------------------------------------------------------------
@@ -357,6 +371,26 @@ def coverage_at(poly_uv: Array, xs: Array, ys: Array) -> Array:
     return _Edges([Q]).coverage(xb, yb)[0].reshape(xb.shape)
 
 
+_LUT_LEVELS = 4096  # coverage steps of the uint8 colour table (≤ 0.03 grey levels apart)
+_LUTS: dict[bytes, Array] = {}
+
+
+def _colour_table(outside: Array, step: Array) -> Array:
+    """(C, K·L) uint8: rounded outside[c, k] + (j/(L−1))·step[c, k] at column k·L + j.
+
+    Cached per colour set (the scene's colours rarely change)."""
+    key = outside.tobytes() + step.tobytes()
+    lut = _LUTS.get(key)
+    if lut is None:
+        if len(_LUTS) > 32:
+            _LUTS.clear()
+        f = np.linspace(0.0, 1.0, _LUT_LEVELS)
+        vals = outside[:, :, None] + step[:, :, None] * f[None, None, :]  # (C, K, L)
+        lut = np.clip(np.rint(vals), 0, 255).astype(np.uint8).reshape(outside.shape[0], -1)
+        _LUTS[key] = lut
+    return lut
+
+
 FIX_BITS = 8  # fractional bits of the fixed-point vertices given to cv2.fillConvexPoly
 
 _TEMPLATES: dict[tuple[int, int, tuple[float, ...], str], Array] = {}
@@ -435,7 +469,6 @@ def render_convex_layers(
     band = edges.band_pixels(width, height)
     if band[0].size == 0:
         return image
-    writes: list[tuple[Array, Array]]
     fast = False
     if nested and len(kept) == len(polygons):
         radius = edges.corner_patch_radius()
@@ -451,12 +484,17 @@ def render_convex_layers(
     if fast:
         outside = np.array([base_v] + fill_v[:-1]).T  # (C, K)
         step = np.array(inc_v).T
+        lut = _colour_table(outside, step) if u8 else None
         for idx, cov, pid in _nested_fast_colours(edges, band, radius, outside, step, width,
                                                   height):
             pos = idx * C
-            for c in range(C):
-                val = outside[c][pid] + cov * step[c][pid]
-                flat[pos + c] = val + 0.5 if u8 else val  # uint8 cast truncates: round
+            if lut is not None:  # uint8: colour from a table, coverage in 1/4095 steps
+                j = (cov * (_LUT_LEVELS - 1) + 0.5).astype(np.intp) + pid * _LUT_LEVELS
+                for c in range(C):
+                    flat[pos + c] = lut[c].take(j)
+            else:
+                for c in range(C):
+                    flat[pos + c] = outside[c][pid] + cov * step[c][pid]
     else:
         idx, _, xs, ys = band
         cov = edges.coverage(xs, ys)  # (K, N)
@@ -543,26 +581,33 @@ def render_target_view(
     """
     w, h, origin = ideal_canvas_geometry(camera)
     col = scene.colours
-    board_uv = project_polygon(camera, scene.board_world(), R_world_body, p_world_body)
-
-    Vw = scene.vertices_world()
-    Vc = camera.points_in_camera(Vw, R_world_body, p_world_body)
+    R_CW, t_CW = camera.world_to_camera(R_world_body, p_world_body)
+    Pc = scene.world_points @ R_CW.T + t_CW  # board corners, then the 8 vertices
     noise = np.zeros((8, 2)) if vertex_noise_px is None else np.asarray(vertex_noise_px, float)
-    drawn_ideal = np.full((8, 2), np.nan)
-    quads: list[Array] = []
-    for k in (0, 1):
-        sl = slice(4 * k, 4 * k + 4)
-        quad_c = Vc[sl]
-        if np.all(quad_c[:, 2] >= Z_NEAR_M):
-            uv = camera.project_ideal(quad_c) + noise[sl]
-            drawn_ideal[sl] = uv
-        else:
-            clipped = clip_polygon_near(quad_c)
-            uv = camera.project_ideal(clipped) if clipped.shape[0] >= 3 else np.zeros((0, 2))
+    if float(Pc[:, 2].min()) >= Z_NEAR_M:  # the usual case: everything in front
+        uv = camera.project_ideal(Pc)
+        board_uv = uv[:4]
+        drawn_ideal = uv[4:] + noise
+        quads = [drawn_ideal[:4], drawn_ideal[4:]]
+    else:
+        board_c = clip_polygon_near(Pc[:4])
+        board_uv = camera.project_ideal(board_c) if board_c.shape[0] >= 3 else np.zeros((0, 2))
+        drawn_ideal = np.full((8, 2), np.nan)
+        quads = []
+        for k in (0, 1):
+            sl = slice(4 * k, 4 * k + 4)
+            quad_c = Pc[4:][sl]
             front = quad_c[:, 2] >= Z_NEAR_M
-            if np.any(front):
-                drawn_ideal[sl][front] = camera.project_ideal(quad_c[front])
-        quads.append(uv)
+            if front.all():
+                q_uv = camera.project_ideal(quad_c) + noise[sl]
+                drawn_ideal[sl] = q_uv
+            else:
+                clipped = clip_polygon_near(quad_c)
+                q_uv = (camera.project_ideal(clipped) if clipped.shape[0] >= 3
+                        else np.zeros((0, 2)))
+                if np.any(front):
+                    drawn_ideal[sl][front] = camera.project_ideal(quad_c[front])
+            quads.append(q_uv)
 
     work_float = float_output or camera.has_distortion
     ideal = render_convex_layers(
@@ -572,9 +617,16 @@ def render_target_view(
     image = finish_distortion(camera, ideal, origin)
     if work_float and not float_output:
         image = np.rint(np.clip(image, 0.0, 255.0)).astype(np.uint8)
-    true_px = camera.project(Vw, R_world_body, p_world_body)
-    drawn_px = np.full((8, 2), np.nan)
-    ok = np.all(np.isfinite(drawn_ideal), axis=1)
-    if np.any(ok):
-        drawn_px[ok] = camera.ideal_to_distorted(drawn_ideal[ok])
+    Vc = Pc[4:]
+    if camera.has_distortion:
+        true_px = camera.project(scene.world_points[4:], R_world_body, p_world_body)
+        drawn_px = np.full((8, 2), np.nan)
+        ok = np.all(np.isfinite(drawn_ideal), axis=1)
+        if np.any(ok):
+            drawn_px[ok] = camera.ideal_to_distorted(drawn_ideal[ok])
+    else:  # the pinhole formula is what cv2.projectPoints computes without distortion
+        true_px = np.full((8, 2), np.nan)
+        front = Vc[:, 2] > 1e-9
+        true_px[front] = camera.project_ideal(Vc[front])
+        drawn_px = drawn_ideal
     return RenderedView(image=image, vertices_true_px=true_px, vertices_drawn_px=drawn_px)

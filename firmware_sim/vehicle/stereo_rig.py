@@ -7,16 +7,18 @@ at (0, 1.40, 0.60) m with ψ = θ = φ = 0), camera axes x_C = −x_B, y_C = −
 camera at body (0.06, −0.05, 0) m, right at (−0.06, −0.05, 0) m: a 12 cm baseline, so in
 OpenCV stereo terms R = I, T = (−0.12, 0, 0) m.
 
-Image formation, in the order a camera applies it: exact-area rendering of the scene
-(`scene.render_target_view`, with the optional vertex "pixel noise"), lens blur, exposure
-gain/offset, additive sensor noise, 8-bit quantisation. Every random draw comes from the
-generator passed in, in a fixed order, so a seed reproduces the frames bit for bit.
+Image formation: exact-area rendering of the scene to 8 bits (`scene.render_target_view`, with
+the optional vertex "pixel noise"), then, in the order a camera applies them, lens blur,
+exposure gain/offset and additive sensor noise, in saturating 8-bit arithmetic. Every random
+draw comes from the generator passed in, in a fixed order, so a seed reproduces the frames bit
+for bit.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from statistics import NormalDist
 from typing import TYPE_CHECKING, Any
 
 import cv2
@@ -36,9 +38,8 @@ R_BODY_CAMERA_DEFAULT = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0
 
 def _gaussian_byte_table() -> Array:
     """N(0, 1) quantiles at (i + ½)/256, rescaled to unit variance: byte → noise sample."""
-    from scipy.special import ndtri
-
-    q = ndtri((np.arange(256) + 0.5) / 256.0)
+    inv = NormalDist().inv_cdf
+    q = np.array([inv((i + 0.5) / 256.0) for i in range(256)])
     q = q / np.sqrt(np.mean(q * q))
     return q.astype(np.float32).reshape(1, 256)
 
@@ -57,7 +58,8 @@ class RenderOptions:
     brightness_gain, brightness_offset: exposure, out = gain·in + offset (grey levels).
     image_noise_exact: draw sensor noise with rng.standard_normal (true Gaussian, ~4 ms per
         image on the development machine) instead of one random byte per sample mapped
-        through the 256 quantiles of N(0, 1) (unit variance, tails cut at ±2.9σ, ~15× faster).
+        through the 256 quantiles of N(0, 1) (unit variance, tails cut at ±2.9σ, ~10× faster).
+        Either way the noise is rounded to whole grey levels and added to the 8-bit image.
     """
 
     pixel_noise_px: float = 0.0
@@ -146,8 +148,8 @@ class StereoRig:
         written by groundstation.vision.calibration.save_calibration).
 
         Imported lazily: StereoCalibration is the ground station's type, and firmware_sim
-        otherwise depends on `protocol` only. (It is data both sides share; it belongs in
-        `protocol/` — see the report that came with this module.)
+        otherwise depends on `protocol` only. (It is data both sides share and would sit
+        better in `protocol/`; `calibration_parameters()` gives the same without the import.)
         """
         from groundstation.vision.calibration import StereoCalibration
 
@@ -172,20 +174,22 @@ class StereoRig:
         opt = self.options
         noise_l = rng.standard_normal((8, 2)) * opt.pixel_noise_px
         noise_r = rng.standard_normal((8, 2)) * opt.pixel_noise_px
-        post = opt.needs_post
-        vl = render_target_view(self.left, self.scene, R_world_body, p_world_body, noise_l,
-                                float_output=post)
-        vr = render_target_view(self.right, self.scene, R_world_body, p_world_body, noise_r,
-                                float_output=post)
-        left = self._finish(vl.image, rng) if post else vl.image
-        right = self._finish(vr.image, rng) if post else vr.image
+        vl = render_target_view(self.left, self.scene, R_world_body, p_world_body, noise_l)
+        vr = render_target_view(self.right, self.scene, R_world_body, p_world_body, noise_r)
+        left = self._finish(vl.image, rng) if opt.needs_post else vl.image
+        right = self._finish(vr.image, rng) if opt.needs_post else vr.image
         return StereoRender(left=left, right=right, left_true_px=vl.vertices_true_px,
                             right_true_px=vr.vertices_true_px,
                             left_drawn_px=vl.vertices_drawn_px,
                             right_drawn_px=vr.vertices_drawn_px)
 
     def _finish(self, image: Array, rng: np.random.Generator) -> Array:
-        """Blur, exposure, sensor noise and 8-bit quantisation of a float32 rendering."""
+        """Blur, exposure and sensor noise on the 8-bit rendering, saturating at 0 and 255.
+
+        All in uint8 with OpenCV's rounding, saturating arithmetic: the image is integer, so
+        adding rounded noise equals rounding the noisy value; the extra roundings after blur
+        and exposure (≤ ½ grey level) are far below what the detector can see.
+        """
         opt = self.options
         img = image
         if opt.blur_sigma_px > 0.0:
@@ -195,10 +199,25 @@ class StereoRig:
             img = cv2.addWeighted(img, opt.brightness_gain, img, 0.0, opt.brightness_offset)
         if opt.image_noise > 0.0:
             if opt.image_noise_exact:
-                noise = rng.standard_normal(img.shape, dtype=np.float32)
+                z = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(opt.image_noise)
+                noise = np.rint(np.clip(z, -255.0, 255.0)).astype(np.int16)
             else:
                 raw = np.frombuffer(rng.bytes(img.size), dtype=np.uint8)
-                noise = cv2.LUT(raw.reshape(img.shape[0], -1), _NOISE_TABLE).reshape(img.shape)
-            img = cv2.scaleAdd(noise, float(opt.image_noise), img)
-        img = np.clip(img, 0.0, 255.0)
-        return np.rint(img).astype(np.uint8)
+                noise = cv2.LUT(raw.reshape(img.shape[0], -1), _noise_table(opt.image_noise))
+                noise = noise.reshape(img.shape)
+            img = cv2.add(img, noise, dtype=cv2.CV_8U)
+        return img
+
+
+_NOISE_TABLES: dict[float, Array] = {}
+
+
+def _noise_table(sigma: float) -> Array:
+    """(1, 256) int16: the byte → noise table for σ grey levels (rounded), cached."""
+    t = _NOISE_TABLES.get(sigma)
+    if t is None:
+        if len(_NOISE_TABLES) > 16:
+            _NOISE_TABLES.clear()
+        t = np.rint(np.clip(_NOISE_TABLE * sigma, -255, 255)).astype(np.int16)
+        _NOISE_TABLES[sigma] = t
+    return t

@@ -91,7 +91,10 @@ def _read_matrix(fs: cv2.FileStorage, key: str, path: str, required: bool) -> np
         if required:
             raise CalibrationError(f"calibration file {path}: missing key '{key}'")
         return None
-    mat = node.mat() if node.isMap() else None
+    try:
+        mat = node.mat() if node.isMap() else None
+    except cv2.error:  # e.g. rows·cols does not match the data
+        mat = None
     if mat is None:
         raise CalibrationError(f"calibration file {path}: key '{key}' is not a matrix")
     mat = np.asarray(mat, dtype=np.float64)

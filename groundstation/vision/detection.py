@@ -15,17 +15,23 @@ Pipeline (each step says why):
    hole (the white inner rectangle). A red region touching the border is "partly out of
    view"; a red region without a hole is "inner rectangle missing (occluded?)".
 3. **Polygon fit**: convex hull → approxPolyDP to exactly 4 corners, convexity and an area
-   check (a partly occluded rectangle is not a quadrilateral of the contour's area).
+   check (a partly occluded rectangle is not a quadrilateral of the contour's area); then a
+   line through the middle of each side's contour points, intersected with its neighbours,
+   gives coarse corners good to ~1–2.5 px.
 4. **Sub-pixel refinement** of every side. The renderer — and a real sensor — integrates the
    scene over each pixel's area, so along any image column the sum of the normalised
    intensities across a straight edge equals the length of the column lying on one side of
    it: that sum *is* the sub-pixel edge position, with no model of the blur profile and no
-   bias from where the pixel grid falls (unlike a 50 % crossing or cornerSubPix). Each side
-   gets one such estimate per column (row, for steep sides) in a window centred on the edge,
-   plateau levels measured at the window ends; two passes (the second centred on the first's
-   result), a least-squares line per side with outlier rejection, and adjacent lines
-   intersected give the corners. With a lens model the edge samples are undistorted before
-   the line fit and the corners distorted back, so the output is always raw pixel
+   bias from where the pixel grid falls (unlike a 50 % crossing or cornerSubPix), wherever in
+   the window the edge lies. Each side gets one such estimate per column (row, for steep
+   sides) in an 11-px window across the coarse edge, away from the corners; the plateau
+   levels are the side's mean window-end values (samples whose own ends disagree — an
+   occluder, clutter — are dropped); a second pass re-centres the windows only when needed.
+   Per side a line is fitted to the middle half of the samples, then every sample within 4
+   robust σ is taken back (occluders sit mostly at corners and bend a run of samples at one
+   end); adjacent lines are intersected. A side measured along less than half its length
+   rejects the frame ("partly occluded"). With a lens model the edge samples are undistorted
+   before the line fit and the corners distorted back, so the output is always raw pixel
    coordinates.
 5. **Order**: per rectangle TL, TR, BR, BL in the image (clockwise on screen from the corner
    nearest the top-left), outer first; the inner rectangle's cyclic order is the rotation
@@ -37,6 +43,7 @@ Never raises on odd input (grey, black, all red, tiny, wrong dtype): returns "no
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -56,6 +63,8 @@ class DetectionParams:
     area_tolerance: largest relative mismatch between a contour's area and its 4-gon's.
     window_half: half-height (px) of the refinement window across an edge.
     min_contrast: smallest grey-level step (G + B channels) across an edge.
+    min_edge_fraction: smallest fraction of each side's samples that must measure the edge
+        cleanly (less means the target is partly occluded).
     """
 
     min_saturation: int = 80
@@ -66,6 +75,7 @@ class DetectionParams:
     area_tolerance: float = 0.12
     window_half: int = 4
     min_contrast: float = 60.0
+    min_edge_fraction: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -122,6 +132,62 @@ def _quad_from_contour(contour: Array, p: DetectionParams) -> Array | None:
     return approx.reshape(4, 2).astype(np.float64)
 
 
+def _fit_quad_sides(points: Array, quad: Array, towards_centre: bool) -> Array | None:
+    """Corners of `quad` (4, 2) re-estimated from lines fitted to the contour `points`.
+
+    approxPolyDP's vertices are contour points, which cut corners by a pixel or more; a
+    total-least-squares line through the middle 60 % of each side's run of contour points
+    (moments from cumulative sums: one pass for all four sides), moved half a
+    pixel off the red region (contour points are the centres of the red boundary pixels, the
+    edge runs along their outer side), and intersected with its neighbours, gives the corners
+    to about half a mask pixel. `towards_centre`: the red region lies outside this quad (the
+    hole), so "off the red" is towards the centre.
+    """
+    n_pts = points.shape[0]
+    idx = np.abs(points[:, None, :] - quad[None, :, :]).sum(axis=2).argmin(axis=0).tolist()
+    # Moments of any run of contour points from cumulative sums over the contour twice over.
+    P2 = np.concatenate([points, points]).astype(np.float64)
+    x, y = P2[:, 0], P2[:, 1]
+    cum = np.zeros((6, 2 * n_pts + 1))
+    np.cumsum(np.stack([np.ones_like(x), x, y, x * x, y * y, x * y]), axis=1, out=cum[:, 1:])
+    runs = []
+    for k in range(4):
+        a, b = idx[k], idx[(k + 1) % 4]
+        n = (b - a) % n_pts
+        if n > n_pts // 2:  # the contour runs the other way round
+            a, n = b, (a - b) % n_pts
+        lo, hi = a + int(0.2 * n), a + int(math.ceil(0.8 * n))
+        if hi - lo < 3:
+            return None
+        runs.append((lo, hi))
+    lo_i = [r[0] for r in runs]
+    hi_i = [r[1] for r in runs]
+    mom = (cum[:, hi_i] - cum[:, lo_i]).T.tolist()  # per side: n, Σx, Σy, Σx², Σy², Σxy
+    cx, cy = (float(v) for v in quad.mean(axis=0))
+    sign_away = 1.0 if towards_centre else -1.0
+    lines = []
+    for n, sx, sy, sxx, syy, sxy in mom:
+        mx, my = sx / n, sy / n
+        cxx, cyy, cxy = sxx / n - mx * mx, syy / n - my * my, sxy / n - mx * my
+        theta = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # direction of largest spread
+        nx, ny = -math.sin(theta), math.cos(theta)
+        off = -(nx * mx + ny * my)
+        centre_side = 1.0 if nx * cx + ny * cy + off > 0 else -1.0
+        lines.append((nx, ny, off - 0.5 * centre_side * sign_away))
+    out = []
+    for k in range(4):
+        a1, b1, c1 = lines[(k - 1) % 4]
+        a2, b2, c2 = lines[k]
+        w = a1 * b2 - b1 * a2
+        if abs(w) < 1e-9:
+            return None
+        out.append(((b1 * c2 - c1 * b2) / w, (c1 * a2 - a1 * c2) / w))
+    arr = np.array(out)
+    if not np.all(np.isfinite(arr)) or float(np.abs(arr - quad).max()) > 3.0:
+        return None
+    return arr
+
+
 @dataclass(frozen=True)
 class _Coarse:
     outer: Array  # (4, 2) full-resolution pixel coordinates, image order TL, TR, BR, BL
@@ -137,7 +203,7 @@ def _coarse_quads(
     `mask` pixel (i, j) at `scale` covers full-resolution pixels whose centre is at
     scale·(i, j) + (scale − 1)/2 + offset.
     """
-    contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if hierarchy is None or len(contours) == 0:
         return "no red region"
     hier = hierarchy[0]
@@ -175,6 +241,10 @@ def _coarse_quads(
     q_in = _quad_from_contour(contours[hole], p)
     if q_in is None:
         return "inner white rectangle is not a quadrilateral (occluded?)"
+    f_out = _fit_quad_sides(outer_c.reshape(-1, 2).astype(np.float64), q_out, False)
+    f_in = _fit_quad_sides(contours[hole].reshape(-1, 2).astype(np.float64), q_in, True)
+    q_out = q_out if f_out is None else f_out
+    q_in = q_in if f_in is None else f_in
     shift = np.array([ox + (scale - 1) / 2.0, oy + (scale - 1) / 2.0])
     q_out = _order_tl_tr_br_bl(q_out * scale + shift)
     q_in = _match_cyclic_order(q_out, _order_tl_tr_br_bl(q_in * scale + shift))
@@ -185,33 +255,42 @@ def _coarse_quads(
 
 def _order_tl_tr_br_bl(q: Array) -> Array:
     """Corners clockwise on screen (y down), starting from the one nearest the top-left."""
-    c = q.mean(axis=0)
-    ang = np.arctan2(q[:, 1] - c[1], q[:, 0] - c[0])
-    q = q[np.argsort(ang)]
-    start = int(np.argmin(q[:, 0] + q[:, 1]))
-    return np.roll(q, -start, axis=0)
-
-
-_ROLLS = np.array([[(i + k) % 4 for i in range(4)] for k in range(4)])
+    pts = q.tolist()
+    cx = sum(p[0] for p in pts) / 4.0
+    cy = sum(p[1] for p in pts) / 4.0
+    pts.sort(key=lambda p: math.atan2(p[1] - cy, p[0] - cx))
+    start = min(range(4), key=lambda i: pts[i][0] + pts[i][1])
+    return np.array(pts[start:] + pts[:start])
 
 
 def _match_cyclic_order(outer: Array, inner: Array) -> Array:
     """The cyclic rotation of `inner` (already clockwise) whose corners best match `outer`'s
     directions from the centre — keeps outer and inner consistent under roll."""
-    d_o = outer - outer.mean(axis=0)
-    d_i = inner - inner.mean(axis=0)
-    d_o = d_o / np.hypot(d_o[:, 0], d_o[:, 1])[:, None]
-    d_i = d_i / np.hypot(d_i[:, 0], d_i[:, 1])[:, None]
-    score = (d_i[_ROLLS] * d_o[None]).sum(axis=(1, 2))  # (4,) one per rotation
-    return inner[_ROLLS[int(np.argmax(score))]]
+    def unit_dirs(q: list[list[float]]) -> list[tuple[float, float]]:
+        cx = sum(p[0] for p in q) / 4.0
+        cy = sum(p[1] for p in q) / 4.0
+        out = []
+        for x, y in q:
+            n = math.hypot(x - cx, y - cy) or 1e-12
+            out.append(((x - cx) / n, (y - cy) / n))
+        return out
+
+    o, i = unit_dirs(outer.tolist()), unit_dirs(inner.tolist())
+    best = max(range(4), key=lambda k: sum(o[j][0] * i[(j + k) % 4][0]
+                                           + o[j][1] * i[(j + k) % 4][1] for j in range(4)))
+    return np.roll(inner, -best, axis=0)
 
 
 def _inside(inner: Array, outer: Array) -> bool:
     """True if every corner of `inner` lies strictly inside the convex quadrilateral `outer`."""
-    d = np.roll(outer, -1, axis=0) - outer
-    rel = inner[:, None, :] - outer[None, :, :]  # (4 inner, 4 sides, 2)
-    cross = d[None, :, 0] * rel[:, :, 1] - d[None, :, 1] * rel[:, :, 0]
-    return bool(np.all(cross > 0) or np.all(cross < 0))
+    o = outer.tolist()
+    signs = set()
+    for x, y in inner.tolist():
+        for k in range(4):
+            (ax, ay), (bx, by) = o[k], o[(k + 1) % 4]
+            cr = (bx - ax) * (y - ay) - (by - ay) * (x - ax)
+            signs.add(None if cr == 0 else cr > 0)
+    return signs in ({True}, {False})
 
 
 # --------------------------------------------------------------------------------------------
@@ -248,17 +327,23 @@ def _edge_samples(
     pos = (base + w * stride).astype(np.intp)  # (2h+1, N), B channel
     inten = flat.take(pos).astype(np.float64) + flat.take(pos + 1)  # B + G
     starts = sides.starts
-    okf = ok.astype(np.float64)
-    sums = np.add.reduceat(np.vstack([okf, inten[0] * okf, inten[-1] * okf]), starts, axis=1)
-    cnt = sums[0]
-    cnt_safe = np.maximum(cnt, 1.0)
-    top = sums[1] / cnt_safe
-    step = sums[2] / cnt_safe - top
+    first, last = inten[0], inten[-1]
+    w = ok.astype(np.float64)
+    for _ in range(2):  # plateau means; the second round without samples that disagree
+        cnt, s_top, s_bot = np.add.reduceat(np.vstack([w, first * w, last * w]), starts, axis=1)
+        cnt_safe = np.maximum(cnt, 1.0)
+        top = s_top / cnt_safe
+        step = s_bot / cnt_safe - top
+        # A sample's own window ends must show the side's two plateaus: an occluder, a shadow
+        # or clutter across the edge changes them (a quarter of the step is far above noise).
+        tol = 0.25 * np.abs(step)[s]
+        plateaus = ok & (np.abs(first - top[s]) < tol) & (np.abs(last - top[s] - step[s]) < tol)
+        w = plateaus.astype(np.float64)
     good_side = (np.abs(step) >= min_contrast) & (cnt >= 3)
     step_safe = np.where(good_side, step, 1.0)
     c_sum = (inten.sum(axis=0) - (2 * h + 1) * top[s]) / step_safe[s]
     est = v0 + (h + 0.5) - c_sum
-    valid = ok & good_side[s] & (np.abs(est - centre) <= h - 0.5)
+    valid = plateaus & good_side[s] & (np.abs(est - centre) <= h - 0.5)
     return est, valid
 
 
@@ -279,30 +364,35 @@ class _Sides:
 
 
 def _make_sides(corners: Array, margin_frac: float = 0.12, margin_min: float = 3.0) -> _Sides:
-    """Sample positions for the 8 sides of the two quads in `corners` (8, 2)."""
-    idx_a = np.array([0, 1, 2, 3, 4, 5, 6, 7])
-    idx_b = np.array([1, 2, 3, 0, 5, 6, 7, 4])
-    A, B = corners[idx_a], corners[idx_b]
-    D = B - A
-    hz = np.abs(D[:, 0]) >= np.abs(D[:, 1])
-    ua = np.where(hz, A[:, 0], A[:, 1])
-    ub = np.where(hz, B[:, 0], B[:, 1])
-    va = np.where(hz, A[:, 1], A[:, 0])
-    vb = np.where(hz, B[:, 1], B[:, 0])
-    du = ub - ua
-    slope = (vb - va) / np.where(np.abs(du) > 1e-9, du, 1.0)
-    lo = np.minimum(ua, ub)
-    hi = np.maximum(ua, ub)
-    span = hi - lo
-    m = np.maximum(margin_frac * span, margin_min)
-    first = np.ceil(lo + m)
-    last = np.floor(hi - m)
-    counts = np.maximum(last - first + 1.0, 0.0).astype(np.intp)
-    side = np.repeat(np.arange(8), counts)
-    u = np.arange(int(counts.sum()), dtype=np.float64) + np.repeat(
-        first - (np.cumsum(counts) - counts), counts)
-    return _Sides(horizontal=hz, sample_side=side, sample_u=u, chord_a=va - slope * ua,
-                  chord_b=slope, starts=np.cumsum(counts) - counts)
+    """Sample positions for the 8 sides of the two quads in `corners` (8, 2).
+
+    Per-side scalars are computed in plain Python: on 8 values numpy's call overhead, not
+    arithmetic, is the cost.
+    """
+    c = corners.tolist()
+    hz, ca, cb, first, counts = [], [], [], [], []
+    for k in range(8):
+        ax, ay = c[k]
+        bx, by = c[(k + 1) % 4 + (k // 4) * 4]
+        h = abs(bx - ax) >= abs(by - ay)
+        ua, ub, va, vb = (ax, bx, ay, by) if h else (ay, by, ax, bx)
+        du = ub - ua
+        slope = (vb - va) / du if abs(du) > 1e-9 else 0.0
+        lo, hi = min(ua, ub), max(ua, ub)
+        m = max(margin_frac * (hi - lo), margin_min)
+        f, last = math.ceil(lo + m), math.floor(hi - m)
+        hz.append(h)
+        ca.append(va - slope * ua)
+        cb.append(slope)
+        first.append(f)
+        counts.append(max(last - f + 1, 0))
+    cnt = np.array(counts, dtype=np.intp)
+    starts = np.cumsum(cnt) - cnt
+    side = np.repeat(np.arange(8), cnt)
+    u = np.arange(int(cnt.sum()), dtype=np.float64) + np.repeat(
+        np.array(first, dtype=np.float64) - starts, cnt)
+    return _Sides(horizontal=np.array(hz), sample_side=side, sample_u=u, chord_a=np.array(ca),
+                  chord_b=np.array(cb), starts=starts)
 
 
 def _fit_lines(u: Array, v: Array, starts: Array, keep: Array) -> tuple[Array, Array, Array]:
@@ -318,48 +408,56 @@ def _fit_lines(u: Array, v: Array, starts: Array, keep: Array) -> tuple[Array, A
     return a, b, S
 
 
-def _homogeneous(a: Array, b: Array, hz: Array) -> Array:
-    """Lines (8, 3) from per-side fits: horizontal y = a + b·x → (b, −1, a); vertical
-    x = a + b·y → (−1, b, a)."""
-    one = np.ones_like(a)
-    return np.where(hz[:, None], np.column_stack([b, -one, a]), np.column_stack([-one, b, a]))
+def _homogeneous(a: Array, b: Array, hz: Array) -> list[tuple[float, float, float]]:
+    """Lines from per-side fits: horizontal y = a + b·x → (b, −1, a); vertical x = a + b·y →
+    (−1, b, a)."""
+    return [(bb, -1.0, aa) if h else (-1.0, bb, aa)
+            for aa, bb, h in zip(a.tolist(), b.tolist(), hz.tolist(), strict=True)]
 
 
-def _line_minor(lines: Array, side: Array, hz: Array, u: Array) -> Array:
-    """Minor-axis coordinate of each sample on its side's line (u: major-axis coordinate)."""
-    L = lines[side]
-    h = hz[side]
-    den = np.where(h, L[:, 1], L[:, 0])
-    num = np.where(h, L[:, 0], L[:, 1]) * u + L[:, 2]
-    return -num / np.where(np.abs(den) > 1e-12, den, 1e-12)
-
-
-_PREV_SIDE = np.array([3, 0, 1, 2, 7, 4, 5, 6])
-
-
-def _corners_from_lines(lines: Array) -> Array | None:
+def _corners_from_lines(lines: list[tuple[float, float, float]]) -> Array | None:
     """Corner k of each quad is side k−1 ∩ side k (side k runs from corner k to k + 1)."""
-    L1 = lines[_PREV_SIDE]
-    L2 = lines
-    x = L1[:, 1] * L2[:, 2] - L1[:, 2] * L2[:, 1]
-    y = L1[:, 2] * L2[:, 0] - L1[:, 0] * L2[:, 2]
-    w = L1[:, 0] * L2[:, 1] - L1[:, 1] * L2[:, 0]
-    if float(np.abs(w).min()) < 1e-12:
-        return None
-    out = np.column_stack([x / w, y / w])
-    return out if np.all(np.isfinite(out)) else None
+    out = []
+    for q in (0, 4):
+        for k in range(4):
+            a1, b1, c1 = lines[q + (k - 1) % 4]
+            a2, b2, c2 = lines[q + k]
+            w = a1 * b2 - b1 * a2
+            if abs(w) < 1e-12:
+                return None
+            out.append(((b1 * c2 - c1 * b2) / w, (c1 * a2 - a1 * c2) / w))
+    arr = np.array(out)
+    return arr if np.all(np.isfinite(arr)) else None
+
+
+_ROBUST_ROUNDS = 2  # re-inclusion rounds after the middle-half fit
 
 
 def _robust_lines(sides: _Sides, u: Array, v: Array, valid: Array) -> tuple[Array, Array, Array]:
-    """Per-side line fits, one round of outlier rejection (3σ, at least 0.25 px) and a refit;
-    returns (a, b, kept count)."""
+    """Per-side line fits robust to occluders; returns (a, b, kept count).
+
+    Occluders and clutter usually sit at a corner, where they bend a run of samples at one end
+    of a side — too many, and with too much leverage, for a least-squares fit to shrug off. So
+    the first fit uses only the middle half of each side (all of a side with fewer than 8
+    samples); then every sample within 4 robust standard deviations (1.4826 × the median
+    absolute residual, at least 0.05 px) of the line is taken back, twice.
+    """
     s = sides.sample_side
-    a, b, n = _fit_lines(u, v, sides.starts, valid)
-    r = v - (a[s] + b[s] * u)
-    rr = np.where(valid, r * r, 0.0)
-    rms = np.sqrt(np.add.reduceat(rr, sides.starts) / np.maximum(n, 1.0))
-    keep = valid & (np.abs(r) <= np.maximum(3.0 * rms[s], 0.25))
-    return _fit_lines(u, v, sides.starts, keep)
+    counts = np.bincount(s, minlength=8).astype(np.float64)
+    pos = (np.arange(s.size) - sides.starts[s]) / counts[s]
+    short = counts[s] < 8  # too few samples to spare half of them: start from all
+    keep = valid & ((pos >= 0.25) & (pos < 0.75) | short)
+    a, b, n = _fit_lines(u, v, sides.starts, keep)
+    group = s * 1e6  # per-side medians with one sort: samples are grouped by side
+    for _ in range(_ROBUST_ROUNDS):
+        r = np.abs(v - (a[s] + b[s] * u))
+        key = np.sort(np.where(keep, np.minimum(r, 1e5), 5e5) + group)
+        mid = sides.starts + (np.maximum(n, 1.0) // 2).astype(np.intp)
+        median = key[np.minimum(mid, s.size - 1)] - group[sides.starts]
+        thr = np.maximum(4.0 * 1.4826 * median, 0.05)
+        keep = valid & (r <= thr[s])
+        a, b, n = _fit_lines(u, v, sides.starts, keep)
+    return a, b, n
 
 
 def _refine(
@@ -367,56 +465,56 @@ def _refine(
 ) -> Array | str:
     """Sub-pixel corners (8, 2) from the coarse quads, or the reason refinement failed.
 
-    Pass A samples each side in a window centred on the chord between the coarse corners and
-    fits lines (corners good to ~0.1 px); pass B resamples the full sides between those
-    corners, centred on the pass-A lines, and gives the final fit (in undistorted coordinates
-    when a lens model is given).
+    Each side is sampled in windows centred on the chord between its coarse corners (good to
+    ~1.5 px). The area estimate does not depend on where in the window the edge falls, so one
+    pass is exact whenever every window holds the whole edge profile with clean plateaus at
+    its ends; if some samples failed or the edge sat near a window end, a second pass re-centres
+    each window on the first pass's estimate. Lines are fitted per side (in undistorted
+    coordinates when a lens model is given) and intersected.
     """
     H, W = img.shape[:2]
     flat = img.reshape(-1)
     corners0 = np.vstack([coarse.outer, coarse.inner])
-    # The window must not reach the other rectangle's edge: the red band limits it.
-    band = _band_width(coarse.outer, coarse.inner)
-    h_a = int(min(p.window_half + 1, np.floor(band - 2.0)))
-    if h_a < 2:
-        return "target too small in the image to refine its corners"
     too_small = "target too small in the image to refine its corners"
-
-    sides = _make_sides(corners0)
-    if np.any(np.bincount(sides.sample_side, minlength=8) < 3):
+    # The window must not reach the other rectangle's edge: the red band limits it.
+    h = int(min(p.window_half + 1, np.floor(_band_width(coarse.outer, coarse.inner) - 2.0)))
+    if h < 2:
+        return too_small
+    # Keep windows off the neighbouring edge's (blurred) profile near each corner: 5 px covers
+    # the coarse corners' error (≤ ~2.5 px) plus a blurred ramp; less on a small target, whose
+    # coarse corners come from a full-resolution mask (≤ ~1 px).
+    shortest = min(float(np.hypot(*(corners0[k] - corners0[(k + 1) % 4 + (k // 4) * 4])))
+                   for k in range(8))
+    sides = _make_sides(corners0, margin_min=min(5.0, max(2.0, 0.25 * shortest)))
+    counts = np.bincount(sides.sample_side, minlength=8)
+    if np.any(counts < 3):
         return too_small  # (also guarantees every side has samples, as reduceat needs)
     s = sides.sample_side
     centre = sides.chord_a[s] + sides.chord_b[s] * sides.sample_u
-    est, valid = _edge_samples(flat, W, H, sides, centre, h_a, p.min_contrast)
-    a, b, n_keep = _robust_lines(sides, sides.sample_u, est, valid)
-    if np.any(n_keep < 3):
-        return "an edge of the target could not be measured (occluded or low contrast)"
-    lines = _homogeneous(a, b, sides.horizontal)
-    corners_a = _corners_from_lines(lines)
-    size = float(np.ptp(corners0[:4], axis=0).max())
-    if corners_a is None or float(np.abs(corners_a - corners0).max()) > max(6.0, 0.2 * size):
-        return "corner refinement did not converge"
+    est, valid = _edge_samples(flat, W, H, sides, centre, h, p.min_contrast)
+    frac = np.add.reduceat(valid.astype(np.float64), sides.starts) / counts
+    near_end = np.abs(np.where(valid, est - centre, 0.0)).max() > h - 2.0
+    if float(frac.min()) < 0.8 or near_end:
+        centre = np.where(valid, est, centre)
+        est, valid = _edge_samples(flat, W, H, sides, centre, h, p.min_contrast)
 
-    sides_b = _make_sides(corners_a)
-    if np.any(np.bincount(sides_b.sample_side, minlength=8) < 3):
-        return too_small
-    s = sides_b.sample_side
-    centre = _line_minor(lines, s, sides_b.horizontal, sides_b.sample_u)
-    h_b = max(2, min(p.window_half, h_a))
-    est, valid = _edge_samples(flat, W, H, sides_b, centre, h_b, p.min_contrast)
-    u_s, v_s = sides_b.sample_u, est
+    u_s, v_s = sides.sample_u, est
     use_lens = K is not None and D is not None and bool(np.any(D != 0))
     if use_lens:
-        hz_s = sides_b.horizontal[s]
+        hz_s = sides.horizontal[s]
         xy = np.column_stack([np.where(hz_s, u_s, v_s), np.where(hz_s, v_s, u_s)])
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-9)
         und = cv2.undistortPoints(xy.reshape(-1, 1, 2), K, D, P=K, criteria=crit).reshape(-1, 2)
         u_s = np.where(hz_s, und[:, 0], und[:, 1])
         v_s = np.where(hz_s, und[:, 1], und[:, 0])
-    a, b, n_keep = _robust_lines(sides_b, u_s, v_s, valid)
-    if np.any(n_keep < 3):
-        return "an edge of the target could not be measured (occluded or low contrast)"
-    out = _corners_from_lines(_homogeneous(a, b, sides_b.horizontal))
+    a, b, n_keep = _robust_lines(sides, u_s, v_s, valid)
+    seen = n_keep / counts
+    if float(seen.min()) < p.min_edge_fraction:
+        k = int(np.argmin(seen))
+        which = ("outer", "inner")[k // 4]
+        return (f"{which} edge {k % 4} measured along only {100 * seen[k]:.0f} % of its "
+                "length (target partly occluded or low contrast)")
+    out = _corners_from_lines(_homogeneous(a, b, sides.horizontal))
     if out is None:
         return "corner refinement did not converge"
     if use_lens:
@@ -424,18 +522,22 @@ def _refine(
                               np.ones(8)])
         out, _ = cv2.projectPoints(xn.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
         out = out.reshape(8, 2)
-    if not np.all(np.isfinite(out)) or float(np.abs(out - corners_a).max()) > 2.0:
+    if not np.all(np.isfinite(out)) or float(np.abs(out - corners0).max()) > 4.0:
         return "corner refinement did not converge"
     return out
 
 
 def _band_width(outer: Array, inner: Array) -> float:
     """Smallest distance from an inner corner to an outer side's line (the red band)."""
-    d = np.roll(outer, -1, axis=0) - outer
-    n = np.column_stack([-d[:, 1], d[:, 0]]) / np.maximum(np.hypot(d[:, 0], d[:, 1]),
-                                                          1e-9)[:, None]
-    dist = (inner[:, None, :] - outer[None, :, :]) * n[None, :, :]
-    return float(np.abs(dist.sum(axis=2)).min())
+    o, ins = outer.tolist(), inner.tolist()
+    best = math.inf
+    for k in range(4):
+        (ax, ay), (bx, by) = o[k], o[(k + 1) % 4]
+        dx, dy = bx - ax, by - ay
+        n = math.hypot(dx, dy) or 1e-9
+        for x, y in ins:
+            best = min(best, abs((x - ax) * dy - (y - ay) * dx) / n)
+    return best
 
 
 # --------------------------------------------------------------------------------------------

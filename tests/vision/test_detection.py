@@ -75,6 +75,27 @@ def test_ordering_survives_roll() -> None:
             np.testing.assert_allclose(det.vertices_px, tru, atol=0.02)
 
 
+@pytest.mark.parametrize("distance", [0.9, 2.5, 4.0])
+def test_near_and_far_targets(distance: float) -> None:
+    """From 0.9 m (target 130 px wide) to 4 m (30 px wide: the mask is redone at full
+    resolution around it)."""
+    rig = StereoRig.paper_default(RenderOptions(image_noise=2.0))
+    R = euler_zyx_to_R(0.05, 0.02, -0.03)
+    errs = []
+    for seed in range(3):
+        r = rig.render_pair_with_truth(R, np.array([0.02, distance, 0.6]),
+                                       np.random.default_rng(seed))
+        det = detect_target_vertices(r.left)
+        assert det.found, det.reason
+        errs.append(np.linalg.norm(det.vertices_px - r.left_true_px, axis=1))
+    assert np.sqrt(np.mean(np.square(errs))) < 0.05
+
+
+def test_too_far_is_too_small() -> None:
+    img = render_left(LEVEL, np.array([0.0, 10.0, 0.6]))  # target 12 px wide
+    not_found(detect_target_vertices(img), "too small")
+
+
 def test_sensor_noise_blur_and_exposure() -> None:
     rms, _ = rms_error(StereoRig.paper_default(RenderOptions(image_noise=2.0)), n=6)
     assert rms < 0.05
@@ -184,6 +205,28 @@ def test_target_partly_occluded_by_an_object() -> None:
     det = detect_target_vertices(img)
     not_found(det)
     assert "quadrilateral" in det.reason or "edge" in det.reason
+
+
+def test_occluders_either_leave_the_vertices_exact_or_reject_the_frame() -> None:
+    """Blobs over each corner and across edges: never a wrong answer, only "not found"."""
+    rig = StereoRig.paper_default()
+    r = rig.render_pair_with_truth(LEVEL, HOVER, np.random.default_rng(0))
+    V = r.left_true_px
+    found = rejected = 0
+    cases = [(tuple(int(v) for v in np.rint(V[k])), rad) for k in range(8) for rad in (4, 8)]
+    cases += [((151, 85), 3), ((173, 87), 3)]  # small blobs on the top outer edge
+    for (x, y), rad in cases:
+        for colour in ((90, 90, 90), (240, 240, 240)):
+            img = r.left.copy()
+            cv2.circle(img, (x, y), rad, colour, -1)
+            det = detect_target_vertices(img)
+            if det.found:
+                found += 1
+                assert np.abs(det.vertices_px - V).max() < 0.05, ((x, y), rad, colour)
+            else:
+                rejected += 1
+                assert det.reason.startswith("not found: ")
+    assert found > 0 and rejected > 0  # both outcomes occur: small blobs are tolerated
 
 
 def test_wrong_colour() -> None:
