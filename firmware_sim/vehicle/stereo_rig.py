@@ -19,16 +19,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from statistics import NormalDist
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
 
 from firmware_sim.vehicle.camera import PinholeCamera
 from firmware_sim.vehicle.scene import TargetScene, render_target_view
-
-if TYPE_CHECKING:
-    from groundstation.vision.calibration import StereoCalibration
+from protocol.stereo_calibration import StereoCalibration
 
 Array = np.ndarray
 
@@ -145,14 +143,7 @@ class StereoRig:
 
     def calibration(self) -> StereoCalibration:
         """The rig's exact calibration, as the ground station should receive it (a YAML file
-        written by groundstation.vision.calibration.save_calibration).
-
-        Imported lazily: StereoCalibration is the ground station's type, and firmware_sim
-        otherwise depends on `protocol` only. (It is data both sides share and would sit
-        better in `protocol/`; `calibration_parameters()` gives the same without the import.)
-        """
-        from groundstation.vision.calibration import StereoCalibration
-
+        written by groundstation.vision.calibration.save_calibration)."""
         return StereoCalibration(**self.calibration_parameters())
 
     def render_pair(
