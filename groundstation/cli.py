@@ -268,7 +268,43 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, help="calibration file to write (YAML)")
     c.add_argument("--mount-from", help="copy the camera mount R_BL, T_BL from this file")
     c.set_defaults(func=cmd_calibrate)
+
+    r = sub.add_parser("run", help="serve a two-process session (video in, MAVLink up/down)")
+    r.add_argument("--calibration", required=True, help="stereo calibration (OpenCV YAML)")
+    r.add_argument("--video", required=True, help="vehicle video stream HOST:PORT (TCP)")
+    r.add_argument("--downlink", required=True, help="telemetry in, e.g. udpin:127.0.0.1:P")
+    r.add_argument("--uplink", required=True, help="modem out, e.g. udpout:127.0.0.1:P")
+    r.add_argument("--lockstep", action="store_true", help="answer each frame with DONE")
+    r.add_argument("--config", help="session TOML; only its [vision] table is read")
+    r.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="vision.KEY=VALUE", help="override one [vision] value")
+    r.add_argument("--out", help="directory for groundstation.json")
+    r.set_defaults(func=cmd_run)
     return parser
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """The ground-station process of a lockstep or realtime session."""
+    from groundstation.config import VisionParams
+    from groundstation.run_loop import run_station
+    from protocol.config import ConfigError, apply_overrides, build, load_toml
+
+    try:
+        table = load_toml(args.config) if args.config else {}
+        table = apply_overrides(table, [o for o in args.overrides if o.startswith("vision.")])
+        params = build(VisionParams, table.get("vision", {}), "vision")
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        calib = load_calibration(args.calibration)
+    except CalibrationError as exc:
+        raise UsageError(str(exc)) from None
+    host, _, port = args.video.rpartition(":")
+    if not host or not port.isdigit():
+        raise UsageError(f"--video must be HOST:PORT, not {args.video!r}")
+    out = Path(args.out) if args.out else None
+    run_station(calib, params, (host, int(port)), args.downlink, args.uplink, args.lockstep, out)
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -168,6 +168,10 @@ class UdpTransport(_BaseTransport):
             return
         self.bytes_written += len(data)
 
+    def fileno(self) -> int:
+        """The socket's descriptor, for select() in loops that wait on several inputs."""
+        return self._sock.fileno()
+
     def read_datagram(self) -> bytes | None:
         """One whole datagram, or None if none is waiting (a zero-length datagram is b'')."""
         self._check_open()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from protocol.config import ConfigError
 
@@ -18,7 +19,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="fly one session and write its directory")
-    run.add_argument("--mode", choices=["inprocess"], default="inprocess")
+    run.add_argument("--mode", choices=["inprocess", "lockstep", "realtime"], default="inprocess")
     run.add_argument("--duration", type=float, help="seconds of flight (session.duration_s)")
     run.add_argument("--seed", type=int, help="random seed (session.seed)")
     run.add_argument("--out", default="runs/latest", help="session directory to write")
@@ -54,8 +55,20 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides.append(f"session.duration_s={args.duration}")
     if args.seed is not None:
         overrides.append(f"session.seed={args.seed}")
-    cfg = load_config(args.config, overrides)
-    summary = InProcessSession(cfg, args.out).run()
+    cfg = load_config(args.config, overrides)  # validate here: exit 2 before starting anything
+    if args.mode == "inprocess":
+        summary = InProcessSession(cfg, args.out).run()
+    else:
+        from tools.two_process import SessionFailed, run_two_process
+
+        if cfg.session.position_source != "stereo":
+            raise ConfigError("session.position_source",
+                              f"{args.mode} sessions need the stereo ground station")
+        try:
+            summary = run_two_process(args.mode, Path(args.out), args.config, overrides)
+        except SessionFailed as e:
+            print(f"sitl: session failed: {e}", file=sys.stderr)
+            return 1
     _print_summary(summary, args.out)
     return 0
 

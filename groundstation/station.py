@@ -1,0 +1,93 @@
+"""The ground PC of seed 000 as a MAVLink node: stereo frames in, VISION_POSITION_ESTIMATE up.
+
+It turns each stereo pair into a fix (`VisionProcessor`), sends it as VISION_POSITION_ESTIMATE
+(usec = the frame's exposure time) and, every 18th frame (~1 Hz), its own HEARTBEAT as a GCS.
+Its uplink is driven by frames only, so in lockstep sessions what it sends depends on nothing
+but the frames — the flight cannot depend on how fast the host runs. Telemetry coming down
+(ATTITUDE, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW, HEARTBEAT) feeds its status (for the live
+view) and, with `vision.use_attitude_prior`, the pose fit. It knows the aircraft only through
+frames and MAVLink: it never reads the simulator's truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from groundstation.config import VisionParams
+from groundstation.vision_processor import VisionProcessor, VisionResult
+from protocol import mavlink_mapping as mm
+from protocol.frames import euler_zyx_to_R
+from protocol.mavlink_endpoint import MavlinkEndpoint
+from protocol.stereo_calibration import StereoCalibration
+from protocol.target import TargetGeometry
+from protocol.telemetry_records import Heartbeat
+from protocol.transports import InMemoryPair
+
+GCS_SYSID = 255
+GCS_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
+HEARTBEAT_EVERY_FRAMES = 18
+
+
+@dataclass
+class StationStatus:
+    """What the ground station knows of the vehicle, from telemetry (for the status view)."""
+
+    attitude: tuple[float, float, float] | None = None  # (ψ, θ, φ)
+    position: tuple[float, float, float] | None = None  # the vehicle's own estimate
+    servo_pwm: tuple[int, ...] = ()
+    armed: bool = False
+    vehicle_heartbeats: int = 0
+    downlink_messages: dict[str, int] = field(default_factory=dict)
+    last_fix: tuple[float, float, float] | None = None
+
+
+class GroundStation:
+    """Vision + MAVLink on the ground side of the modem."""
+
+    def __init__(self, calib: StereoCalibration, target: TargetGeometry,
+                 params: VisionParams) -> None:
+        self.params = params
+        self.vision = VisionProcessor(calib, target, params.inlier_threshold_px)
+        self.mav = mavlink2.MAVLink(None, GCS_SYSID, GCS_COMPID)
+        rx, _ = InMemoryPair("gs-downlink")
+        self.downlink = MavlinkEndpoint(rx, GCS_SYSID, GCS_COMPID)
+        self.status = StationStatus()
+        self.frames = 0
+        self.results: list[VisionResult] = []
+
+    def on_frame(self, exposure_us: int, left: np.ndarray, right: np.ndarray) -> list[bytes]:
+        """Process one stereo pair; return the uplink datagrams it causes (in send order)."""
+        self.frames += 1
+        prior = None
+        if self.params.use_attitude_prior and self.status.attitude is not None:
+            prior = euler_zyx_to_R(*self.status.attitude)
+        res = self.vision.process(exposure_us, left, right, prior)
+        self.results.append(res)
+        out: list[bytes] = []
+        if res.measurement is not None:
+            self.status.last_fix = res.measurement.position_m
+            out.append(bytes(mm.vision_position_to_msg(res.measurement).pack(self.mav)))
+        if self.frames % HEARTBEAT_EVERY_FRAMES == 1:
+            out.append(bytes(mm.heartbeat_to_msg(Heartbeat("gcs", state="active"))
+                             .pack(self.mav)))
+        return out
+
+    def on_downlink(self, frame: bytes) -> None:
+        """Telemetry datagram from the vehicle."""
+        st = self.status
+        for msg in self.downlink.feed(frame, end_of_datagram=True):
+            kind = msg.get_type()
+            st.downlink_messages[kind] = st.downlink_messages.get(kind, 0) + 1
+            if kind == "ATTITUDE":
+                st.attitude = mm.msg_to_attitude(msg).euler_rad
+            elif kind == "LOCAL_POSITION_NED":
+                st.position = mm.msg_to_local_position(msg).position_m
+            elif kind == "SERVO_OUTPUT_RAW":
+                st.servo_pwm = mm.msg_to_motor_outputs(msg).pwm_us
+            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                hb = mm.msg_to_heartbeat(msg)
+                st.armed = hb.armed
+                st.vehicle_heartbeats += 1

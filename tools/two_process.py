@@ -1,0 +1,106 @@
+"""`sitl run --mode lockstep|realtime`: start, supervise and collect a two-process session.
+
+Starts the ground station (`groundstation run`) and the vehicle (`firmware-sim`) as separate
+processes on loopback ports — MAVLink over UDP for the modem, TCP for the video link — with
+each process's output in `DIR/<name>.log`. A child that exits non-zero ends the session: the
+other is stopped and the exit status says which one failed. The vehicle writes
+`summary.json`, `truth.csv` and `modem.tlog`; the station `groundstation.json`, merged here
+into the summary's `vision` block.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from firmware_sim.vehicle.stereo_rig import StereoRig
+from groundstation.vision.calibration import save_calibration
+
+
+class SessionFailed(RuntimeError):
+    """A child process of the session failed."""
+
+
+def free_port(kind: int) -> int:
+    """An ephemeral loopback port (the OS's choice; released for the child to bind)."""
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_two_process(mode: str, out: Path, config: str | None, overrides: list[str],
+                    timeout_s: float = 3600.0) -> dict:
+    """Run one session; returns the merged summary; raises SessionFailed naming the child."""
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("summary.json", "groundstation.json"):
+        (out / stale).unlink(missing_ok=True)
+    p_radio = free_port(socket.SOCK_DGRAM)
+    p_ground = free_port(socket.SOCK_DGRAM)
+    p_video = free_port(socket.SOCK_STREAM)
+    calib = out / "calibration.yaml"
+    save_calibration(calib, StereoRig.paper_default().calibration())
+    common = (["--config", config] if config else []) + \
+        [a for o in overrides for a in ("--set", o)]
+    py = sys.executable
+    gs_cmd = [py, "-m", "groundstation.cli", "run", "--calibration", str(calib),
+              "--video", f"127.0.0.1:{p_video}", "--downlink", f"udpin:127.0.0.1:{p_ground}",
+              "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out)] + \
+        (["--lockstep"] if mode == "lockstep" else []) + common
+    veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
+               "--radio", f"udpin:127.0.0.1:{p_radio}",
+               "--ground", f"udpout:127.0.0.1:{p_ground}", "--video-port", str(p_video),
+               "--out", str(out)] + common
+    logs = {name: open(out / f"{name}.log", "w", encoding="utf-8")
+            for name in ("vehicle", "groundstation")}
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        procs["vehicle"] = subprocess.Popen(veh_cmd, stdout=logs["vehicle"],
+                                            stderr=subprocess.STDOUT)
+        procs["groundstation"] = subprocess.Popen(gs_cmd, stdout=logs["groundstation"],
+                                                  stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            codes = {n: p.poll() for n, p in procs.items()}
+            failed = [n for n, c in codes.items() if c not in (None, 0)]
+            if failed:
+                n = failed[0]
+                raise SessionFailed(f"the {n} process exited with status {codes[n]} "
+                                    f"(see {out / (n + '.log')})")
+            if codes["vehicle"] == 0:
+                try:
+                    procs["groundstation"].wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    raise SessionFailed("the groundstation process did not stop after the "
+                                        "vehicle ended the session") from None
+                if procs["groundstation"].returncode != 0:
+                    continue
+                break
+            if time.monotonic() > deadline:
+                raise SessionFailed(f"session exceeded {timeout_s:.0f} s")
+            time.sleep(0.05)
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        for f in logs.values():
+            f.close()
+    summary = json.loads((out / "summary.json").read_text())
+    gs_file = out / "groundstation.json"
+    if gs_file.exists():
+        gs = json.loads(gs_file.read_text())
+        v = summary.setdefault("vision", {})
+        for k in ("frames", "located", "not_found", "processing_ms"):
+            v[k] = gs.get(k)
+        summary["groundstation"] = gs
+    with open(out / "summary.json", "w", encoding="utf-8") as f:
+        json.dump(summary, f, indent=2)
+        f.write("\n")
+    return summary
