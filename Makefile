@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/sitl run --mode inprocess --duration 30 --seed 7 --out runs/latest
+	$(BIN)/sitl run --mode realtime --duration 30 --seed 7 --out runs/latest
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -278,7 +278,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--config", help="session TOML; only its [vision] table is read")
     r.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="vision.KEY=VALUE", help="override one [vision] value")
-    r.add_argument("--out", help="directory for groundstation.json")
+    r.add_argument("--out", help="directory for groundstation.json and status.json")
+    r.add_argument("--gcs", default="udpout:127.0.0.1:14550",
+                   help="MAVLink router port for a GCS ('' = none; default %(default)s)")
     r.set_defaults(func=cmd_run)
     return parser
 
@@ -303,7 +305,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not host or not port.isdigit():
         raise UsageError(f"--video must be HOST:PORT, not {args.video!r}")
     out = Path(args.out) if args.out else None
-    run_station(calib, params, (host, int(port)), args.downlink, args.uplink, args.lockstep, out)
+    run_station(calib, params, (host, int(port)), args.downlink, args.uplink, args.lockstep, out,
+                gcs=args.gcs)
     return 0
 
 

@@ -41,22 +41,67 @@ def connect_video(host: str, port: int, timeout_s: float = 30.0) -> socket.socke
             time.sleep(0.05)
 
 
+def _write_status(path: Path, station: GroundStation, t0: float, gcs_in: int,
+                  gcs_out: int, uplink: int) -> None:
+    st = station.status
+    v = station.vision
+    snap = {
+        "wall_s": time.perf_counter() - t0, "frames": v.frames, "located": v.located,
+        "last_fix_m": st.last_fix, "attitude_rad": st.attitude, "position_m": st.position,
+        "servo_pwm": list(st.servo_pwm), "armed": st.armed,
+        "vehicle_heartbeats": st.vehicle_heartbeats,
+        "downlink_messages": sum(st.downlink_messages.values()),
+        "downlink_bad_frames": station.downlink.bad_frames,
+        "downlink_lost": station.downlink.lost,
+        "uplink_datagrams": uplink, "gcs_in": gcs_in, "gcs_out": gcs_out,
+        "processing_ms": station.results[-1].cpu_ms if station.results else None,
+    }
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(snap))
+    tmp.replace(path)
+
+
 def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str, int],
                 downlink: str, uplink: str, lockstep: bool, out: Path | None,
-                target: TargetGeometry | None = None) -> dict:
-    """Serve one session; returns (and writes) the station's report."""
+                target: TargetGeometry | None = None, gcs: str = "") -> dict:
+    """Serve one session; returns (and writes) the station's report.
+
+    `gcs` (e.g. "udpout:127.0.0.1:14550") is a MAVLink router port for QGroundControl or
+    MAVProxy: every downlink datagram is forwarded there unchanged and everything a GCS sends
+    goes up the modem (in lockstep, with the next frame's datagrams, so simulated time still
+    decides when it arrives).
+    """
     station = GroundStation(calib, target or TargetGeometry(), params)
     rx = open_transport(downlink)
     tx = open_transport(uplink)
+    gcs_t = open_transport(gcs) if gcs else None
     sock = connect_video(*video)
-    uplink_datagrams = 0
+    uplink_datagrams = gcs_in = gcs_out = 0
+    pending_gcs: list[bytes] = []
     t0 = time.perf_counter()
+    next_status = 0.0
+    waitables = [sock, rx] + ([gcs_t] if gcs_t is not None else [])
     try:
         while True:
-            ready, _, _ = select.select([sock, rx], [], [], 1.0)
+            ready, _, _ = select.select(waitables, [], [], 0.5)
+            if out is not None and time.perf_counter() >= next_status:
+                next_status = time.perf_counter() + 0.5
+                _write_status(out / "status.json", station, t0, gcs_in, gcs_out,
+                              uplink_datagrams)
             if rx in ready:
                 while (d := rx.read_datagram()) is not None:  # type: ignore[attr-defined]
                     station.on_downlink(d)
+                    if gcs_t is not None:
+                        gcs_t.write(d)
+                        gcs_out += 1
+            if gcs_t is not None and gcs_t in ready:
+                while (d := gcs_t.read_datagram()) is not None:  # type: ignore[attr-defined]
+                    gcs_in += 1
+                    if lockstep:
+                        pending_gcs.append(d)
+                    else:
+                        tx.write(d)
+                        uplink_datagrams += 1
             if sock not in ready:
                 continue
             rec = read_record(sock)
@@ -64,7 +109,8 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
                 break
             if not isinstance(rec, VideoFrame):
                 raise VideoLinkError(f"unexpected record {rec!r} from the vehicle")
-            datagrams = station.on_frame(rec.exposure_us, rec.left, rec.right)
+            datagrams = station.on_frame(rec.exposure_us, rec.left, rec.right) + pending_gcs
+            pending_gcs = []
             for d in datagrams:
                 tx.write(d)
             uplink_datagrams += len(datagrams)
@@ -74,6 +120,8 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
         sock.close()
         rx.close()
         tx.close()
+        if gcs_t is not None:
+            gcs_t.close()
     cpu = np.array([r.cpu_ms for r in station.results]) if station.results else np.array([0.0])
     v = station.vision
     report = {
@@ -84,6 +132,8 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
         "uplink_datagrams": uplink_datagrams,
         "downlink_messages": dict(station.status.downlink_messages),
         "vehicle_heartbeats": station.status.vehicle_heartbeats,
+        "gcs_in": gcs_in,
+        "gcs_out": gcs_out,
         "wall_time_s": time.perf_counter() - t0,
     }
     if out is not None:

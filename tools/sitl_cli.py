@@ -24,6 +24,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="random seed (session.seed)")
     run.add_argument("--out", default="runs/latest", help="session directory to write")
     run.add_argument("--config", help="TOML file (default: embedded paper defaults)")
+    run.add_argument("--gcs", default="udpout:127.0.0.1:14550",
+                     help="GCS port of the ground station (lockstep/realtime; '' = none)")
+    run.add_argument("--status", action=argparse.BooleanOptionalAction, default=None,
+                     help="live status view (default: when stdout is a terminal)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="SECTION.KEY=VALUE", help="override one config value")
     return p
@@ -65,7 +69,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError("session.position_source",
                               f"{args.mode} sessions need the stereo ground station")
         try:
-            summary = run_two_process(args.mode, Path(args.out), args.config, overrides)
+            show = args.status if args.status is not None else sys.stdout.isatty()
+            summary = run_two_process(args.mode, Path(args.out), args.config, overrides,
+                                      gcs=args.gcs, show_status=show,
+                                      duration_s=cfg.session.duration_s)
         except SessionFailed as e:
             print(f"sitl: session failed: {e}", file=sys.stderr)
             return 1

@@ -33,7 +33,8 @@ def free_port(kind: int) -> int:
 
 
 def run_two_process(mode: str, out: Path, config: str | None, overrides: list[str],
-                    timeout_s: float = 3600.0) -> dict:
+                    timeout_s: float = 3600.0, gcs: str = "udpout:127.0.0.1:14550",
+                    show_status: bool = False, duration_s: float = 0.0) -> dict:
     """Run one session; returns the merged summary; raises SessionFailed naming the child."""
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "groundstation.json"):
@@ -48,7 +49,7 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     py = sys.executable
     gs_cmd = [py, "-m", "groundstation.cli", "run", "--calibration", str(calib),
               "--video", f"127.0.0.1:{p_video}", "--downlink", f"udpin:127.0.0.1:{p_ground}",
-              "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out)] + \
+              "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out), "--gcs", gcs] + \
         (["--lockstep"] if mode == "lockstep" else []) + common
     veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
                "--radio", f"udpin:127.0.0.1:{p_radio}",
@@ -57,6 +58,14 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     logs = {name: open(out / f"{name}.log", "w", encoding="utf-8")
             for name in ("vehicle", "groundstation")}
     procs: dict[str, subprocess.Popen] = {}
+    live = None
+    if show_status:
+        from rich.live import Live
+
+        from tools.status_view import read_status, render
+
+        live = Live(render(None, mode, duration_s), refresh_per_second=4)
+        live.start()
     try:
         procs["vehicle"] = subprocess.Popen(veh_cmd, stdout=logs["vehicle"],
                                             stderr=subprocess.STDOUT)
@@ -81,8 +90,12 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
                 break
             if time.monotonic() > deadline:
                 raise SessionFailed(f"session exceeded {timeout_s:.0f} s")
+            if live is not None:
+                live.update(render(read_status(out / "status.json"), mode, duration_s))
             time.sleep(0.05)
     finally:
+        if live is not None:
+            live.stop()
         for p in procs.values():
             if p.poll() is None:
                 p.terminate()
