@@ -27,6 +27,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_sim.imu_frame import ImuScales, encode
+from firmware_sim.mavlink_commands import CommandHandler
+from firmware_sim.mavlink_params import ParamServer, ParamTable
 from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.mcu1.program import Mcu1
 from firmware_sim.mcu2.program import Mcu2
@@ -152,15 +154,28 @@ class VehicleSim:
                                        self.mcu1_clock.local_us(t), b),
                                    url=cfg.imu.serial_url)
 
+        self.mav1 = mavlink2.MAVLink(None, VEHICLE_SYSID, MCU1_COMPID)
+        self.mav2 = mavlink2.MAVLink(None, VEHICLE_SYSID, MCU2_COMPID)
         # The radio on MCU2: the vehicle's end of the modem.
         self.modem_up = self._link("modem_up", cfg.modem)
         self.modem_down = self._link("modem_down", cfg.modem)
         self.tlog = TlogWriter(self.out / "modem.tlog") if self.out else None
         self._rx_side, self._rx_feed = InMemoryPair("radio")
         self.radio = MavlinkEndpoint(self._rx_side, VEHICLE_SYSID, MCU2_COMPID)
-        self.mav1 = mavlink2.MAVLink(None, VEHICLE_SYSID, MCU1_COMPID)
-        self.mav2 = mavlink2.MAVLink(None, VEHICLE_SYSID, MCU2_COMPID)
         self.uplink_counts: dict[str, int] = {}
+        # Parameters (each MCU owns its own) and commands (MCU1 is the autopilot component).
+        yaw_d = math.radians(sc.setpoint_yaw_deg)
+        self.params1 = ParamTable.from_gains(cfg.control, "mcu1", setpoint_m=sc.setpoint_m,
+                                             setpoint_yaw_rad=yaw_d)
+        self.params2 = ParamTable.from_gains(cfg.control, "mcu2", setpoint_m=sc.setpoint_m,
+                                             setpoint_yaw_rad=yaw_d)
+        self.params1.subscribe(lambda name, value: self.mcu1.apply_params(self.params1))
+        self.params2.subscribe(lambda name, value: self.mcu2.apply_params(self.params2))
+        self.param_servers = [(ParamServer(self.params1, VEHICLE_SYSID, MCU1_COMPID), self.mav1),
+                              (ParamServer(self.params2, VEHICLE_SYSID, MCU2_COMPID), self.mav2)]
+        self.commands = CommandHandler(VEHICLE_SYSID, MCU1_COMPID, on_arm=self._on_arm,
+                                       on_land=self.mcu1.land, on_setpoint=self._on_setpoint,
+                                       armed=True)
         self.vision_errors: list[float] = []
         self.gcs_heartbeats = 0
         self._telemetry_tick = 0
@@ -282,6 +297,31 @@ class VehicleSim:
                 self.sched.trigger(self.lateral_task, now, meas)
             elif kind == "HEARTBEAT":
                 self.gcs_heartbeats += 1
+            elif kind.startswith("PARAM_"):
+                for server, mav in self.param_servers:
+                    for reply in server.handle(msg):
+                        self._downlink(now, mav, reply)
+            elif kind in ("COMMAND_LONG", "SET_POSITION_TARGET_LOCAL_NED"):
+                for reply in self.commands.handle(msg):
+                    self._downlink(now, self.mav1, reply)
+
+    def _on_arm(self, armed: bool) -> None:
+        self.mcu1.set_armed(armed)
+        self.mcu2.set_armed(armed)
+
+    def _on_setpoint(self, target: Any) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: the new setpoint becomes the SP_* parameters, so
+        what a GCS reads back is what the MCUs fly."""
+        pos, yaw = target.merged((self.params2["SP_X"], self.params2["SP_Y"],
+                                  self.params1["SP_Z"]), self.params1["SP_YAW"])
+        values = {"SP_X": pos[0], "SP_Y": pos[1], "SP_Z": pos[2], "SP_YAW": yaw}
+        for name, v in values.items():
+            table = self.params2 if name in self.params2 else self.params1
+            reason = table.check(name, v)
+            if reason:
+                raise ValueError(f"{name}: {reason}")
+        for name, v in values.items():
+            (self.params2 if name in self.params2 else self.params1).set(name, v)
 
     def _downlink(self, t_us: int, mav: mavlink2.MAVLink, msg: Any) -> None:
         frame = bytes(msg.pack(mav))
@@ -309,7 +349,8 @@ class VehicleSim:
             self._downlink(t_us, self.mav1, mm.motor_outputs_to_msg(
                 MotorOutputs(t_us, tuple(self.plant.pwm))))
         if k % 10 == 0:
-            hb = Heartbeat("octorotor", armed=True, state="active")
+            armed = self.mcu1.armed
+            hb = Heartbeat("octorotor", armed=armed, state="active" if armed else "standby")
             self._downlink(t_us, self.mav1, mm.heartbeat_to_msg(hb))
             self._downlink(t_us, self.mav2, mm.heartbeat_to_msg(hb))
 

@@ -66,6 +66,10 @@ class Mcu1:
         self.last_pwm: list[int] = []
         self.last_tilt_comp = 1.0
         self._last_wrench: tuple[float, tuple[float, float, float]] | None = None
+        self.armed = True  # the paper's hover starts in the air
+        self.landing = False
+        self.descent_rate_m_s = 0.3
+        self._last_loop_us: int | None = None
 
     # -- inputs ----------------------------------------------------------------------------
     def on_imu_bytes(self, now_us: int, data: bytes) -> None:
@@ -89,7 +93,28 @@ class Mcu1:
         else:
             self.can_rejected += 1
 
+    def apply_params(self, table: object) -> None:
+        """A MAVLink PARAM_SET changed MCU1's table: take the new gains and setpoint at once
+        (the next loop uses them; swapping the frozen gains object is atomic)."""
+        self.gains = table.apply_to_gains(self.gains)  # type: ignore[attr-defined]
+        (_, _, self.z_d), self.psi_d = table.apply_to_setpoint(  # type: ignore[attr-defined]
+            (0.0, 0.0, self.z_d), self.psi_d)
+
+    def set_armed(self, armed: bool) -> None:
+        """Arm or disarm (COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM): disarmed = motors off."""
+        self.armed = armed
+        if not armed:
+            self.landing = False
+            for i in range(4):
+                self.set_pwm(i, self.mixer.maps[i].pwm_min)
+
+    def land(self) -> None:
+        """MAV_CMD_NAV_LAND: lower z_d at `descent_rate_m_s`, disarm on the ground."""
+        self.landing = True
+
     def _mix(self, fz: float, tau: tuple[float, float, float]) -> None:
+        if not self.armed:
+            return
         lat = lateral_thrusts(self.lateral.u_x, self.lateral.u_y)
         pwm = self.mixer.pwm(self.mixer.thrusts(fz, tau, lat))
         for i, v in enumerate(pwm):
@@ -100,8 +125,16 @@ class Mcu1:
     def attitude_loop(self, now_us: int) -> None:
         """One release of the attitude/altitude loop (`now_us` is session time)."""
         s = self.latest_imu
-        if s is None:
+        if s is None or not self.armed:
             return
+        if self.landing and self._last_loop_us is not None:
+            self.z_d = max(0.0, self.z_d - self.descent_rate_m_s
+                           * (now_us - self._last_loop_us) * 1e-6)
+            alt = self.altitude
+            if self.z_d == 0.0 and alt is not None and alt.z_m < 0.03:
+                self.set_armed(False)
+                return
+        self._last_loop_us = now_us
         if s.t_us == self._used_imu_t:
             self.stale_imu += 1
         else:

@@ -50,6 +50,7 @@ class Mcu2:
         self.last_estimate: PositionEstimate | None = None
         self.last_pwm: list[int] = []
         self.can_rejected = 0
+        self.armed = True
         self.used_fixes = 0
 
     def on_can(self, now_us: int, msg: can.Message) -> None:
@@ -87,6 +88,19 @@ class Mcu2:
         det = a * d - b * c
         return (d * bx - b * by) / det, (-c * bx + a * by) / det
 
+    def apply_params(self, table: object) -> None:
+        """A MAVLink PARAM_SET changed MCU2's table: new gains and horizontal setpoint."""
+        self.gains = table.apply_to_gains(self.gains)  # type: ignore[attr-defined]
+        self.setpoint, _ = table.apply_to_setpoint(self.setpoint, 0.0)  # type: ignore[attr-defined]
+
+    def set_armed(self, armed: bool) -> None:
+        """Disarmed: lateral motors off (the filter keeps running on the fixes)."""
+        self.armed = armed
+        if not armed:
+            for i in LATERAL:
+                self.set_pwm(i, self.maps[i].pwm_min)
+            self.u = (0.0, 0.0)
+
     def lateral_loop(self, now_us: int, meas: PositionMeasurement) -> None:
         """One release, triggered by a position fix."""
         if not self.filter.update(meas.exposure_us, meas.position_m, self.accel_cmd):
@@ -102,6 +116,10 @@ class Mcu2:
         fx = self.mass * ax + self.kd[0] * vx
         fy = self.mass * ay + self.kd[1] * vy
         u_x, u_y = self.body_forces(fx, fy)
+        self.accel_cmd = (ax, ay, 0.0)
+        if not self.armed:
+            self.send_can(now_us, can_frames.altitude_frame(z, vz))
+            return
         f = lateral_thrusts(u_x, u_y)
         pwm = [self.maps[i].pwm_for_thrust(fi) for i, fi in zip(LATERAL, f, strict=True)]
         for i, v in zip(LATERAL, pwm, strict=True):
@@ -110,6 +128,5 @@ class Mcu2:
         # What the rotors will actually push (after saturation) is what MCU1 must compensate.
         fa = [min(fi, self.maps[i].max_thrust_n) for i, fi in zip(LATERAL, f, strict=True)]
         self.u = (fa[0] - fa[2], fa[3] - fa[1])
-        self.accel_cmd = (ax, ay, 0.0)
         self.send_can(now_us, can_frames.lateral_frame(*self.u))
         self.send_can(now_us, can_frames.altitude_frame(z, vz))
