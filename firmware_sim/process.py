@@ -114,7 +114,8 @@ class VehicleProcess:
 
 
 def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
-                video_listener: socket.socket, summary_fn: Any) -> dict:
+                video_listener: socket.socket, summary_fn: Any,
+                timing_fn: Any = None) -> dict:
     """Accept the station, fly the session, write summary.json; return it."""
     vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener)
     if vp.vehicle.position_source == "stereo":
@@ -132,6 +133,8 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
         vp.vehicle.close()
     summary = summary_fn(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0)
     summary["frames_sent"] = vp.frames_sent
+    if timing_fn is not None:
+        timing_fn(out, mode, cfg, vp.vehicle, vp.sched)
     with open(out / "summary.json", "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=2)
         f.write("\n")

@@ -177,6 +177,10 @@ class VehicleSim:
                                        on_land=self.mcu1.land, on_setpoint=self._on_setpoint,
                                        armed=True)
         self.vision_errors: list[float] = []
+        # End-to-end timing of each fix (timing.json): see `_lateral`.
+        self.frame_arrival_us: dict[int, int] = {}
+        self._fix_path: dict[int, tuple[int, int, int, int]] = {}
+        self.end_to_end: list[tuple[int, int, int, int, int, int]] = []
         self.gcs_heartbeats = 0
         self._telemetry_tick = 0
 
@@ -262,6 +266,9 @@ class VehicleSim:
             self.sched.at(t, self._frame_arrives, t_us, left, right, priority=PRIO_DELIVERY)
 
     def _frame_arrives(self, exposure_us: int, left: np.ndarray, right: np.ndarray) -> None:
+        self.frame_arrival_us[exposure_us] = self.clock.now_us()
+        if len(self.frame_arrival_us) > 1000:
+            del self.frame_arrival_us[min(self.frame_arrival_us)]
         if self.frame_sink is not None:
             self.frame_sink(exposure_us, self.clock.now_us(), left, right)
 
@@ -270,14 +277,18 @@ class VehicleSim:
         stamped = PositionMeasurement(local(meas.exposure_us), meas.position_m, meas.yaw_rad,
                                       meas.source)
         self.mcu2.lateral_loop(local(t_us), stamped)
+        path = self._fix_path.pop(meas.exposure_us, None)
+        if path is not None:
+            # exposure, frame at the ground PC, fix sent, fix delivered, loop start, PWM written
+            self.end_to_end.append((*path, t_us, self.clock.now_us()))
 
     # -- the radio -------------------------------------------------------------------------
     def radio_receive(self, send_us: int, frame: bytes) -> None:
         """Uplink: a datagram the ground station sent at `send_us` enters the modem model."""
         for t in self.modem_up.send(send_us, len(frame)):
-            self.sched.at(t, self._uplink_arrives, frame, priority=PRIO_DELIVERY)
+            self.sched.at(t, self._uplink_arrives, frame, send_us, priority=PRIO_DELIVERY)
 
-    def _uplink_arrives(self, frame: bytes) -> None:
+    def _uplink_arrives(self, frame: bytes, send_us: int = 0) -> None:
         now = self.clock.now_us()
         if self.tlog is not None:
             self.tlog.write(now, frame)
@@ -294,6 +305,9 @@ class VehicleSim:
                     if self.position_source == "stereo" else None
                 if truth is not None:  # for the summary only: the MCUs never see truth
                     self.vision_errors.append(math.dist(meas.position_m, truth))
+                arrival = self.frame_arrival_us.pop(meas.exposure_us, None)
+                if arrival is not None:
+                    self._fix_path[meas.exposure_us] = (meas.exposure_us, arrival, send_us, now)
                 self.sched.trigger(self.lateral_task, now, meas)
             elif kind == "HEARTBEAT":
                 self.gcs_heartbeats += 1

@@ -279,6 +279,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="vision.KEY=VALUE", help="override one [vision] value")
     r.add_argument("--out", help="directory for groundstation.json and status.json")
+    r.add_argument("--host-delay-ms", type=float, default=0.0,
+                   help="test knob: sleep this long per frame (a slow ground PC)")
     r.add_argument("--gcs", default="udpout:127.0.0.1:14550",
                    help="MAVLink router port for a GCS ('' = none; default %(default)s)")
     r.set_defaults(func=cmd_run)
@@ -306,7 +308,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--video must be HOST:PORT, not {args.video!r}")
     out = Path(args.out) if args.out else None
     run_station(calib, params, (host, int(port)), args.downlink, args.uplink, args.lockstep, out,
-                gcs=args.gcs)
+                gcs=args.gcs, host_delay_ms=args.host_delay_ms)
     return 0
 
 

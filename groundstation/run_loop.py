@@ -63,13 +63,15 @@ def _write_status(path: Path, station: GroundStation, t0: float, gcs_in: int,
 
 def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str, int],
                 downlink: str, uplink: str, lockstep: bool, out: Path | None,
-                target: TargetGeometry | None = None, gcs: str = "") -> dict:
+                target: TargetGeometry | None = None, gcs: str = "",
+                host_delay_ms: float = 0.0) -> dict:
     """Serve one session; returns (and writes) the station's report.
 
     `gcs` (e.g. "udpout:127.0.0.1:14550") is a MAVLink router port for QGroundControl or
     MAVProxy: every downlink datagram is forwarded there unchanged and everything a GCS sends
     goes up the modem (in lockstep, with the next frame's datagrams, so simulated time still
-    decides when it arrives).
+    decides when it arrives). `host_delay_ms` makes the station artificially slow (a sleep
+    per frame) — for the speed-invariance test: in lockstep the flight must not change.
     """
     station = GroundStation(calib, target or TargetGeometry(), params)
     rx = open_transport(downlink)
@@ -109,6 +111,8 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
                 break
             if not isinstance(rec, VideoFrame):
                 raise VideoLinkError(f"unexpected record {rec!r} from the vehicle")
+            if host_delay_ms > 0:
+                time.sleep(host_delay_ms / 1000.0)
             datagrams = station.on_frame(rec.exposure_us, rec.left, rec.right) + pending_gcs
             pending_gcs = []
             for d in datagrams:

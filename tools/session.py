@@ -24,6 +24,7 @@ from protocol.scheduler import Scheduler
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
 from tools.hover_figures import hover_figures
+from tools.timing_report import build_timing, timing_samples
 
 
 def latency_stats_ms(lat_us: np.ndarray) -> dict:
@@ -103,11 +104,23 @@ class InProcessSession:
             with open(self.out / "summary.json", "w", encoding="utf-8") as f:
                 json.dump(summary, f, indent=2)
                 f.write("\n")
+            write_timing(self.out, self.mode, self.cfg, self.vehicle, self.sched)
         return summary
 
     def summary(self, wall_s: float) -> dict:
         report = station_report(self.station) if self.station is not None else None
         return build_summary(self.mode, self.cfg, self.vehicle, self.sched, wall_s, report)
+
+
+def write_timing(out: Path, mode: str, cfg: SessionConfig, vehicle: VehicleSim,
+                 sched: Scheduler) -> dict:
+    """Write DIR/timing.json (see tools/timing_report.py); returns it."""
+    timing = build_timing(mode, cfg, vehicle, sched)
+    with open(out / "timing.json", "w", encoding="utf-8") as f:
+        json.dump(timing, f, indent=2)
+        f.write("\n")
+    np.savez_compressed(out / "timing_samples.npz", **timing_samples(vehicle, sched))
+    return timing
 
 
 def station_report(station: GroundStation) -> dict:

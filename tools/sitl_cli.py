@@ -30,6 +30,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="live status view (default: when stdout is a terminal)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="SECTION.KEY=VALUE", help="override one config value")
+    rep = sub.add_parser("report", help="print a session's figures; --plots writes PNGs")
+    rep.add_argument("dir", help="session directory")
+    rep.add_argument("--plots", action="store_true", help="write timing histograms (PNG)")
     return p
 
 
@@ -85,6 +88,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return cmd_run(args)
+        if args.command == "report":
+            from tools.report import ReportError, report
+
+            try:
+                report(Path(args.dir), args.plots)
+            except ReportError as e:
+                print(f"sitl report: {e}", file=sys.stderr)
+                return 2
+            return 0
     except ConfigError as e:
         print(f"sitl: {e}", file=sys.stderr)
         return 2

@@ -34,7 +34,8 @@ def free_port(kind: int) -> int:
 
 def run_two_process(mode: str, out: Path, config: str | None, overrides: list[str],
                     timeout_s: float = 3600.0, gcs: str = "udpout:127.0.0.1:14550",
-                    show_status: bool = False, duration_s: float = 0.0) -> dict:
+                    show_status: bool = False, duration_s: float = 0.0,
+                    station_args: list[str] | None = None) -> dict:
     """Run one session; returns the merged summary; raises SessionFailed naming the child."""
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "groundstation.json"):
@@ -50,7 +51,7 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     gs_cmd = [py, "-m", "groundstation.cli", "run", "--calibration", str(calib),
               "--video", f"127.0.0.1:{p_video}", "--downlink", f"udpin:127.0.0.1:{p_ground}",
               "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out), "--gcs", gcs] + \
-        (["--lockstep"] if mode == "lockstep" else []) + common
+        (["--lockstep"] if mode == "lockstep" else []) + common + list(station_args or [])
     veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
                "--radio", f"udpin:127.0.0.1:{p_radio}",
                "--ground", f"udpout:127.0.0.1:{p_ground}", "--video-port", str(p_video),

@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from firmware_sim.process import run_vehicle
     from tools.config import load_config
-    from tools.session import build_summary
+    from tools.session import build_summary, write_timing
 
     try:
         cfg = load_config(args.config, args.overrides)
@@ -41,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     listener = socket.create_server((args.video_host, args.video_port))
     try:
-        run_vehicle(cfg, args.mode, out, args.radio, args.ground, listener, build_summary)
+        run_vehicle(cfg, args.mode, out, args.radio, args.ground, listener, build_summary,
+                    write_timing)
     finally:
         listener.close()
     return 0

@@ -1,0 +1,160 @@
+"""`sitl report DIR [--plots]`: a session's figures as tables, and its timing as pictures.
+
+Reads `summary.json` and `timing.json` (and `timing_samples.npz` for the histograms);
+`--plots` writes PNGs next to them with matplotlib: release-error histograms per task,
+latency histograms per link and the end-to-end latency decomposition.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from tools.timing_report import STAGES
+
+
+def _f(v: float | None, fmt: str = ".3f") -> str:
+    return "—" if v is None else format(v, fmt)
+
+
+class ReportError(ValueError):
+    """The directory is not a session directory."""
+
+
+def load(dir_: Path) -> tuple[dict, dict]:
+    try:
+        summary = json.loads((dir_ / "summary.json").read_text())
+        timing = json.loads((dir_ / "timing.json").read_text())
+    except FileNotFoundError as e:
+        raise ReportError(f"{dir_} is not a session directory ({Path(e.filename).name} "
+                          "missing)") from None
+    except ValueError as e:
+        raise ReportError(f"{dir_}: unreadable JSON ({e})") from None
+    return summary, timing
+
+
+def tables(summary: dict, timing: dict) -> list[Table]:
+    """The report as rich tables."""
+    h = summary["hover"]
+    t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
+               f"{summary['sim_time_s']:.1f} s · {summary['position_source']}")
+    for c in ("rms_xy mm", "rms_z mm", "max tilt °", "settle s", "real-time ×"):
+        t0.add_column(c, justify="right")
+    t0.add_row(_f(h["rms_xy_m"] * 1e3, ".1f"), _f(h["rms_z_m"] * 1e3, ".1f"),
+               _f(h["max_tilt_deg"], ".2f"), _f(h["settle_time_s"], ".2f"),
+               _f(summary["real_time_factor"], ".1f"))
+    t1 = Table(title=f"tasks ({timing['clock']} clock)")
+    for c in ("task", "computer", "period µs", "rate Hz", "rate err ppm", "rel.err p50 µs",
+              "p99 µs", "max µs", "exec mean µs", "exec p99 µs", "overruns", "missed"):
+        t1.add_column(c, justify="right" if c not in ("task", "computer") else "left")
+    for name, t in timing["tasks"].items():
+        r = t["release_error_us"]
+        e = t["execution_us"]
+        t1.add_row(name, t["computer"], str(t["nominal_period_us"]),
+                   _f(t["achieved_rate_hz"], ".4f"), _f(t["rate_error_ppm"], ".1f"),
+                   _f(r["p50"], ".0f"), _f(r["p99"], ".0f"), _f(r["max"], ".0f"),
+                   _f(e["mean"], ".1f"), _f(e["p99"], ".1f"), str(t["overruns"]),
+                   str(t["missed"]))
+    t2 = Table(title="links")
+    for c in ("link", "messages", "bytes", "lost", "dups", "lat mean ms", "p50", "p99", "max"):
+        t2.add_column(c, justify="right" if c != "link" else "left")
+    for name, lk in timing["links"].items():
+        lat = lk["latency_ms"]
+        t2.add_row(name, str(lk["messages"]), str(lk["bytes"]), str(lk["lost"]),
+                   str(lk["duplicates"]), _f(lat["mean"]), _f(lat["p50"]), _f(lat["p99"]),
+                   _f(lat["max"]))
+    t3 = Table(title="end-to-end: camera exposure → PWM on M5–M8 (ms)")
+    for c in ("stage", "n", "mean", "p50", "p99", "max"):
+        t3.add_column(c, justify="right" if c != "stage" else "left")
+    e2e = timing["end_to_end_ms"]
+    for name in STAGES:
+        d = e2e["stages"].get(name)
+        if d:
+            t3.add_row(name, str(d["n"]), _f(d["mean"]), _f(d["p50"]), _f(d["p99"]),
+                       _f(d["max"]))
+    d = e2e["total"]
+    t3.add_row("[bold]total[/bold]", str(d["n"]), _f(d["mean"]), _f(d["p50"]), _f(d["p99"]),
+               _f(d["max"]))
+    t4 = Table(title="computers' clocks")
+    for c in ("computer", "offset µs", "drift ppm (configured)", "drift ppm (measured)"):
+        t4.add_column(c, justify="right" if c != "computer" else "left")
+    for name, c in timing["computers"].items():
+        t4.add_row(name, str(c["configured_offset_us"]), _f(c["configured_drift_ppm"], ".1f"),
+                   _f(c["measured_drift_ppm"], ".1f"))
+    return [t0, t1, t2, t3, t4]
+
+
+def plots(dir_: Path) -> list[Path]:
+    """Write the timing histograms as PNGs; return their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = dir_ / "timing_samples.npz"
+    if not path.exists():
+        raise ReportError(f"{path.name} missing: run the session again to record samples")
+    s = np.load(path)
+    written = []
+    rel = sorted(k for k in s.files if k.startswith("release_error_us/"))
+    if rel:
+        fig, axes = plt.subplots(len(rel), 1, figsize=(7, 1.8 * len(rel)), squeeze=False)
+        for ax, k in zip(axes[:, 0], rel, strict=True):
+            ax.hist(s[k], bins=50)
+            ax.set_title(k.split("/", 1)[1], fontsize=9)
+            ax.set_xlabel("release error |start − deadline| (µs)")
+            ax.set_ylabel("releases")
+        fig.tight_layout()
+        written.append(dir_ / "release_error.png")
+        fig.savefig(written[-1], dpi=100)
+        plt.close(fig)
+    lat = sorted(k for k in s.files if k.startswith("latency_us/") and len(s[k]))
+    if lat:
+        fig, axes = plt.subplots(len(lat), 1, figsize=(7, 1.8 * len(lat)), squeeze=False)
+        for ax, k in zip(axes[:, 0], lat, strict=True):
+            ax.hist(s[k] / 1000.0, bins=50)
+            ax.set_title(k.split("/", 1)[1], fontsize=9)
+            ax.set_xlabel("latency (ms)")
+            ax.set_ylabel("messages")
+        fig.tight_layout()
+        written.append(dir_ / "link_latency.png")
+        fig.savefig(written[-1], dpi=100)
+        plt.close(fig)
+    if "end_to_end_us/stages" in s.files:
+        st = s["end_to_end_us/stages"] / 1000.0
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+        left = 0.0
+        for i, name in enumerate(STAGES):
+            m = float(st[:, i].mean())
+            a1.barh([0], [m], left=left, label=f"{name} {m:.1f} ms")
+            left += m
+        a1.set_yticks([])
+        a1.set_xlabel("mean latency (ms)")
+        a1.set_title("exposure → PWM, mean per stage")
+        a1.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
+        a2.hist(s["end_to_end_us/total"] / 1000.0, bins=50)
+        a2.set_xlabel("exposure → PWM on M5–M8 (ms)")
+        a2.set_ylabel("fixes")
+        a2.set_title("end-to-end latency")
+        fig.tight_layout()
+        written.append(dir_ / "latency_decomposition.png")
+        fig.savefig(written[-1], dpi=100)
+        plt.close(fig)
+    return written
+
+
+def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list[Path]:
+    summary, timing = load(dir_)
+    con = console or Console()
+    for t in tables(summary, timing):
+        con.print(t)
+    if with_plots:
+        paths = plots(dir_)
+        for p in paths:
+            con.print(f"wrote {p}")
+        return paths
+    return []

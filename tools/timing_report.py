@@ -1,0 +1,149 @@
+"""`timing.json`: how closely a session kept each rate and what each delay was.
+
+Built only from the scheduler's release records and the links' delivery records (never from
+ad-hoc timing prints). Schema (all times µs unless the key says ms; see docs/timing.md):
+
+    schema, mode, clock ("sim" | "wall"), sim_time_s
+    tasks.<name>: kind (periodic | triggered), computer, nominal_period_us, releases,
+        achieved_rate_hz, rate_error_ppm, release_error_us{mean, p50, p99, max},
+        execution_us{mean, p99, max} (host CPU time of the callable), overruns, missed
+    links.<name>: messages, bytes, delivered, lost, duplicates, latency_ms{mean, p50, p99, max}
+    end_to_end_ms: exposure → PWM write on M5–M8 for each fix used, total and per stage
+        {capture_usb, vision_processing, modem, wait_for_lateral_loop, loop_execution},
+        each {n, mean, p50, p99, max}
+    computers.<mcu1|mcu2>: configured_offset_us, configured_drift_ppm, measured_drift_ppm
+        (rate error of a task released on that computer's clock, against session time)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from protocol.scheduler import Scheduler
+
+SCHEMA = 1
+
+# Which computer's clock each task runs on, for the report.
+COMPUTER = {"physics": "simulator", "imu": "imu", "attitude_loop": "mcu1",
+            "camera": "cameras", "position_source": "ideal_sensor", "lateral_loop": "mcu2",
+            "telemetry": "mcu2", "vision": "ground_pc", "radio_poll": "mcu2"}
+
+
+def dist(values: np.ndarray | list[float]) -> dict[str, float | int | None]:
+    """n, mean, p50, p99, max of a sample (None when empty)."""
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return {"n": 0, "mean": None, "p50": None, "p99": None, "max": None}
+    return {"n": int(a.size), "mean": float(a.mean()), "p50": float(np.percentile(a, 50)),
+            "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def task_timing(sched: Scheduler, nominal_triggered_us: int) -> dict[str, Any]:
+    """Per-task figures from the release records."""
+    out: dict[str, Any] = {}
+    for name, task in sched.tasks.items():
+        rec = task.records
+        if rec is None:
+            continue
+        planned = np.frombuffer(rec.planned, dtype=np.int64)
+        start = np.frombuffer(rec.start, dtype=np.int64)
+        cpu = np.frombuffer(rec.cpu_ns, dtype=np.int64) / 1000.0
+        periodic = task.period_us is not None
+        nominal = task.period_us if periodic else nominal_triggered_us
+        n = len(start)
+        rate = (n - 1) * 1e6 / (start[-1] - start[0]) if n >= 2 and start[-1] > start[0] else 0.0
+        err = np.abs(start - planned)
+        e = dist(err)
+        out[name] = {
+            "kind": "periodic" if periodic else "triggered",
+            "computer": COMPUTER.get(name, "?"),
+            "nominal_period_us": nominal,
+            "releases": n,
+            "achieved_rate_hz": rate,
+            "rate_error_ppm": (rate * nominal / 1e6 - 1.0) * 1e6 if rate and nominal else None,
+            "release_error_us": {k: e[k] for k in ("mean", "p50", "p99", "max")},
+            "execution_us": {k: dist(cpu)[k] for k in ("mean", "p99", "max")},
+            "overruns": task.overruns,
+            "missed": task.missed,
+        }
+    return out
+
+
+def link_timing(links: dict[str, Any]) -> dict[str, Any]:
+    """Per-link figures from the delivery records."""
+    out = {}
+    for name, lk in links.items():
+        lat = lk.latencies_us() / 1000.0
+        d = dist(lat)
+        out[name] = {"messages": lk.stats.sent, "bytes": lk.stats.bytes,
+                     "delivered": lk.stats.delivered, "lost": lk.stats.lost,
+                     "duplicates": lk.stats.duplicated,
+                     "latency_ms": {k: d[k] for k in ("mean", "p50", "p99", "max")}}
+    return out
+
+
+def end_to_end_timing(paths: list[tuple[int, int, int, int, int, int]]) -> dict[str, Any]:
+    """Exposure → PWM change on M5–M8, decomposed per stage (ms)."""
+    if not paths:
+        return {"total": dist([]), "stages": {}}
+    a = np.asarray(paths, dtype=np.int64)
+    exp, arrival, sent, delivered, start, end = (a[:, i] for i in range(6))
+    ms = 1e-3
+    return {
+        "total": dist((end - exp) * ms),
+        "stages": {
+            "capture_usb": dist((arrival - exp) * ms),
+            "vision_processing": dist((sent - arrival) * ms),
+            "modem": dist((delivered - sent) * ms),
+            "wait_for_lateral_loop": dist((start - delivered) * ms),
+            "loop_execution": dist((end - start) * ms),
+        },
+    }
+
+
+def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
+    """The raw samples behind timing.json (for histograms): release errors, latencies, stages."""
+    out: dict[str, np.ndarray] = {}
+    for name, task in sched.tasks.items():
+        rec = task.records
+        if rec is not None and len(rec):
+            out[f"release_error_us/{name}"] = np.abs(
+                np.frombuffer(rec.start, dtype=np.int64) - np.frombuffer(rec.planned,
+                                                                         dtype=np.int64))
+    for name, lk in vehicle.links.items():
+        out[f"latency_us/{name}"] = lk.latencies_us()
+    if vehicle.end_to_end:
+        a = np.asarray(vehicle.end_to_end, dtype=np.int64)
+        out["end_to_end_us/stages"] = np.diff(a, axis=1)  # 5 stage columns, see STAGES
+        out["end_to_end_us/total"] = a[:, 5] - a[:, 0]
+    return out
+
+
+STAGES = ("capture_usb", "vision_processing", "modem", "wait_for_lateral_loop",
+          "loop_execution")
+
+
+def build_timing(mode: str, cfg: Any, vehicle: Any, sched: Scheduler) -> dict[str, Any]:
+    """The whole timing.json for a session (vehicle side: it owns the clock)."""
+    tasks = task_timing(sched, cfg.camera.period_us if vehicle.position_source == "stereo"
+                        else cfg.ideal_sensor.period_us)
+    computers = {}
+    for name, view, task in (("mcu1", vehicle.mcu1_clock, "attitude_loop"),
+                             ("mcu2", vehicle.mcu2_clock, "telemetry")):
+        t = tasks.get(task, {})
+        computers[name] = {"configured_offset_us": view.offset_us,
+                           "configured_drift_ppm": view.drift_ppm,
+                           "measured_drift_ppm": t.get("rate_error_ppm"),
+                           "measured_from": task}
+    return {
+        "schema": SCHEMA,
+        "mode": mode,
+        "clock": "sim" if getattr(sched.clock, "is_simulated", False) else "wall",
+        "sim_time_s": sched.clock.now_us() / 1e6,
+        "tasks": tasks,
+        "links": link_timing(vehicle.links),
+        "end_to_end_ms": end_to_end_timing(vehicle.end_to_end),
+        "computers": computers,
+    }
