@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_sim.vehicle_sim import VehicleSim
+from firmware_sim.vehicle_sim import TRUTH_COLUMNS, VehicleSim, child_rng
 from groundstation.station import GroundStation
 from protocol.clock import SimClock, s_to_us
 from protocol.scheduler import Scheduler
@@ -25,6 +25,8 @@ from protocol.target import TargetGeometry
 from tools.config import SessionConfig
 from tools.hover_figures import hover_figures
 from tools.timing_report import build_timing, timing_samples
+
+__all__ = ["InProcessSession", "TRUTH_COLUMNS", "build_summary", "child_rng", "write_timing"]
 
 
 def latency_stats_ms(lat_us: np.ndarray) -> dict:
