@@ -44,7 +44,7 @@ class VehicleProcess:
     """Runs one session of the vehicle side against a ground station on sockets."""
 
     def __init__(self, cfg: Any, mode: str, out: Path, radio: str, ground: str,
-                 video_port_listener: socket.socket) -> None:
+                 video_port_listener: socket.socket, truth: str = "") -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, not {mode!r}")
         self.cfg = cfg
@@ -58,8 +58,10 @@ class VehicleProcess:
         self.video: socket.socket | None = None
         self.seq = 0
         self.frames_sent = 0
+        self.truth_tx = open_transport(truth) if truth else None
         self.vehicle = VehicleSim(cfg, self.sched, out, frame_sink=self._frame,
-                                  downlink_sink=self._downlink)
+                                  downlink_sink=self._downlink,
+                                  truth_sink=self.truth_tx.write if self.truth_tx else None)
         if mode == "realtime":
             self.sched.add_periodic("radio_poll", 1000, self._poll_radio,
                                     priority=PRIO_DELIVERY, record=False)
@@ -115,9 +117,9 @@ class VehicleProcess:
 
 def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
                 video_listener: socket.socket, summary_fn: Any,
-                timing_fn: Any = None) -> dict:
+                timing_fn: Any = None, truth: str = "") -> dict:
     """Accept the station, fly the session, write summary.json; return it."""
-    vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener)
+    vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener, truth)
     if vp.vehicle.position_source == "stereo":
         vp.accept_ground_station()
     wall0 = time.perf_counter()

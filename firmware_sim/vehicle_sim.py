@@ -50,7 +50,7 @@ from protocol.scheduler import (
     PRIO_SENSOR,
     Scheduler,
 )
-from protocol.telemetry_records import Heartbeat, LocalPosition, MotorOutputs
+from protocol.telemetry_records import Heartbeat, LocalPosition, MotorOutputs, VehicleTruth
 from protocol.tlog import TlogWriter
 from protocol.transports import InMemoryPair
 from protocol.wire import CanWire, SerialWire
@@ -109,7 +109,8 @@ class VehicleSim:
 
     def __init__(self, cfg: Any, sched: Scheduler, out_dir: Path | None,
                  frame_sink: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
-                 downlink_sink: Callable[[int, bytes], None] | None = None) -> None:
+                 downlink_sink: Callable[[int, bytes], None] | None = None,
+                 truth_sink: Callable[[bytes], None] | None = None) -> None:
         self.cfg = cfg
         self.sched = sched
         self.clock = sched.clock
@@ -224,6 +225,13 @@ class VehicleSim:
         self.lateral_task = s.add_triggered("lateral_loop", self._lateral, priority=PRIO_CONTROL)
         s.add_periodic("telemetry", TELEMETRY_PERIOD_US, self._telemetry, view=self.mcu2_clock,
                        phase_us=TELEMETRY_PERIOD_US // 2, priority=PRIO_CONTROL)
+        self.truth_sink = truth_sink
+        if truth_sink is not None:
+            # Simulator-truth port for analysis tools: HIL_STATE_QUATERNION at 50 Hz — a
+            # separate port, never the modem (the vehicle's controllers never see it).
+            self.mav_truth = mavlink2.MAVLink(None, VEHICLE_SYSID, 200)
+            s.add_periodic("truth_port", 20_000, self._truth_out, priority=PRIO_LOG,
+                           record=False)
         truth_period = int(round(1e6 / cfg.session.truth_rate_hz))
         s.add_periodic("truth_log", truth_period, lambda t: self.truth.row(t, self.plant),
                        priority=PRIO_LOG, record=False)
@@ -281,6 +289,13 @@ class VehicleSim:
         if path is not None:
             # exposure, frame at the ground PC, fix sent, fix delivered, loop start, PWM written
             self.end_to_end.append((*path, t_us, self.clock.now_us()))
+
+    def _truth_out(self, t_us: int) -> None:
+        p = self.plant
+        rec = VehicleTruth(t_us, tuple(p.pos), tuple(p.vel), tuple(p.q), tuple(p.rates),
+                           tuple(p.specific_force))
+        assert self.truth_sink is not None
+        self.truth_sink(bytes(mm.truth_to_msg(rec).pack(self.mav_truth)))
 
     # -- the radio -------------------------------------------------------------------------
     def radio_receive(self, send_us: int, frame: bytes) -> None:

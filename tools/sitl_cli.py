@@ -26,6 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--config", help="TOML file (default: embedded paper defaults)")
     run.add_argument("--gcs", default="udpout:127.0.0.1:14550",
                      help="GCS port of the ground station (lockstep/realtime; '' = none)")
+    run.add_argument("--truth", default="",
+                     help="simulator-truth port of the vehicle process (HIL_STATE_QUATERNION)")
     run.add_argument("--status", action=argparse.BooleanOptionalAction, default=None,
                      help="live status view (default: when stdout is a terminal)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
@@ -74,7 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         try:
             show = args.status if args.status is not None else sys.stdout.isatty()
             summary = run_two_process(args.mode, Path(args.out), args.config, overrides,
-                                      gcs=args.gcs, show_status=show,
+                                      gcs=args.gcs, show_status=show, truth=args.truth,
                                       duration_s=cfg.session.duration_s)
         except SessionFailed as e:
             print(f"sitl: session failed: {e}", file=sys.stderr)

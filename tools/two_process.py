@@ -35,7 +35,7 @@ def free_port(kind: int) -> int:
 def run_two_process(mode: str, out: Path, config: str | None, overrides: list[str],
                     timeout_s: float = 3600.0, gcs: str = "udpout:127.0.0.1:14550",
                     show_status: bool = False, duration_s: float = 0.0,
-                    station_args: list[str] | None = None) -> dict:
+                    station_args: list[str] | None = None, truth: str = "") -> dict:
     """Run one session; returns the merged summary; raises SessionFailed naming the child."""
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "groundstation.json"):
@@ -55,7 +55,7 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
                "--radio", f"udpin:127.0.0.1:{p_radio}",
                "--ground", f"udpout:127.0.0.1:{p_ground}", "--video-port", str(p_video),
-               "--out", str(out)] + common
+               "--out", str(out), "--truth", truth] + common
     logs = {name: open(out / f"{name}.log", "w", encoding="utf-8")
             for name in ("vehicle", "groundstation")}
     procs: dict[str, subprocess.Popen] = {}

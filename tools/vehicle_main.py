@@ -25,6 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--video-port", type=int, required=True, help="TCP port for the video link")
     ap.add_argument("--video-host", default="127.0.0.1")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--truth", default="",
+                    help="simulator-truth port (HIL_STATE_QUATERNION, 50 Hz), e.g. udpout:H:P")
     ap.add_argument("--config")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
@@ -42,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     listener = socket.create_server((args.video_host, args.video_port))
     try:
         run_vehicle(cfg, args.mode, out, args.radio, args.ground, listener, build_summary,
-                    write_timing)
+                    write_timing, args.truth)
     finally:
         listener.close()
     return 0

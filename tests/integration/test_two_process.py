@@ -139,3 +139,30 @@ def test_session_failed_is_raised_with_the_childs_name(tmp_path):
         run_two_process("lockstep", tmp_path, None, ["session.duration_s=-1"])
     log = (tmp_path / "vehicle.log").read_text()
     assert "duration_s" in log
+
+
+def test_truth_port_carries_hil_state_quaternion_and_never_the_modem(tmp_path):
+    import socket as _s
+
+    with _s.socket(_s.AF_INET, _s.SOCK_DGRAM) as rx:
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(30)
+        port = rx.getsockname()[1]
+        run_two_process("lockstep", tmp_path, None, ["session.duration_s=2"], gcs="",
+                        truth=f"udpout:127.0.0.1:{port}")
+        rx.settimeout(0.5)
+        m = mavutil.mavlink.MAVLink(None)
+        kinds = set()
+        n = 0
+        try:
+            while True:
+                for msg in m.parse_buffer(rx.recv(65536)) or []:
+                    kinds.add(msg.get_type())
+                    n += 1
+        except TimeoutError:
+            pass
+    assert kinds == {"HIL_STATE_QUATERNION"}
+    assert n >= 90  # 50 Hz for 2 s
+    tlog = mavutil.mavlink_connection(str(tmp_path / "modem.tlog"))
+    while (msg := tlog.recv_match()) is not None:
+        assert msg.get_type() != "HIL_STATE_QUATERNION"
