@@ -69,6 +69,10 @@ class Mcu1:
         self.armed = True  # the paper's hover starts in the air
         self.landing = False
         self.descent_rate_m_s = 0.3
+        self.land_timeout_s = 3.0
+        self.altitude_stale_s = 0.3  # older MCU2 altitude is not extrapolated further
+        self.blind_descent_thrust = 0.9  # × weight, while landing without fresh altitude
+        self._ground_since_us: int | None = None
         self._last_loop_us: int | None = None
 
     # -- inputs ----------------------------------------------------------------------------
@@ -105,6 +109,7 @@ class Mcu1:
         self.armed = armed
         if not armed:
             self.landing = False
+            self._ground_since_us = None
             for i in range(4):
                 self.set_pwm(i, self.mixer.maps[i].pwm_min)
 
@@ -130,8 +135,16 @@ class Mcu1:
         if self.landing and self._last_loop_us is not None:
             self.z_d = max(0.0, self.z_d - self.descent_rate_m_s
                            * (now_us - self._last_loop_us) * 1e-6)
+            if self.z_d == 0.0 and self._ground_since_us is None:
+                self._ground_since_us = now_us
             alt = self.altitude
-            if self.z_d == 0.0 and alt is not None and alt.z_m < 0.03:
+            # Land detector: the altitude estimate says ground, or the setpoint has been on
+            # the ground for `land_timeout_s` (near the ground the target can leave the
+            # cameras' view and the vision altitude go stale).
+            if self._ground_since_us is not None and (
+                    (alt is not None and alt.z_m < 0.03
+                     and now_us - alt.t_us <= self.altitude_stale_s * 1e6)
+                    or now_us - self._ground_since_us >= self.land_timeout_s * 1e6):
                 self.set_armed(False)
                 return
         self._last_loop_us = now_us
@@ -149,10 +162,14 @@ class Mcu1:
         # Altitude (69) on MCU2's estimate, extrapolated to now; hover thrust until it exists.
         u = self.mass * self.g
         alt = self.altitude
-        if alt is not None:
-            age = (now_us - alt.t_us) * 1e-6
+        age = (now_us - alt.t_us) * 1e-6 if alt is not None else math.inf
+        if alt is not None and age <= self.altitude_stale_s:
             u = altitude_thrust(alt.z_m + alt.vz_m_s * age, alt.vz_m_s, self.z_d, g.b5, g.b6,
                                 g.sigma_b, self.mass, self.g, self.kdz)
+        elif self.landing:
+            # No fresh altitude while landing (near the ground the target leaves the
+            # cameras' view): sink gently on open-loop thrust until the land detector fires.
+            u = self.mass * self.g * self.blind_descent_thrust
         tilt = max(math.cos(theta) * math.cos(phi), 0.5)
         self.last_tilt_comp = tilt
         fz = u / tilt
