@@ -135,6 +135,10 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
         vp.vehicle.close()
     summary = summary_fn(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0)
     summary["frames_sent"] = vp.frames_sent
+    if isinstance(vp.clock, WallClock):
+        # Where session time 0 sits on the host's monotonic clock: lets the supervisor check
+        # the offset the ground station measures by TIMESYNC against the true one.
+        summary["wall_clock_epoch_monotonic_us"] = vp.clock.epoch_monotonic_us
     if timing_fn is not None:
         timing_fn(out, mode, cfg, vp.vehicle, vp.sched)
     with open(out / "summary.json", "w", encoding="utf-8") as f:

@@ -326,6 +326,11 @@ class VehicleSim:
                 self.sched.trigger(self.lateral_task, now, meas)
             elif kind == "HEARTBEAT":
                 self.gcs_heartbeats += 1
+            elif kind == "TIMESYNC":
+                req = mm.msg_to_timesync(msg)
+                reply = mm.timesync_reply(req, self.mcu2_clock.local_us(now))
+                if reply is not None:
+                    self._downlink(now, self.mav2, mm.timesync_to_msg(reply))
             elif kind.startswith("PARAM_"):
                 for server, mav in self.param_servers:
                     for reply in server.handle(msg):

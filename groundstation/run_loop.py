@@ -61,6 +61,16 @@ def _write_status(path: Path, station: GroundStation, t0: float, gcs_in: int,
     tmp.replace(path)
 
 
+def _timesync_report(samples: list[tuple[int, int]]) -> dict:
+    """Offset (vehicle MCU2 clock − ground PC clock) and round trip measured by TIMESYNC."""
+    if not samples:
+        return {"samples": 0}
+    a = np.array(samples, dtype=float)
+    return {"samples": len(samples), "offset_us_median": float(np.median(a[:, 0])),
+            "offset_us_spread": float(a[:, 0].max() - a[:, 0].min()),
+            "rtt_us_median": float(np.median(a[:, 1]))}
+
+
 def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str, int],
                 downlink: str, uplink: str, lockstep: bool, out: Path | None,
                 target: TargetGeometry | None = None, gcs: str = "",
@@ -73,7 +83,8 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
     decides when it arrives). `host_delay_ms` makes the station artificially slow (a sleep
     per frame) — for the speed-invariance test: in lockstep the flight must not change.
     """
-    station = GroundStation(calib, target or TargetGeometry(), params)
+    clock = None if lockstep else (lambda: time.monotonic_ns() // 1000)
+    station = GroundStation(calib, target or TargetGeometry(), params, clock)
     rx = open_transport(downlink)
     tx = open_transport(uplink)
     gcs_t = open_transport(gcs) if gcs else None
@@ -136,6 +147,7 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
         "uplink_datagrams": uplink_datagrams,
         "downlink_messages": dict(station.status.downlink_messages),
         "vehicle_heartbeats": station.status.vehicle_heartbeats,
+        "timesync": _timesync_report(station.timesync),
         "gcs_in": gcs_in,
         "gcs_out": gcs_out,
         "wall_time_s": time.perf_counter() - t0,

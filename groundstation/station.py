@@ -11,6 +11,7 @@ frames and MAVLink: it never reads the simulator's truth.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,7 +49,11 @@ class GroundStation:
     """Vision + MAVLink on the ground side of the modem."""
 
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
-                 params: VisionParams) -> None:
+                 params: VisionParams, clock_us: Callable[[], int] | None = None) -> None:
+        """`clock_us` (realtime only): the ground PC's own clock; with it the station
+        measures its offset to the vehicle by TIMESYNC (a request with every HEARTBEAT).
+        Lockstep and in-process stations have no clock of their own: everything they send
+        depends on frames only."""
         self.params = params
         self.vision = VisionProcessor(calib, target, params.inlier_threshold_px)
         self.mav = mavlink2.MAVLink(None, GCS_SYSID, GCS_COMPID)
@@ -57,6 +62,8 @@ class GroundStation:
         self.status = StationStatus()
         self.frames = 0
         self.results: list[VisionResult] = []
+        self.clock_us = clock_us
+        self.timesync: list[tuple[int, int]] = []  # (offset µs vehicle − ground, rtt µs)
 
     def on_frame(self, exposure_us: int, left: np.ndarray, right: np.ndarray) -> list[bytes]:
         """Process one stereo pair; return the uplink datagrams it causes (in send order)."""
@@ -73,6 +80,9 @@ class GroundStation:
         if self.frames % HEARTBEAT_EVERY_FRAMES == 1:
             out.append(bytes(mm.heartbeat_to_msg(Heartbeat("gcs", state="active"))
                              .pack(self.mav)))
+            if self.clock_us is not None:
+                req = mm.timesync_request(self.clock_us())
+                out.append(bytes(mm.timesync_to_msg(req).pack(self.mav)))
         return out
 
     def on_downlink(self, frame: bytes) -> None:
@@ -87,6 +97,10 @@ class GroundStation:
                 st.position = mm.msg_to_local_position(msg).position_m
             elif kind == "SERVO_OUTPUT_RAW":
                 st.servo_pwm = mm.msg_to_motor_outputs(msg).pwm_us
+            elif kind == "TIMESYNC" and self.clock_us is not None:
+                rec = mm.msg_to_timesync(msg)
+                if rec.tc1_us != 0:
+                    self.timesync.append(mm.timesync_offset(rec, self.clock_us()))
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 hb = mm.msg_to_heartbeat(msg)
                 st.armed = hb.armed

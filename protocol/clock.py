@@ -72,6 +72,11 @@ class WallClock:
     def now_us(self) -> int:
         return (time.monotonic_ns() - self._t0_ns) // 1000
 
+    @property
+    def epoch_monotonic_us(self) -> int:
+        """Session time 0 on the host's monotonic clock (µs), shared by local processes."""
+        return self._t0_ns // 1000
+
     def sleep_until(self, t_us: int) -> int:
         now = self.now_us()
         coarse = t_us - now - self.spin_us

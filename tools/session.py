@@ -24,7 +24,7 @@ from protocol.scheduler import Scheduler
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
 from tools.hover_figures import hover_figures
-from tools.timing_report import build_timing, timing_samples
+from tools.timing_report import build_timing, mean_rate_hz, timing_samples
 
 __all__ = ["InProcessSession", "TRUTH_COLUMNS", "build_summary", "child_rng", "write_timing"]
 
@@ -143,7 +143,10 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
     hover = hover_figures(np.array(tr.t), np.array(tr.pos), np.array(tr.euler),
                           cfg.scenario.setpoint_m, cfg.session.settle_window_s,
                           cfg.session.settle_tolerance_m)
-    rate = sched.achieved_rate_hz
+    def rate(name: str) -> float:
+        rec = sched.tasks[name].records
+        return mean_rate_hz(np.frombuffer(rec.start, dtype=np.int64)) if rec is not None else 0.0
+
     m1, m2 = vehicle.mcu1, vehicle.mcu2
     out: dict = {
         "mode": mode,

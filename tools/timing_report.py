@@ -40,6 +40,22 @@ def dist(values: np.ndarray | list[float]) -> dict[str, float | int | None]:
             "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
+def mean_rate_hz(start_us: np.ndarray) -> float:
+    """Mean release rate: 1 / the least-squares slope of start time against release index.
+
+    Robust to one late first or last release (which would bias (n − 1)/(last − first) by
+    its lateness over the span); exact on SimClock, where every start is on its deadline.
+    """
+    n = len(start_us)
+    if n < 2:
+        return 0.0
+    k = np.arange(n, dtype=float)
+    t = start_us.astype(float) - float(start_us[0])
+    kc = k - k.mean()
+    slope = float(np.dot(kc, t - t.mean()) / np.dot(kc, kc))
+    return 1e6 / slope if slope > 0 else 0.0
+
+
 def task_timing(sched: Scheduler, nominal_triggered_us: int) -> dict[str, Any]:
     """Per-task figures from the release records."""
     out: dict[str, Any] = {}
@@ -53,7 +69,7 @@ def task_timing(sched: Scheduler, nominal_triggered_us: int) -> dict[str, Any]:
         periodic = task.period_us is not None
         nominal = task.period_us if periodic else nominal_triggered_us
         n = len(start)
-        rate = (n - 1) * 1e6 / (start[-1] - start[0]) if n >= 2 and start[-1] > start[0] else 0.0
+        rate = mean_rate_hz(start)
         err = np.abs(start - planned)
         e = dist(err)
         out[name] = {

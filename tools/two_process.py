@@ -114,6 +114,20 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
         for k in ("frames", "located", "not_found", "processing_ms"):
             v[k] = gs.get(k)
         summary["groundstation"] = gs
+        ts = gs.get("timesync", {})
+        timing_file = out / "timing.json"
+        if timing_file.exists():
+            timing = json.loads(timing_file.read_text())
+            ground = {"clock": "host monotonic" if mode == "realtime" else "session (lockstep)",
+                      "timesync": ts}
+            epoch = summary.get("wall_clock_epoch_monotonic_us")
+            if epoch is not None and ts.get("samples"):
+                mcu2_offset = timing["computers"]["mcu2"]["configured_offset_us"]
+                true = mcu2_offset - epoch  # MCU2 clock − ground PC clock
+                ground["true_offset_us"] = true
+                ground["timesync_error_us"] = ts["offset_us_median"] - true
+            timing["computers"]["ground_pc"] = ground
+            timing_file.write_text(json.dumps(timing, indent=2) + "\n")
     with open(out / "summary.json", "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=2)
         f.write("\n")
