@@ -161,6 +161,11 @@ class VehicleSim:
         self.modem_up = self._link("modem_up", cfg.modem)
         self.modem_down = self._link("modem_down", cfg.modem)
         self.tlog = TlogWriter(self.out / "modem.tlog") if self.out else None
+        # The fixes MCU2 received (what the paper's Fig. 8 plots), flushed like truth.csv.
+        self.fixes_csv = open(self.out / "fixes.csv", "w", encoding="ascii") if self.out \
+            else None
+        if self.fixes_csv:
+            self.fixes_csv.write("exposure_s,received_s,x_m,y_m,z_m,source\n")
         self._rx_side, self._rx_feed = InMemoryPair("radio")
         self.radio = MavlinkEndpoint(self._rx_side, VEHICLE_SYSID, MCU2_COMPID)
         self.uplink_counts: dict[str, int] = {}
@@ -178,6 +183,7 @@ class VehicleSim:
                                        on_land=self.mcu1.land, on_setpoint=self._on_setpoint,
                                        armed=True)
         self.vision_errors: list[float] = []
+        self._fixes_flushed_us = 0
         # End-to-end timing of each fix (timing.json): see `_lateral`.
         self.frame_arrival_us: dict[int, int] = {}
         self._fix_path: dict[int, tuple[int, int, int, int]] = {}
@@ -280,7 +286,17 @@ class VehicleSim:
         if self.frame_sink is not None:
             self.frame_sink(exposure_us, self.clock.now_us(), left, right)
 
+    def _log_fix(self, now_us: int, meas: PositionMeasurement) -> None:
+        if self.fixes_csv:
+            x, y, z = meas.position_m
+            self.fixes_csv.write(f"{meas.exposure_us / 1e6!r},{now_us / 1e6!r},{x!r},{y!r},"
+                                 f"{z!r},{meas.source}\n")
+            if now_us - self._fixes_flushed_us >= 100_000:
+                self.fixes_csv.flush()
+                self._fixes_flushed_us = now_us
+
     def _lateral(self, t_us: int, meas: PositionMeasurement) -> None:
+        self._log_fix(t_us, meas)
         local = self.mcu2_clock.local_us
         stamped = PositionMeasurement(local(meas.exposure_us), meas.position_m, meas.yaw_rad,
                                       meas.source)
@@ -391,6 +407,9 @@ class VehicleSim:
     def close(self) -> None:
         """Close logs and buses (idempotent)."""
         self.truth.close()
+        if self.fixes_csv:
+            self.fixes_csv.close()
+            self.fixes_csv = None
         if self.tlog is not None:
             self.tlog.close()
             self.tlog = None

@@ -2,7 +2,8 @@
 
 Reads `summary.json` and `timing.json` (and `timing_samples.npz` for the histograms);
 `--plots` writes PNGs next to them with matplotlib: release-error histograms per task,
-latency histograms per link and the end-to-end latency decomposition.
+latency histograms per link, the end-to-end latency decomposition, and the flight in the
+manner of the paper's Figs. 7–10 (`tools/flight_plots.py`).
 """
 
 from __future__ import annotations
@@ -153,7 +154,9 @@ def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list
     for t in tables(summary, timing):
         con.print(t)
     if with_plots:
-        paths = plots(dir_)
+        from tools.flight_plots import flight_plots
+
+        paths = plots(dir_) + flight_plots(dir_, tuple(summary["setpoint_m"]))
         for p in paths:
             con.print(f"wrote {p}")
         return paths

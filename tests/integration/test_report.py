@@ -1,0 +1,49 @@
+"""`sitl report DIR [--plots]` on a real session directory."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tools.config import load_config
+from tools.session import InProcessSession
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def session_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("report")
+    InProcessSession(load_config(overrides=["session.duration_s=6"]), out).run()
+    return out
+
+
+def test_report_prints_the_tables(session_dir):
+    r = subprocess.run([sys.executable, "-m", "tools.sitl_cli", "report", str(session_dir)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120,
+                       env={"COLUMNS": "200", "PATH": "/usr/bin:/bin"})
+    assert r.returncode == 0, r.stderr
+    for word in ("attitude_loop", "lateral_loop", "modem_up", "capture_usb", "total", "mcu1"):
+        assert word in r.stdout, word
+
+
+def test_plots_are_written_and_non_empty(session_dir):
+    r = subprocess.run([sys.executable, "-m", "tools.sitl_cli", "report", str(session_dir),
+                        "--plots"], cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    for name in ("release_error.png", "link_latency.png", "latency_decomposition.png",
+                 "flight_attitude.png", "flight_position.png", "flight_velocity.png",
+                 "flight_lateral_control.png", "flight_altitude.png", "flight_pwm.png"):
+        p = session_dir / name
+        assert p.exists() and p.stat().st_size > 5000, name
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_on_a_non_session_directory_exits_2(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "tools.sitl_cli", "report", str(tmp_path)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "not a session directory" in r.stderr

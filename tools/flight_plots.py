@@ -1,0 +1,114 @@
+"""Flight plots in the manner of the paper's Figs. 7–10, from a session directory.
+
+`flight_attitude.png` (Fig. 7: ψ, θ, φ), `flight_position.png` (Fig. 8: x–y position from
+vision against truth), `flight_velocity.png` (Fig. 9: translational velocities),
+`flight_lateral_control.png` (Fig. 10: control signals of the front and left lateral motors,
+M5 and M8), plus `flight_altitude.png` and `flight_pwm.png` (all 8 PWMs).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _load(dir_: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    truth = np.genfromtxt(dir_ / "truth.csv", delimiter=",", names=True)
+    fixes_path = dir_ / "fixes.csv"
+    fixes = None
+    if fixes_path.exists() and fixes_path.stat().st_size > 0:
+        f = np.genfromtxt(fixes_path, delimiter=",", names=True, dtype=None, encoding="ascii")
+        if f.size > 1:
+            fixes = f
+    return truth, fixes
+
+
+def flight_plots(dir_: Path, setpoint: tuple[float, float, float]) -> list[Path]:
+    """Write the flight figures; return their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d, fixes = _load(dir_)
+    t = d["t_s"]
+    out: list[Path] = []
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        p = dir_ / name
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        out.append(p)
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    for ax, key, label in zip(axes, ("psi_rad", "theta_rad", "phi_rad"),
+                              ("yaw ψ", "pitch θ", "roll φ"), strict=True):
+        ax.plot(t, np.degrees(d[key]))
+        ax.set_ylabel(f"{label} (°)")
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title("Attitude (cf. paper Fig. 7)")
+    save(fig, "flight_attitude.png")
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for ax, key, i, label in ((axes[0], "x_m", 0, "x"), (axes[1], "y_m", 1, "y")):
+        ax.plot(t, d[key], label="truth")
+        if fixes is not None:
+            ax.plot(fixes["exposure_s"], fixes[key], ".", ms=2, label="vision fix (at exposure)")
+        ax.axhline(setpoint[i], color="k", lw=0.8, ls="--", label="setpoint")
+        ax.set_ylabel(f"{label} (m)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title("Position in the x–y plane (cf. paper Fig. 8)")
+    save(fig, "flight_position.png")
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    for ax, key, label in zip(axes, ("vx_m_s", "vy_m_s", "vz_m_s"), ("ẋ", "ẏ", "ż"),
+                              strict=True):
+        ax.plot(t, d[key])
+        ax.set_ylabel(f"{label} (m/s)")
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title("Translational velocities (cf. paper Fig. 9)")
+    save(fig, "flight_velocity.png")
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for ax, key, label in ((axes[0], "pwm5_us", "front lateral motor M5"),
+                           (axes[1], "pwm8_us", "left lateral motor M8")):
+        ax.plot(t, d[key])
+        ax.set_ylabel("PWM (µs)")
+        ax.set_title(label, fontsize=9)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle("Control signals of the lateral motors (cf. paper Fig. 10)")
+    save(fig, "flight_lateral_control.png")
+
+    fig, ax = plt.subplots(figsize=(8, 3))
+    ax.plot(t, d["z_m"], label="truth")
+    if fixes is not None:
+        ax.plot(fixes["exposure_s"], fixes["z_m"], ".", ms=2, label="vision fix")
+    ax.axhline(setpoint[2], color="k", lw=0.8, ls="--", label="setpoint")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("altitude z (m)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Altitude")
+    save(fig, "flight_altitude.png")
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for i in range(1, 5):
+        axes[0].plot(t, d[f"pwm{i}_us"], label=f"M{i}")
+    for i in range(5, 9):
+        axes[1].plot(t, d[f"pwm{i}_us"], label=f"M{i}")
+    axes[0].set_title("main rotors M1–M4", fontsize=9)
+    axes[1].set_title("lateral rotors M5–M8", fontsize=9)
+    for ax in axes:
+        ax.set_ylabel("PWM (µs)")
+        ax.legend(fontsize=8, ncol=4)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    save(fig, "flight_pwm.png")
+    return out
