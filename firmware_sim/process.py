@@ -122,6 +122,8 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
     vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener, truth)
     if vp.vehicle.position_source == "stereo":
         vp.accept_ground_station()
+    if isinstance(vp.clock, WallClock):
+        vp.clock.restart()  # session time 0 = now, not when the tasks were tabled
     wall0 = time.perf_counter()
     try:
         vp.sched.run_until(s_to_us(cfg.session.duration_s))

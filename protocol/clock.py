@@ -72,6 +72,11 @@ class WallClock:
     def now_us(self) -> int:
         return (time.monotonic_ns() - self._t0_ns) // 1000
 
+    def restart(self) -> None:
+        """Move session time 0 to now (before a session starts: e.g. after waiting for a
+        peer to connect, so the first deadlines are not already in the past)."""
+        self._t0_ns = time.monotonic_ns()
+
     @property
     def epoch_monotonic_us(self) -> int:
         """Session time 0 on the host's monotonic clock (µs), shared by local processes."""
