@@ -118,12 +118,14 @@ class Scheduler:
 
     def trigger(self, task: Task, t_us: int, payload: Any = None) -> None:
         """Release a triggered task at session time `t_us` with `payload`."""
-        self._push(t_us, task.priority, task, payload)
+        self._seq += 1
+        heapq.heappush(self._heap, (int(t_us), task.priority, self._seq, task, payload))
 
     def at(self, t_us: int, fn: Callable[..., Any], *args: Any,
            priority: int = PRIO_DELIVERY) -> None:
         """Run fn(*args) once at session time `t_us` (e.g. a wire delivering a message)."""
-        self._push(t_us, priority, fn, args)
+        self._seq += 1
+        heapq.heappush(self._heap, (int(t_us), priority, self._seq, fn, args))
 
     def _push(self, t_us: int, prio: int, item: Any, payload: Any) -> None:
         self._seq += 1
@@ -139,50 +141,102 @@ class Scheduler:
         heap = self._heap
         clock = self.clock
         pop = heapq.heappop
+        push = heapq.heappush
         perf = time.perf_counter_ns
         simulated = self.simulated
         while heap and heap[0][0] <= t_end_us and not self.stopped:
             t, prio, _, item, payload = pop(heap)
             now = clock.sleep_until(t)
-            if not isinstance(item, Task):
+            if type(item) is not Task and not isinstance(item, Task):
                 item(*payload)
                 continue
             task = item
-            while True:
+            period = task.period_us
+            if period is None:  # triggered
                 c0 = perf()
-                if task.period_us is None:
-                    task.fn(now, payload)
-                else:
-                    task.fn(now)
+                task.fn(now, payload)
                 c1 = perf()
                 end = now if simulated else clock.now_us()
-                nxt = 0
-                if task.period_us is not None:
-                    task.k += 1
-                    nxt = task.view.session_us(task.local_deadline(task.k))
-                    if end > nxt:
-                        task.overruns += 1
-                    if now >= nxt:
-                        task.missed += 1
-                if task.budget_us is not None and (c1 - c0) // 1000 > task.budget_us:
+            elif task.batch and simulated:
+                self._run_batch(task, t, prio, t_end_us)
+                continue
+            else:
+                c0 = perf()
+                task.fn(now)
+                c1 = perf()
+                end = now if simulated else clock.now_us()
+                task.k += 1
+                view = task.view
+                local = task.phase_us + task.k * period  # task.local_deadline(task.k)
+                nxt = local - view.offset_us if view.drift_ppm == 0.0 else \
+                    view.session_us(local)
+                if end > nxt:
                     task.overruns += 1
-                rec = task.records
-                if rec is not None:
-                    rec.planned.append(t)
-                    rec.start.append(now)
-                    rec.end.append(end)
-                    rec.cpu_ns.append(c1 - c0)
-                if task.period_us is None:
-                    break
-                if (task.batch and simulated and nxt <= t_end_us and not self.stopped
-                        and (not heap or (nxt, prio) < (heap[0][0], heap[0][1]))):
-                    t = nxt
-                    now = clock.sleep_until(t)
-                    continue
-                self._push(nxt, prio, task, None)
-                break
+                if now >= nxt:
+                    task.missed += 1
+                self._seq += 1
+                push(heap, (nxt, prio, self._seq, task, None))
+            if task.budget_us is not None and (c1 - c0) // 1000 > task.budget_us:
+                task.overruns += 1
+            rec = task.records
+            if rec is not None:
+                rec.planned.append(t)
+                rec.start.append(now)
+                rec.end.append(end)
+                rec.cpu_ns.append(c1 - c0)
         if not self.stopped:
             clock.sleep_until(t_end_us)
+
+    def _run_batch(self, task: Task, t: int, prio: int, t_end_us: int) -> None:
+        """A `batch` periodic task on SimClock, released at `t` (already popped).
+
+        Releases run back to back while the next one comes before every queued event (or at
+        the same time with a lower priority number) and no later than `t_end_us`; then the
+        next release goes back on the queue. The same order, checks and records as one
+        release at a time through the queue (on SimClock start == end == planned).
+        """
+        heap = self._heap
+        clock = self.clock
+        perf = time.perf_counter_ns
+        fn = task.fn
+        period, phase, budget = task.period_us, task.phase_us, task.budget_us
+        view = task.view
+        # Local → session time without the call when the view has no drift (exact).
+        offset = view.offset_us if view.drift_ppm == 0.0 else None
+        session_us = view.session_us
+        rec = task.records
+        if rec is not None:
+            planned, start, end, cpu = (rec.planned.append, rec.start.append, rec.end.append,
+                                        rec.cpu_ns.append)
+        k = task.k
+        while True:
+            now = clock.sleep_until(t)
+            c0 = perf()
+            fn(now)
+            c1 = perf()
+            k += 1
+            task.k = k
+            nxt = phase + k * period - offset if offset is not None else \
+                session_us(phase + k * period)
+            if now > nxt:
+                task.overruns += 1
+            if now >= nxt:
+                task.missed += 1
+            if budget is not None and (c1 - c0) // 1000 > budget:
+                task.overruns += 1
+            if rec is not None:
+                planned(t)
+                start(now)
+                end(now)
+                cpu(c1 - c0)
+            if nxt > t_end_us or self.stopped:
+                break
+            if heap:
+                h = heap[0]
+                if nxt > h[0] or (nxt == h[0] and prio >= h[1]):
+                    break
+            t = nxt
+        self._push(nxt, prio, task, None)
 
     def stop(self) -> None:
         """Stop `run_until` after the current event (e.g. a failsafe ends the session)."""

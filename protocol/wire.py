@@ -10,6 +10,7 @@ CAN bus are real byte/frame paths with modelled timing, deterministic on `SimClo
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Callable
 
@@ -48,6 +49,45 @@ class SerialWire:
             self.port.close()
 
 
+class _WireFrame(can.Message):
+    """A frame in flight on a `CanWire`: the sender's `Message` as it was when sent.
+
+    python-can's virtual bus deep-copies every frame for each receiver; `copy.deepcopy` of a
+    plain `Message` spends most of its ~8 µs in the generic reduce path for the `bytearray`
+    payload. This subclass gives the same deep copy (every field; payload and channel
+    copied) in a third of the time, and what a receiver gets is a plain `can.Message`.
+    """
+
+    __slots__ = ()
+
+    @classmethod
+    def snapshot(cls, msg: can.Message) -> _WireFrame:
+        """Every field of `msg`, its payload copied (later changes to `msg` do not travel)."""
+        f = cls.__new__(cls)
+        f.timestamp = msg.timestamp
+        f.arbitration_id = msg.arbitration_id
+        f.is_extended_id = msg.is_extended_id
+        f.is_remote_frame = msg.is_remote_frame
+        f.is_error_frame = msg.is_error_frame
+        f.channel = msg.channel
+        f.dlc = msg.dlc
+        f.data = bytearray(msg.data)
+        f.is_fd = msg.is_fd
+        f.is_rx = msg.is_rx
+        f.bitrate_switch = msg.bitrate_switch
+        f.error_state_indicator = msg.error_state_indicator
+        return f
+
+    def __deepcopy__(self, memo: dict | None) -> can.Message:
+        return can.Message(
+            timestamp=self.timestamp, arbitration_id=self.arbitration_id,
+            is_extended_id=self.is_extended_id, is_remote_frame=self.is_remote_frame,
+            is_error_frame=self.is_error_frame, channel=copy.deepcopy(self.channel, memo),
+            dlc=self.dlc, data=bytearray(self.data), is_fd=self.is_fd, is_rx=self.is_rx,
+            bitrate_switch=self.bitrate_switch,
+            error_state_indicator=self.error_state_indicator)
+
+
 class CanWire:
     """One node-to-node direction of a CAN bus; frames are sent on the bus at delivery time."""
 
@@ -67,8 +107,11 @@ class CanWire:
     def send(self, now_us: int, msg: can.Message) -> None:
         """Queue a frame on the bus now; the receiver gets it at the modelled time."""
         nbytes = (self.FRAME_OVERHEAD_BITS + 8 * len(msg.data) + 7) // 8
-        for t in self.link.send(now_us, nbytes):
-            self.scheduler.at(t, self._deliver, msg, priority=PRIO_DELIVERY)
+        times = self.link.send(now_us, nbytes)
+        if times:
+            frame = _WireFrame.snapshot(msg)
+            for t in times:
+                self.scheduler.at(t, self._deliver, frame, priority=PRIO_DELIVERY)
 
     def _deliver(self, msg: can.Message) -> None:
         self.tx.send(msg)

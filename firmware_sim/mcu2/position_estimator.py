@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from firmware_sim.mcu1.attitude_estimator import inv3
+
 
 @dataclass
 class PositionEstimate:
@@ -33,6 +35,33 @@ def _transition(dt: float) -> tuple[np.ndarray, np.ndarray]:
     return F, B
 
 
+class _ModelCache:
+    """(F, B, Q) of the constant-velocity model per step length in µs, built once.
+
+    Fixes come at a few distinct intervals (the camera period, the link's delays), so the
+    matrices repeat; the arrays are read-only and are the very ones `_transition` builds.
+    """
+
+    MAX_ENTRIES = 256
+
+    def __init__(self, accel_noise_m_s2: float) -> None:
+        self.q = accel_noise_m_s2
+        self._entries: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def get(self, dt_us: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        e = self._entries.get(dt_us)
+        if e is None:
+            F, B = _transition(dt_us * 1e-6)
+            G = B  # white acceleration noise enters like the control input
+            Q = G @ G.T * self.q**2
+            for a in (F, B, Q):
+                a.flags.writeable = False
+            if len(self._entries) >= self.MAX_ENTRIES:
+                self._entries.clear()
+            e = self._entries[dt_us] = (F, B, Q)
+        return e
+
+
 class LatencyAwarePositionFilter:
     """Constant-velocity Kalman filter driven by the commanded acceleration."""
 
@@ -42,10 +71,12 @@ class LatencyAwarePositionFilter:
         kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])
         kf.R = np.eye(3) * measurement_noise_m**2
         kf.P = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+        kf.inv = inv3  # filterpy's hook for the 3×3 inversion of S (a third of the cost)
         self.kf = kf
         self.t_us: int | None = None
         self.rejected_old = 0
         self.fixes = 0
+        self._model = _ModelCache(accel_noise_m_s2)
 
     def update(self, exposure_us: int, position: tuple[float, float, float],
                accel_cmd: tuple[float, float, float]) -> bool:
@@ -59,12 +90,13 @@ class LatencyAwarePositionFilter:
         if exposure_us <= self.t_us:
             self.rejected_old += 1
             return False
-        dt = (exposure_us - self.t_us) * 1e-6
-        F, B = _transition(dt)
-        G = B  # white acceleration noise enters like the control input
-        Q = G @ G.T * self.q**2
-        kf.predict(u=np.asarray(accel_cmd), B=B, F=F, Q=Q)
-        kf.update(np.asarray(position))
+        if self._model.q != self.q:  # the noise level was changed: rebuild the models
+            self._model = _ModelCache(self.q)
+        # The filter's own F, B, Q (set rather than passed: filterpy then skips its scalar
+        # checks); the fix is already the 1-D z filterpy's reshape would make.
+        kf.F, kf.B, kf.Q = self._model.get(exposure_us - self.t_us)
+        kf.predict(u=np.asarray(accel_cmd))
+        kf.update(np.array(position, dtype=float), H=kf.H)
         self.t_us = exposure_us
         self.fixes += 1
         return True
@@ -72,8 +104,7 @@ class LatencyAwarePositionFilter:
     def estimate_at(self, t_us: int, accel_cmd: tuple[float, float, float]) -> PositionEstimate:
         """The state extrapolated from the last exposure to `t_us`."""
         assert self.t_us is not None, "no fix yet"
-        dt = max(0, t_us - self.t_us) * 1e-6
-        F, B = _transition(dt)
+        F, B, _ = self._model.get(max(0, t_us - self.t_us))
         x = F @ self.kf.x + B @ np.asarray(accel_cmd)
         return PositionEstimate(t_us, (float(x[0]), float(x[1]), float(x[2])),
                                 (float(x[3]), float(x[4]), float(x[5])))

@@ -8,7 +8,9 @@ and f_i = k ω_i². Attitude is integrated as a unit quaternion and read out as 
 angles (24); the aircraft cannot sink below z = 0 (ground contact).
 
 The step is written in scalar Python on purpose: for 3-vectors that is several times faster
-than numpy, and a 1 kHz plant must cost only a few µs per step for ≥ 50× real time.
+than numpy, and a 1 kHz plant must cost only a few µs per step for ≥ 50× real time. It is
+unrolled (the sparse wrench W f over the entries W can have, rotor by rotor) and computes each
+quantity once; the accelerometer's specific force is evaluated only when read.
 Integration: exact first-order motor lag, velocity-Verlet translation (exact for the step's
 constant acceleration), midpoint (RK2) body rates, rotation by the step's mean rate.
 """
@@ -17,10 +19,52 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
 from firmware_sim.vehicle.rotors import MAIN, N_ROTORS, motor_maps, rotor_geometry, wrench_matrix
 from protocol.frames import euler_zyx_to_quat, quat_to_euler_zyx
+
+if TYPE_CHECKING:
+    import numpy as np
+
+# Where W (rows F_x, F_y, F_z, τ_x, τ_y, τ_z) can be non-zero for this rotor geometry
+# (`rotors.rotor_geometry`): M1..M4 push along body z, M5/M7 along ±x, M6/M8 along ∓y, and each
+# lateral rotor's extra lift lands on its main neighbour. `Aircraft.step` is unrolled over
+# exactly these entries, in this order.
+_WRENCH_PATTERN = ((0, (4, 6)), (1, (5, 7)), (2, (0, 1, 2, 3, 4, 5, 6, 7)),
+                   (3, (1, 3, 4, 5, 6, 7)), (4, (0, 2, 4, 5, 6, 7)), (5, (0, 1, 2, 3)))
+
+
+def _sparse_wrench(W: np.ndarray) -> tuple[float, ...]:
+    """The coefficients of W the step multiplies, flat in `_WRENCH_PATTERN` order.
+
+    An entry |W| ≤ 1e-15 counts as zero (as a rounding residue of the geometry); a non-zero
+    entry outside the pattern means the geometry changed and the step must be re-unrolled.
+    """
+    coef = []
+    for r, cols in _WRENCH_PATTERN:
+        for i in range(N_ROTORS):
+            w = float(W[r, i])
+            if i in cols:
+                coef.append(w if abs(w) > 1e-15 else 0.0)
+            elif abs(w) > 1e-15:
+                raise ValueError(f"wrench matrix entry W[{r}, {i}] = {w} is outside the "
+                                 "unrolled pattern of Aircraft.step")
+    return tuple(coef)
+
+
+_sin, _cos, _sqrt = math.sin, math.cos, math.sqrt
+
+
+def _rotation(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
+    """R (eq. 24) of a unit quaternion, body → inertial, row by row (9 floats)."""
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    return (1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy))
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,9 +98,7 @@ class Aircraft:
         self.k = [m.k for m in self.maps]
         W = wrench_matrix(vehicle, rotors)
         self.W = W
-        # Sparse rows of W: [(rotor index, coefficient), ...] for each wrench component.
-        self._rows = [[(i, float(W[r, i])) for i in range(N_ROTORS) if abs(W[r, i]) > 1e-15]
-                      for r in range(6)]
+        self._wrench_coef = _sparse_wrench(W)
         self.alpha = [
             1.0 - math.exp(-self.dt / (rotors.main_time_constant_s if i in MAIN
                                        else rotors.lateral_time_constant_s))
@@ -64,6 +106,12 @@ class Aircraft:
         ]
         _, _, spin = rotor_geometry(vehicle)
         self._gyro_coef = [-rotors.rotor_inertia_kg_m2 * float(spin[i]) for i in MAIN]
+        # Constants of the step, unpacked at once (the step is ~60 float operations, so every
+        # attribute look-up counts); each is the very value the equations below used to read.
+        Jx, Jy, Jz = self.Jx, self.Jy, self.Jz
+        kdx, kdy, kdz = self.kd
+        self._consts = (self.dt, 0.5 * self.dt, self.mass, self.g, self.mass * self.g,
+                        -kdx, -kdy, -kdz, *self.kf, Jx, Jy, Jz, Jz - Jy, Jx - Jz, Jy - Jx)
         # State.
         self.t_us = 0
         self.pos = [0.0, 0.0, 0.0]
@@ -73,7 +121,9 @@ class Aircraft:
         self.omega = [0.0] * N_ROTORS
         self.omega_cmd = [0.0] * N_ROTORS
         self.pwm = [rotors.pwm_min_us] * N_ROTORS
-        self.specific_force = [0.0, 0.0, self.g]  # body frame, what an accelerometer feels
+        # Specific force in the body frame (what an accelerometer feels): a list, or the step's
+        # (attitude, non-gravitational force) it is computed from when first read.
+        self._sf: list[float] | tuple[float, ...] = [0.0, 0.0, self.g]
         self.on_ground = False
 
     # -- set-up ----------------------------------------------------------------------------
@@ -111,96 +161,99 @@ class Aircraft:
         """Current rotor thrusts f_i = k_i ω_i² (N)."""
         return [self.k[i] * self.omega[i] * self.omega[i] for i in range(N_ROTORS)]
 
-    def step(self) -> None:
-        """Advance the plant by one fixed step dt."""
-        dt = self.dt
-        om, cmd, al, k = self.omega, self.omega_cmd, self.alpha, self.k
-        f = [0.0] * N_ROTORS
-        for i in range(N_ROTORS):
-            w = om[i] + (cmd[i] - om[i]) * al[i]
-            om[i] = w
-            f[i] = k[i] * w * w
-        wr = [0.0] * 6
-        for r, row in enumerate(self._rows):
-            s = 0.0
-            for i, c in row:
-                s += c * f[i]
-            wr[r] = s
-        fbx, fby, fbz, tx, ty, tz = wr
+    def step(self, t_us: int | None = None) -> None:
+        """Advance the plant by one fixed step dt.
+
+        `t_us` (the scheduler's release time) is accepted and ignored, so that the step can
+        be a periodic task's callable itself; the plant keeps its own time `self.t_us`.
+        """
+        (dt, h, m, g, mg, nkdx, nkdy, nkdz, kfx, kfy, kfz, Jx, Jy, Jz, Jzy, Jxz,
+         Jyx) = self._consts
+        # Rotor speeds: exact first-order lag towards the PWM command; thrusts f_i = k_i ω_i².
+        o0, o1, o2, o3, o4, o5, o6, o7 = self.omega
+        c0, c1, c2, c3, c4, c5, c6, c7 = self.omega_cmd
+        a0, a1, a2, a3, a4, a5, a6, a7 = self.alpha
+        k0, k1, k2, k3, k4, k5, k6, k7 = self.k
+        o0 += (c0 - o0) * a0
+        o1 += (c1 - o1) * a1
+        o2 += (c2 - o2) * a2
+        o3 += (c3 - o3) * a3
+        o4 += (c4 - o4) * a4
+        o5 += (c5 - o5) * a5
+        o6 += (c6 - o6) * a6
+        o7 += (c7 - o7) * a7
+        self.omega = [o0, o1, o2, o3, o4, o5, o6, o7]
+        f0, f1, f2, f3 = k0 * o0 * o0, k1 * o1 * o1, k2 * o2 * o2, k3 * o3 * o3
+        f4, f5, f6, f7 = k4 * o4 * o4, k5 * o5 * o5, k6 * o6 * o6, k7 * o7 * o7
+        # Body wrench W f, unrolled over the non-zero entries of W (`_sparse_wrench`), summed
+        # in rotor order.
+        (x4, x6, y5, y7, z0, z1, z2, z3, z4, z5, z6, z7, p1, p3, p4, p5, p6, p7,
+         q0, q2, q4, q5, q6, q7, r0, r1, r2, r3) = self._wrench_coef
+        fbx = x4 * f4 + x6 * f6
+        fby = y5 * f5 + y7 * f7
+        fbz = z0 * f0 + z1 * f1 + z2 * f2 + z3 * f3 + z4 * f4 + z5 * f5 + z6 * f6 + z7 * f7
+        tx = p1 * f1 + p3 * f3 + p4 * f4 + p5 * f5 + p6 * f6 + p7 * f7
+        ty = q0 * f0 + q2 * f2 + q4 * f4 + q5 * f5 + q6 * f6 + q7 * f7
+        tz = r0 * f0 + r1 * f1 + r2 * f2 + r3 * f3
 
         qw, qx, qy, qz = self.q
-        # R (eq. 24) from the quaternion, body → inertial.
-        r00 = 1 - 2 * (qy * qy + qz * qz)
-        r01 = 2 * (qx * qy - qw * qz)
-        r02 = 2 * (qx * qz + qw * qy)
-        r10 = 2 * (qx * qy + qw * qz)
-        r11 = 1 - 2 * (qx * qx + qz * qz)
-        r12 = 2 * (qy * qz - qw * qx)
-        r20 = 2 * (qx * qz - qw * qy)
-        r21 = 2 * (qy * qz + qw * qx)
-        r22 = 1 - 2 * (qx * qx + qy * qy)
+        # R (eq. 24) from the quaternion, body → inertial (as `_rotation`, inlined).
+        xx, yy, zz = qx * qx, qy * qy, qz * qz
+        xy, xz, yz = qx * qy, qx * qz, qy * qz
+        wx, wy, wz = qw * qx, qw * qy, qw * qz
+        r00, r01, r02 = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
+        r10, r11, r12 = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)
+        r20, r21, r22 = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
 
         vx, vy, vz = self.vel
-        kd = self.kd
-        dx, dy, dz = -kd[0] * vx, -kd[1] * vy, -kd[2] * vz  # F_d = −K_d v (25)
-        m = self.mass
-        # Non-gravitational force in the inertial frame: R F_B + F_d (23, 25).
-        nx = r00 * fbx + r01 * fby + r02 * fbz + dx
-        ny = r10 * fbx + r11 * fby + r12 * fbz + dy
-        nz = r20 * fbx + r21 * fby + r22 * fbz + dz
-        ax, ay, az = nx / m, ny / m, nz / m - self.g  # (44)–(46)
-        # Specific force in the body frame: Rᵀ (non-gravitational force) / m.
-        sf = self.specific_force
-        sf[0] = (r00 * nx + r10 * ny + r20 * nz) / m
-        sf[1] = (r01 * nx + r11 * ny + r21 * nz) / m
-        sf[2] = (r02 * nx + r12 * ny + r22 * nz) / m
+        # Non-gravitational force in the inertial frame: R F_B + F_d, F_d = −K_d v (23, 25).
+        nx = r00 * fbx + r01 * fby + r02 * fbz + nkdx * vx
+        ny = r10 * fbx + r11 * fby + r12 * fbz + nkdy * vy
+        nz = r20 * fbx + r21 * fby + r22 * fbz + nkdz * vz
+        ax, ay, az = nx / m, ny / m, nz / m - g  # (44)–(46)
+        # The accelerometer's specific force Rᵀ n / m is evaluated when it is read.
+        self._sf = (qw, qx, qy, qz, nx, ny, nz)
 
+        # Velocity Verlet, exact for the step's constant acceleration (h = dt/2).
         pos = self.pos
-        pos[0] += (vx + 0.5 * ax * dt) * dt
-        pos[1] += (vy + 0.5 * ay * dt) * dt
-        pos[2] += (vz + 0.5 * az * dt) * dt
+        pos[0] += (vx + ax * h) * dt
+        pos[1] += (vy + ay * h) * dt
+        pos[2] += (vz + az * h) * dt
         vx += ax * dt
         vy += ay * dt
         vz += az * dt
 
         p, q, r = self.rates
-        Jx, Jy, Jz = self.Jx, self.Jy, self.Jz
-        kf = self.kf
-        # Gyroscopic torque τ_g = Ω × H_rotors, H along body z from the main rotors.
-        hz = 0.0
-        for c, i in zip(self._gyro_coef, MAIN, strict=True):
-            hz += c * om[i]
-        gx, gy = q * hz, -p * hz
+        # Gyroscopic torque τ_g = Ω × H_rotors = (q h_z, −p h_z, 0), H along body z from the
+        # main rotors.
+        g0, g1, g2, g3 = self._gyro_coef
+        hz = g0 * o0 + g1 * o1 + g2 * o2 + g3 * o3
         # J Ω̇ = τ − Ω × JΩ − τ_g − τ_f  (37), (47), integrated by the midpoint rule (RK2):
         # forward Euler would pump energy into a free tumble (+0.3 % in 10 s at 1 kHz).
-        pd = (tx - (q * r * (Jz - Jy)) - gx - kf[0] * p) / Jx
-        qd = (ty - (r * p * (Jx - Jz)) - gy - kf[1] * q) / Jy
-        rd = (tz - (p * q * (Jy - Jx)) - kf[2] * r) / Jz
-        h = 0.5 * dt
+        pd = (tx - (q * r * Jzy) - q * hz - kfx * p) / Jx
+        qd = (ty - (r * p * Jxz) + p * hz - kfy * q) / Jy
+        rd = (tz - (p * q * Jyx) - kfz * r) / Jz
         pm, qm, rm = p + pd * h, q + qd * h, r + rd * h
-        gx, gy = qm * hz, -pm * hz
-        pd = (tx - (qm * rm * (Jz - Jy)) - gx - kf[0] * pm) / Jx
-        qd = (ty - (rm * pm * (Jx - Jz)) - gy - kf[1] * qm) / Jy
-        rd = (tz - (pm * qm * (Jy - Jx)) - kf[2] * rm) / Jz
-        p0, q0, r0 = p, q, r
-        p += pd * dt
-        q += qd * dt
-        r += rd * dt
+        pd = (tx - (qm * rm * Jzy) - qm * hz - kfx * pm) / Jx
+        qd = (ty - (rm * pm * Jxz) + pm * hz - kfy * qm) / Jy
+        rd = (tz - (pm * qm * Jyx) - kfz * rm) / Jz
+        pn, qn, rn = p + pd * dt, q + qd * dt, r + rd * dt
 
         # Rotation by the step's mean rate: q ← q ⊗ exp(Ω̄ dt / 2), Ω̄ = (Ω₀ + Ω₁) / 2.
-        wx, wy, wz = 0.5 * (p0 + p), 0.5 * (q0 + q), 0.5 * (r0 + r)
-        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+        wx, wy, wz = 0.5 * (p + pn), 0.5 * (q + qn), 0.5 * (r + rn)
+        p, q, r = pn, qn, rn
+        wn = _sqrt(wx * wx + wy * wy + wz * wz)
         if wn > 1e-12:
-            half = 0.5 * wn * dt
-            s = math.sin(half) / wn
-            ew, ex, ey, ez = math.cos(half), wx * s, wy * s, wz * s
+            half = wn * h
+            s = _sin(half) / wn
+            ew, ex, ey, ez = _cos(half), wx * s, wy * s, wz * s
             qw, qx, qy, qz = (
                 qw * ew - qx * ex - qy * ey - qz * ez,
                 qw * ex + qx * ew + qy * ez - qz * ey,
                 qw * ey - qx * ez + qy * ew + qz * ex,
                 qw * ez + qx * ey - qy * ex + qz * ew,
             )
-            n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            n = 1.0 / _sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
             self.q = [qw * n, qx * n, qy * n, qz * n]
 
         # Ground contact: the aircraft cannot sink below z = 0; resting on it, it stays put.
@@ -208,7 +261,7 @@ class Aircraft:
             pos[2] = 0.0
             if vz < 0.0:
                 vz = 0.0
-            if nz <= m * self.g:
+            if nz <= mg:
                 vx = vy = vz = 0.0
                 p = q = r = 0.0
                 self.on_ground = True
@@ -218,19 +271,32 @@ class Aircraft:
         self.rates = [p, q, r]
         self.t_us += self.dt_us
 
+    @property
+    def specific_force(self) -> list[float]:
+        """Body-frame specific force of the last step, Rᵀ (R F_B + F_d) / m (m/s²)."""
+        sf = self._sf
+        if type(sf) is not list:
+            qw, qx, qy, qz, nx, ny, nz = sf
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(qw, qx, qy, qz)
+            m = self.mass
+            sf = self._sf = [(r00 * nx + r10 * ny + r20 * nz) / m,
+                             (r01 * nx + r11 * ny + r21 * nz) / m,
+                             (r02 * nx + r12 * ny + r22 * nz) / m]
+        return sf
+
+    @specific_force.setter
+    def specific_force(self, value: list[float]) -> None:
+        self._sf = [float(v) for v in value]
+
     # -- read-out --------------------------------------------------------------------------
     def euler(self) -> tuple[float, float, float]:
         """(ψ, θ, φ) of the current attitude."""
-        return quat_to_euler_zyx(tuple(self.q))  # type: ignore[arg-type]
+        return quat_to_euler_zyx(self.q)  # type: ignore[arg-type]
 
     def rotation(self) -> tuple[tuple[float, ...], ...]:
         """R body → inertial as nested tuples."""
-        qw, qx, qy, qz = self.q
-        return (
-            (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)),
-            (2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)),
-            (2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)),
-        )
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(*self.q)
+        return (r00, r01, r02), (r10, r11, r12), (r20, r21, r22)
 
     def truth(self) -> TruthState:
         """A snapshot of the ground truth."""

@@ -69,17 +69,33 @@ class Imu:
         self.mag_b = rng.normal(0.0, params.mag_bias_gauss, 3) if params.mag_bias_gauss else \
             np.zeros(3)
         self._field = np.asarray(params.earth_field_gauss, dtype=float)
+        # The same numbers as plain floats, for `sample`.
+        self._gyro = (tuple(self.gyro_k.tolist()), tuple(self.gyro_b.tolist()),
+                      params.gyro_noise_dps * DEG)
+        self._accel = (tuple(self.accel_k.tolist()), tuple(self.accel_b.tolist()),
+                       params.accel_noise_m_s2)
+        self._mag = (tuple(self.mag_b.tolist()), params.mag_noise_gauss,
+                     tuple(self._field.tolist()))
 
     def sample(self, t_us: int, rates: list[float], specific_force: list[float],
                R_body_to_world: tuple[tuple[float, ...], ...]) -> ImuSample:
         """One reading of body rates, specific force and the body-frame magnetic field."""
-        p = self.p
-        n = self.rng.normal(0.0, 1.0, 9)
-        g = self.gyro_k * np.asarray(rates) + self.gyro_b + n[0:3] * (p.gyro_noise_dps * DEG)
-        a = (self.accel_k * np.asarray(specific_force) + self.accel_b
-             + n[3:6] * p.accel_noise_m_s2)
-        m_body = np.asarray(R_body_to_world).T @ self._field
-        m = m_body + self.mag_b + n[6:9] * p.mag_noise_gauss
-        return ImuSample(t_us, (float(g[0]), float(g[1]), float(g[2])),
-                         (float(a[0]), float(a[1]), float(a[2])),
-                         (float(m[0]), float(m[1]), float(m[2])))
+        n0, n1, n2, n3, n4, n5, n6, n7, n8 = self.rng.normal(0.0, 1.0, 9).tolist()
+        # Scalar arithmetic on 3-vectors (numpy's per-call cost is several times the work);
+        # the element-wise products and sums are the ones numpy computed.
+        (gk0, gk1, gk2), (gb0, gb1, gb2), gs = self._gyro
+        (ak0, ak1, ak2), (ab0, ab1, ab2), as_ = self._accel
+        (mb0, mb1, mb2), ms, (e0, e1, e2) = self._mag
+        p, q, r = rates
+        fx, fy, fz = specific_force
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_body_to_world
+        # m_body = Rᵀ m_world
+        m0 = r00 * e0 + r10 * e1 + r20 * e2
+        m1 = r01 * e0 + r11 * e1 + r21 * e2
+        m2 = r02 * e0 + r12 * e1 + r22 * e2
+        return ImuSample(t_us,
+                         (gk0 * p + gb0 + n0 * gs, gk1 * q + gb1 + n1 * gs,
+                          gk2 * r + gb2 + n2 * gs),
+                         (ak0 * fx + ab0 + n3 * as_, ak1 * fy + ab1 + n4 * as_,
+                          ak2 * fz + ab2 + n5 * as_),
+                         (m0 + mb0 + n6 * ms, m1 + mb1 + n7 * ms, m2 + mb2 + n8 * ms))
