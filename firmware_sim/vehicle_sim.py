@@ -214,7 +214,7 @@ class VehicleSim:
 
         # The task table.
         self.truth = TruthLog(self.out / "truth.csv" if self.out else None)
-        s.add_periodic("physics", dt_us, self._physics, phase_us=dt_us, priority=PRIO_PHYSICS,
+        s.add_periodic("physics", dt_us, self.plant.step, phase_us=dt_us, priority=PRIO_PHYSICS,
                        batch=True)
         s.add_periodic("imu", cfg.imu.period_us, self._imu_sample, phase_us=cfg.imu.phase_us,
                        priority=PRIO_SENSOR)
@@ -253,9 +253,6 @@ class VehicleSim:
 
     def _to_mcu2_can(self, t_us: int, msg: Any) -> None:
         self.mcu2.on_can(self.mcu2_clock.local_us(t_us), msg)
-
-    def _physics(self, t_us: int) -> None:
-        self.plant.step()
 
     def _imu_sample(self, t_us: int) -> None:
         p = self.plant
