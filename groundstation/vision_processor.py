@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from groundstation.vision.calibration import StereoCalibration
-from groundstation.vision.detection import detect_target_vertices
+from groundstation.vision.detection import detect_target_vertices_many, search_box
 from groundstation.vision.stereo_pipeline import StereoFix, locate_from_points
 from protocol.records import PositionMeasurement
 from protocol.target import TargetGeometry
@@ -33,7 +33,12 @@ class VisionResult:
 
 
 class VisionProcessor:
-    """Stateless per-pair pipeline with counters."""
+    """Per-pair pipeline with counters.
+
+    Its only other state is where the target was last seen in each image: the detector looks
+    there first (`detection.search_box`), which saves time and changes no result (the whole
+    image is searched whenever the box does not hold the complete target).
+    """
 
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
                  inlier_threshold_px: float = 2.0) -> None:
@@ -43,6 +48,9 @@ class VisionProcessor:
         self.frames = 0
         self.located = 0
         self.not_found: dict[str, int] = {}
+        # Each camera's lens model for the detector (edges are fitted undistorted).
+        self._lenses = [(calib.K1, calib.D1), (calib.K2, calib.D2)]
+        self._boxes: list[tuple[int, int, int, int] | None] = [None, None]
 
     def process(self, exposure_us: int, left: np.ndarray, right: np.ndarray,
                 attitude_prior: np.ndarray | None = None) -> VisionResult:
@@ -56,8 +64,13 @@ class VisionProcessor:
         """
         t0 = time.perf_counter()
         self.frames += 1
-        dl = detect_target_vertices(left)
-        dr = detect_target_vertices(right) if dl.vertices_px is not None else None
+        dl, dr = detect_target_vertices_many([left, right], self._lenses,
+                                             stop_at_first_miss=True, search_boxes=self._boxes)
+        assert dl is not None
+        for k, (d, img) in enumerate(((dl, left), (dr, right))):
+            if d is not None:  # an image not examined keeps its box
+                self._boxes[k] = (None if d.vertices_px is None else
+                                  search_box(d.vertices_px, (img.shape[1], img.shape[0])))
         fix = None
         if dl.vertices_px is None:
             reason = f"left image: {dl.reason}"

@@ -110,7 +110,11 @@ def _red_mask(img: Array, p: DetectionParams) -> Array:
 
 
 def _quad_from_contour(contour: Array, p: DetectionParams) -> Array | None:
-    """4 corners (4, 2) of a contour that is a convex quadrilateral, else None."""
+    """4 corners (4, 2) int32 of a contour that is a convex quadrilateral, else None.
+
+    The corners are points of the contour itself (approxPolyDP keeps hull points, and hull
+    points are contour points).
+    """
     area = abs(cv2.contourArea(contour))
     if area <= 0:
         return None
@@ -129,28 +133,35 @@ def _quad_from_contour(contour: Array, p: DetectionParams) -> Array | None:
     # contour runs through boundary pixels; corners get cut at mask resolution).
     if abs(quad_area - area) > p.area_tolerance * max(quad_area, area) + peri:
         return None
-    return approx.reshape(4, 2).astype(np.float64)
+    return approx.reshape(4, 2)
 
 
-def _fit_quad_sides(points: Array, quad: Array, towards_centre: bool) -> Array | None:
-    """Corners of `quad` (4, 2) re-estimated from lines fitted to the contour `points`.
+def _fit_quad_sides(contour: Array, quad: Array, towards_centre: bool) -> list[list[float]] | None:
+    """Corners of `quad` (4, 2) re-estimated from lines fitted to the integer `contour`.
 
     approxPolyDP's vertices are contour points, which cut corners by a pixel or more; a
     total-least-squares line through the middle 60 % of each side's run of contour points
-    (moments from cumulative sums: one pass for all four sides), moved half a
-    pixel off the red region (contour points are the centres of the red boundary pixels, the
-    edge runs along their outer side), and intersected with its neighbours, gives the corners
-    to about half a mask pixel. `towards_centre`: the red region lies outside this quad (the
-    hole), so "off the red" is towards the centre.
+    (moments of all four runs in one pass), moved half a pixel off the red region (contour
+    points are the centres of the red boundary pixels, the edge runs along their outer side),
+    and intersected with its neighbours, gives the corners to about half a mask pixel.
+    `towards_centre`: the red region lies outside this quad (the hole), so "off the red" is
+    towards the centre.
+
+    `contour` (N, 1, 2) and `quad` (4, 2) are OpenCV's int32 points. The run moments are
+    integer sums, exact in int64. Returns the 4 corners as [x, y] lists, or None.
     """
-    n_pts = points.shape[0]
-    idx = np.abs(points[:, None, :] - quad[None, :, :]).sum(axis=2).argmin(axis=0).tolist()
-    # Moments of any run of contour points from cumulative sums over the contour twice over.
-    P2 = np.concatenate([points, points]).astype(np.float64)
-    x, y = P2[:, 0], P2[:, 1]
-    cum = np.zeros((6, 2 * n_pts + 1))
-    np.cumsum(np.stack([np.ones_like(x), x, y, x * x, y * y, x * y]), axis=1, out=cum[:, 1:])
-    runs = []
+    n_pts = contour.shape[0]
+    # Index of each corner on the contour: its first occurrence (the corners are contour
+    # points — approxPolyDP keeps hull points, which are contour points — so the nearest point
+    # in L1 is only a fallback). An int32 point (x, y) read as one int64 is a unique key.
+    key = contour.reshape(n_pts, 2).view(np.int64).ravel()
+    qkey = np.ascontiguousarray(quad, dtype=np.int32).view(np.int64).ravel()
+    idx_a = (key == qkey[:, None]).argmax(axis=1)
+    if not bool((key[idx_a] == qkey).all()):
+        pts = contour.reshape(n_pts, 2)
+        idx_a = np.abs(pts[:, None, :] - quad[None, :, :]).sum(axis=2).argmin(axis=0)
+    idx = idx_a.tolist()
+    lo_hi = []
     for k in range(4):
         a, b = idx[k], idx[(k + 1) % 4]
         n = (b - a) % n_pts
@@ -159,14 +170,23 @@ def _fit_quad_sides(points: Array, quad: Array, towards_centre: bool) -> Array |
         lo, hi = a + int(0.2 * n), a + int(math.ceil(0.8 * n))
         if hi - lo < 3:
             return None
-        runs.append((lo, hi))
-    lo_i = [r[0] for r in runs]
-    hi_i = [r[1] for r in runs]
-    mom = (cum[:, hi_i] - cum[:, lo_i]).T.tolist()  # per side: n, Σx, Σy, Σx², Σy², Σxy
-    cx, cy = (float(v) for v in quad.mean(axis=0))
+        lo_hi += (lo, hi)
+    # x, y, x², y², xy over the contour twice over (a run may wrap round); reduceat sums
+    # every run [lo, hi) at the even positions.
+    X = np.empty((5, 2 * n_pts), dtype=np.int64)
+    xy = contour.reshape(n_pts, 2).T
+    X[:2, :n_pts] = xy
+    X[:2, n_pts:] = xy
+    np.multiply(X[:2], X[:2], out=X[2:4])
+    np.multiply(X[0], X[1], out=X[4])
+    mom = np.add.reduceat(X, lo_hi, axis=1)[:, ::2].T.tolist()  # per side: Σx, Σy, Σx², …
+    q = quad.tolist()
+    cx = sum(x for x, _ in q) / 4.0
+    cy = sum(y for _, y in q) / 4.0
     sign_away = 1.0 if towards_centre else -1.0
     lines = []
-    for n, sx, sy, sxx, syy, sxy in mom:
+    for k, (sx, sy, sxx, syy, sxy) in enumerate(mom):
+        n = float(lo_hi[2 * k + 1] - lo_hi[2 * k])
         mx, my = sx / n, sy / n
         cxx, cyy, cxy = sxx / n - mx * mx, syy / n - my * my, sxy / n - mx * my
         theta = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # direction of largest spread
@@ -181,47 +201,64 @@ def _fit_quad_sides(points: Array, quad: Array, towards_centre: bool) -> Array |
         w = a1 * b2 - b1 * a2
         if abs(w) < 1e-9:
             return None
-        out.append(((b1 * c2 - c1 * b2) / w, (c1 * a2 - a1 * c2) / w))
-    arr = np.array(out)
-    if not np.all(np.isfinite(arr)) or float(np.abs(arr - quad).max()) > 3.0:
-        return None
-    return arr
+        x, y = (b1 * c2 - c1 * b2) / w, (c1 * a2 - a1 * c2) / w
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return None
+        qx, qy = q[k]
+        if abs(x - qx) > 3.0 or abs(y - qy) > 3.0:
+            return None
+        out.append([x, y])
+    return out
 
 
 @dataclass(frozen=True)
 class _Coarse:
-    outer: Array  # (4, 2) full-resolution pixel coordinates, image order TL, TR, BR, BL
-    inner: Array
+    outer: list[list[float]]  # 4 × [x, y] full-resolution pixels, image order TL, TR, BR, BL
+    inner: list[list[float]]
+    band: float  # _band_width(outer, inner): the red band's narrowest width (px)
+
+
+class _LeavesBox(Exception):
+    """The red region reaches the edge of a search box: the box says nothing about it."""
 
 
 def _coarse_quads(
     mask: Array, scale: int, offset: tuple[int, int], full_size: tuple[int, int],
-    p: DetectionParams,
+    p: DetectionParams, box_at: tuple[int, int] | None = None,
 ) -> _Coarse | str:
     """The target's two quadrilaterals from a red mask, or the reason they are not there.
 
     `mask` pixel (i, j) at `scale` covers full-resolution pixels whose centre is at
-    scale·(i, j) + (scale − 1)/2 + offset.
+    scale·(i, j) + (scale − 1)/2 + offset. `box_at`: the mask is a search box cut from the
+    image's mask at this (column, row) of it; contours are then traced in the image mask's
+    coordinates (so every result is exactly the whole mask's), and a largest red region that
+    reaches the box's edge raises _LeavesBox (it may continue outside, where the box cannot
+    see).
     """
-    contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    bx, by = (0, 0) if box_at is None else box_at
+    contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE,
+                                           offset=(bx, by))
     if hierarchy is None or len(contours) == 0:
         return "no red region"
-    hier = hierarchy[0]
+    hier = hierarchy[0].tolist()
     s2 = float(scale * scale)
     best, best_area = -1, 0.0
-    for i, c in enumerate(contours):
-        if hier[i][3] != -1:
+    for i, node in enumerate(hier):
+        if node[3] != -1:
             continue
-        a = abs(cv2.contourArea(c)) * s2
+        a = abs(cv2.contourArea(contours[i])) * s2
         if a > best_area:
             best, best_area = i, a
     if best < 0 or best_area < p.min_area_px:
         return "no red region large enough"
     outer_c = contours[best]
     x, y, w, h = cv2.boundingRect(outer_c)
+    x, y = x - bx, y - by
     mh, mw = mask.shape[:2]
     W, H = full_size
     ox, oy = offset
+    if box_at is not None and (x <= 0 or y <= 0 or x + w >= mw or y + h >= mh):
+        raise _LeavesBox
     touches = (x <= 0 and ox <= 0) or (y <= 0 and oy <= 0) or (
         x + w >= mw and ox + scale * mw >= W) or (y + h >= mh and oy + scale * mh >= H)
     if touches:
@@ -241,139 +278,185 @@ def _coarse_quads(
     q_in = _quad_from_contour(contours[hole], p)
     if q_in is None:
         return "inner white rectangle is not a quadrilateral (occluded?)"
-    f_out = _fit_quad_sides(outer_c.reshape(-1, 2).astype(np.float64), q_out, False)
-    f_in = _fit_quad_sides(contours[hole].reshape(-1, 2).astype(np.float64), q_in, True)
-    q_out = q_out if f_out is None else f_out
-    q_in = q_in if f_in is None else f_in
-    shift = np.array([ox + (scale - 1) / 2.0, oy + (scale - 1) / 2.0])
-    q_out = _order_tl_tr_br_bl(q_out * scale + shift)
-    q_in = _match_cyclic_order(q_out, _order_tl_tr_br_bl(q_in * scale + shift))
-    if not _inside(q_in, q_out):
+    f_out = _fit_quad_sides(outer_c, q_out, False)
+    f_in = _fit_quad_sides(contours[hole], q_in, True)
+    sx, sy = ox + (scale - 1) / 2.0, oy + (scale - 1) / 2.0
+    outer = [[qx * scale + sx, qy * scale + sy]
+             for qx, qy in (q_out.tolist() if f_out is None else f_out)]
+    inner = [[qx * scale + sx, qy * scale + sy]
+             for qx, qy in (q_in.tolist() if f_in is None else f_in)]
+    outer = _order_tl_tr_br_bl(outer)
+    inner = _match_cyclic_order(outer, _order_tl_tr_br_bl(inner))
+    if not _inside(inner, outer):
         return "inner rectangle is not inside the red one"
-    return _Coarse(outer=q_out, inner=q_in)
+    return _Coarse(outer=outer, inner=inner, band=_band_width(outer, inner))
 
 
-def _order_tl_tr_br_bl(q: Array) -> Array:
+def _order_tl_tr_br_bl(pts: list[list[float]]) -> list[list[float]]:
     """Corners clockwise on screen (y down), starting from the one nearest the top-left."""
-    pts = q.tolist()
     cx = sum(p[0] for p in pts) / 4.0
     cy = sum(p[1] for p in pts) / 4.0
-    pts.sort(key=lambda p: math.atan2(p[1] - cy, p[0] - cx))
+    pts = sorted(pts, key=lambda p: math.atan2(p[1] - cy, p[0] - cx))
     start = min(range(4), key=lambda i: pts[i][0] + pts[i][1])
-    return np.array(pts[start:] + pts[:start])
+    return pts[start:] + pts[:start]
 
 
-def _match_cyclic_order(outer: Array, inner: Array) -> Array:
+def _match_cyclic_order(outer: list[list[float]], inner: list[list[float]]) -> list[list[float]]:
     """The cyclic rotation of `inner` (already clockwise) whose corners best match `outer`'s
     directions from the centre — keeps outer and inner consistent under roll."""
     def unit_dirs(q: list[list[float]]) -> list[tuple[float, float]]:
-        cx = sum(p[0] for p in q) / 4.0
-        cy = sum(p[1] for p in q) / 4.0
+        cx = (q[0][0] + q[1][0] + q[2][0] + q[3][0]) / 4.0
+        cy = (q[0][1] + q[1][1] + q[2][1] + q[3][1]) / 4.0
         out = []
         for x, y in q:
             n = math.hypot(x - cx, y - cy) or 1e-12
             out.append(((x - cx) / n, (y - cy) / n))
         return out
 
-    o, i = unit_dirs(outer.tolist()), unit_dirs(inner.tolist())
-    best = max(range(4), key=lambda k: sum(o[j][0] * i[(j + k) % 4][0]
-                                           + o[j][1] * i[(j + k) % 4][1] for j in range(4)))
-    return np.roll(inner, -best, axis=0)
+    o, i = unit_dirs(outer), unit_dirs(inner)
+    best, best_score = 0, -math.inf
+    for k in range(4):
+        score = 0.0
+        for j in range(4):
+            ox, oy = o[j]
+            ix, iy = i[(j + k) % 4]
+            score += ox * ix + oy * iy
+        if score > best_score:
+            best, best_score = k, score
+    return inner[best:] + inner[:best]
 
 
-def _inside(inner: Array, outer: Array) -> bool:
+def _inside(inner: list[list[float]], outer: list[list[float]]) -> bool:
     """True if every corner of `inner` lies strictly inside the convex quadrilateral `outer`."""
-    o = outer.tolist()
-    signs = set()
-    for x, y in inner.tolist():
+    pos = neg = False
+    for x, y in inner:
         for k in range(4):
-            (ax, ay), (bx, by) = o[k], o[(k + 1) % 4]
+            (ax, ay), (bx, by) = outer[k], outer[(k + 1) % 4]
             cr = (bx - ax) * (y - ay) - (by - ay) * (x - ax)
-            signs.add(None if cr == 0 else cr > 0)
-    return signs in ({True}, {False})
+            if cr > 0:
+                pos = True
+            elif cr < 0:
+                neg = True
+            else:
+                return False
+    return pos != neg
 
 
-# --------------------------------------------------------------------------------------------
-# Sub-pixel refinement
-# --------------------------------------------------------------------------------------------
+def _band_width(outer: list[list[float]], inner: list[list[float]]) -> float:
+    """Smallest distance from an inner corner to an outer side's line (the red band)."""
+    best = math.inf
+    for k in range(4):
+        (ax, ay), (bx, by) = outer[k], outer[(k + 1) % 4]
+        dx, dy = bx - ax, by - ay
+        n = math.hypot(dx, dy) or 1e-9
+        for x, y in inner:
+            d = abs((x - ax) * dy - (y - ay) * dx) / n
+            if d < best:
+                best = d
+    return best
 
 
-def _edge_samples(
-    flat: Array, width: int, height: int, sides: _Sides, centre: Array, h: int,
-    min_contrast: float,
-) -> tuple[Array, Array]:
-    """One sub-pixel edge estimate per sample (area method), and a validity mask.
+def _coarse_target(img: Array, p: DetectionParams,
+                   box: tuple[int, int, int, int] | None = None) -> _Coarse | str:
+    """Segmentation and coarse quads of a checked image (steps 1–3 of the module notes).
 
-    For sample k on side s, pixels at (u_k, round(centre_k) + w), w = −h … h, along the
-    minor axis; I = G + B. With plateaus I_a (first pixel) and I_b (last) averaged per side,
-    the normalised values c = (I − I_a)/(I_b − I_a) sum to the length of the window beyond the
-    edge, so the edge sits at v0 + h + ½ − Σc. Samples are grouped by side (contiguous).
+    `box` (x0, y0, x1, y1), optional: where the target was last seen. The half-resolution
+    mask is then made only inside the box (snapped to even pixels, so its 2 × 2 blocks are
+    the full mask's and everything inside is exactly what the whole image would give); the
+    whole image is searched when the box does not hold the complete red region with its hole,
+    a quadrilateral outline and the inner one (any failure in the box falls back to it, so a
+    "not found" reason always comes from the whole image). Red regions outside the box are
+    not looked at while the target is found inside it.
     """
-    s = sides.sample_side
-    u = sides.sample_u
-    v0 = np.rint(centre)
-    hz = sides.horizontal[s]
-    # Window ends must be inside the image (the window is a straight segment).
-    lo_v, hi_v = v0 - h, v0 + h
-    limit_v = np.where(hz, height, width)
-    limit_u = np.where(hz, width, height)
-    ok = (lo_v >= 0) & (hi_v < limit_v) & (u >= 0) & (u < limit_u)
-    v0c = np.where(ok, v0, h)
-    uc = np.where(ok, u, 0)
-    # Flat index of (u, v) = (y·width + x)·3: x = u, y = v for horizontal sides.
-    base = np.where(hz, v0c * width + uc, uc * width + v0c) * 3.0
-    stride = np.where(hz, width * 3.0, 3.0)  # one step along the minor axis
-    w = np.arange(-h, h + 1, dtype=np.float64)[:, None]
-    pos = (base + w * stride).astype(np.intp)  # (2h+1, N), B channel
-    inten = flat.take(pos).astype(np.float64) + flat.take(pos + 1)  # B + G
-    starts = sides.starts
-    first, last = inten[0], inten[-1]
-    w = ok.astype(np.float64)
-    for _ in range(2):  # plateau means; the second round without samples that disagree
-        cnt, s_top, s_bot = np.add.reduceat(np.vstack([w, first * w, last * w]), starts, axis=1)
-        cnt_safe = np.maximum(cnt, 1.0)
-        top = s_top / cnt_safe
-        step = s_bot / cnt_safe - top
-        # A sample's own window ends must show the side's two plateaus: an occluder, a shadow
-        # or clutter across the edge changes them (a quarter of the step is far above noise).
-        tol = 0.25 * np.abs(step)[s]
-        plateaus = ok & (np.abs(first - top[s]) < tol) & (np.abs(last - top[s] - step[s]) < tol)
-        w = plateaus.astype(np.float64)
-    good_side = (np.abs(step) >= min_contrast) & (cnt >= 3)
-    step_safe = np.where(good_side, step, 1.0)
-    c_sum = (inten.sum(axis=0) - (2 * h + 1) * top[s]) / step_safe[s]
-    est = v0 + (h + 0.5) - c_sum
-    valid = plateaus & good_side[s] & (np.abs(est - centre) <= h - 0.5)
-    return est, valid
+    H, W = img.shape[:2]
+    if W >= 64 and H >= 64:
+        coarse: _Coarse | str | None = None
+        if box is not None and W % 2 == 0 and H % 2 == 0:
+            x0, y0 = max(box[0] & ~1, 0), max(box[1] & ~1, 0)
+            x1, y1 = min((box[2] + 1) & ~1, W), min((box[3] + 1) & ~1, H)
+            if x1 - x0 >= 16 and y1 - y0 >= 16:
+                small = cv2.resize(img[y0:y1, x0:x1], ((x1 - x0) // 2, (y1 - y0) // 2),
+                                   interpolation=cv2.INTER_AREA)
+                try:
+                    coarse = _coarse_quads(_red_mask(small, p), 2, (0, 0), (W, H), p,
+                                           box_at=(x0 // 2, y0 // 2))
+                except _LeavesBox:
+                    coarse = None
+                if isinstance(coarse, str):
+                    coarse = None
+        if coarse is None:
+            small = cv2.resize(img, (W // 2, H // 2), interpolation=cv2.INTER_AREA)
+            coarse = _coarse_quads(_red_mask(small, p), 2, (0, 0), (W, H), p)
+        if isinstance(coarse, _Coarse) and coarse.band < 12.0:
+            coarse = _full_res_roi(img, coarse, p)
+        return coarse
+    return _coarse_quads(_red_mask(img, p), 1, (0, 0), (W, H), p)
+
+
+def search_box(vertices_px: Array, image_size: tuple[int, int],
+               margin_px: float = 16.0, margin_frac: float = 0.1) -> tuple[int, int, int, int]:
+    """A search box (x0, y0, x1, y1) for the next frame around a target found at
+    `vertices_px` (8, 2): their bounding box grown by margin_px + margin_frac × its size
+    (the target moves little between frames), clipped to the image (width, height)."""
+    xs, ys = vertices_px[:, 0], vertices_px[:, 1]
+    lo_x, hi_x, lo_y, hi_y = float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
+    m = margin_px + margin_frac * max(hi_x - lo_x, hi_y - lo_y)
+    W, H = image_size
+    return (max(int(math.floor(lo_x - m)), 0), max(int(math.floor(lo_y - m)), 0),
+            min(int(math.ceil(hi_x + m)) + 1, W), min(int(math.ceil(hi_y + m)) + 1, H))
+
+
+def _full_res_roi(img: Array, coarse: _Coarse, p: DetectionParams) -> _Coarse | str:
+    """Coarse quads again, at full resolution in a box around a small target."""
+    H, W = img.shape[:2]
+    xs = [c[0] for c in coarse.outer]
+    ys = [c[1] for c in coarse.outer]
+    x0 = max(math.floor(min(xs)) - 8, 0)
+    y0 = max(math.floor(min(ys)) - 8, 0)
+    x1 = min(math.ceil(max(xs)) + 9, W)
+    y1 = min(math.ceil(max(ys)) + 9, H)
+    roi = np.ascontiguousarray(img[y0:y1, x0:x1])
+    return _coarse_quads(_red_mask(roi, p), 1, (x0, y0), (W, H), p)
+
+
+# --------------------------------------------------------------------------------------------
+# Sub-pixel refinement (all images of a call at once: one set of array operations)
+# --------------------------------------------------------------------------------------------
+
+_TOO_SMALL = "target too small in the image to refine its corners"
+_NO_CONVERGENCE = "corner refinement did not converge"
 
 
 @dataclass
-class _Sides:
-    """The 8 sides (4 outer, 4 inner) and their sample positions along the major axis."""
+class _Job:
+    """One image's refinement input."""
 
-    horizontal: Array  # (8,) bool: |dx| ≥ |dy|, sample columns; else sample rows
-    sample_side: Array  # (N,) side of each sample
-    sample_u: Array  # (N,) major-axis coordinate of each sample (integer-valued float)
-    chord_a: Array  # (8,) chord through the coarse corners: v = a + b·u
-    chord_b: Array
-    starts: Array  # (8,) index of each side's first sample (every side has samples)
-
-    @property
-    def count(self) -> int:
-        return int(self.horizontal.size)
+    img: Array
+    coarse: _Coarse
+    K: Array | None
+    D: Array | None
 
 
-def _make_sides(corners: Array, margin_frac: float = 0.12, margin_min: float = 3.0) -> _Sides:
-    """Sample positions for the 8 sides of the two quads in `corners` (8, 2).
+def _side_layout(job: _Job, margin_frac: float = 0.12) -> list[tuple] | None:
+    """Per-side sampling of the 8 sides (4 outer, 4 inner), or None if one is too short.
 
-    Per-side scalars are computed in plain Python: on 8 values numpy's call overhead, not
-    arithmetic, is the cost.
+    Side k runs from corner k to corner k + 1 of its quad. It is *horizontal* when
+    |dx| ≥ |dy|: sampled at integer columns u (the major axis), the edge position is measured
+    along the rows v (the minor axis); otherwise the roles swap. The chord through the coarse
+    corners, v = a + b·u, centres the windows. Samples stay a margin away from the corners:
+    max(12 % of the side, margin_min), margin_min = 5 px (the coarse corners' error, ≤ ~2.5 px,
+    plus a blurred ramp), less on a small target (¼ of its shortest side, ≥ 2 px), whose
+    coarse corners come from a full-resolution mask (≤ ~1 px). Per-side scalars are plain
+    Python: on 8 values numpy's call overhead, not arithmetic, is the cost.
+
+    Returns per side (horizontal, chord_a, chord_b, first u, sample count).
     """
-    c = corners.tolist()
-    hz, ca, cb, first, counts = [], [], [], [], []
-    for k in range(8):
-        ax, ay = c[k]
-        bx, by = c[(k + 1) % 4 + (k // 4) * 4]
+    c = job.coarse.outer + job.coarse.inner
+    ends = [(c[k], c[(k + 1) % 4 + (k // 4) * 4]) for k in range(8)]
+    shortest = min(math.hypot(bx - ax, by - ay) for (ax, ay), (bx, by) in ends)
+    margin_min = min(5.0, max(2.0, 0.25 * shortest))
+    out = []
+    for (ax, ay), (bx, by) in ends:
         h = abs(bx - ax) >= abs(by - ay)
         ua, ub, va, vb = (ax, bx, ay, by) if h else (ay, by, ax, bx)
         du = ub - ua
@@ -381,38 +464,172 @@ def _make_sides(corners: Array, margin_frac: float = 0.12, margin_min: float = 3
         lo, hi = min(ua, ub), max(ua, ub)
         m = max(margin_frac * (hi - lo), margin_min)
         f, last = math.ceil(lo + m), math.floor(hi - m)
-        hz.append(h)
-        ca.append(va - slope * ua)
-        cb.append(slope)
-        first.append(f)
-        counts.append(max(last - f + 1, 0))
-    cnt = np.array(counts, dtype=np.intp)
-    starts = np.cumsum(cnt) - cnt
-    side = np.repeat(np.arange(8), cnt)
-    u = np.arange(int(cnt.sum()), dtype=np.float64) + np.repeat(
-        np.array(first, dtype=np.float64) - starts, cnt)
-    return _Sides(horizontal=np.array(hz), sample_side=side, sample_u=u, chord_a=np.array(ca),
-                  chord_b=np.array(cb), starts=starts)
+        n = max(last - f + 1, 0)
+        if n < 3:
+            return None
+        out.append((h, va - slope * ua, slope, f, n))
+    return out
 
 
-def _fit_lines(u: Array, v: Array, starts: Array, keep: Array) -> tuple[Array, Array, Array]:
+class _Samples:
+    """Edge samples of a group of images refined together (same window half-height h).
+
+    Samples are grouped by side (contiguous, sides in image order, 8 per image); every
+    per-sample constant of the window geometry is computed once here, from one table of
+    per-side values gathered to the samples in a single indexing operation.
+    """
+
+    def __init__(self, jobs: list[_Job], layouts: list[list[tuple]], h: int) -> None:
+        self.jobs = jobs
+        self.h = h
+        ns = 8 * len(jobs)
+        hz: list[bool] = []
+        counts: list[int] = []
+        rows: list[tuple[float, ...]] = []  # per side, the columns of `table` below
+        start = 0
+        for job, lay in zip(jobs, layouts, strict=True):
+            H, W = job.img.shape[:2]
+            for k, (horiz, a, b, f, n) in enumerate(lay):
+                hz.append(horiz)
+                counts.append(n)
+                # Flat index of pixel (x, y), B channel: (y·W + x)·3. Horizontal sides:
+                # x = u, y = v; vertical: x = v, y = u. Minor-axis stride sv, major-axis su.
+                sv, su = (3 * W, 3) if horiz else (3, 3 * W)
+                lim_v, lim_u = (H, W) if horiz else (W, H)
+                rows.append((a, b, f - start, sv, su, lim_v - h, lim_u, start, n, k * 1e6))
+                start += n
+        n_total = start
+        side = np.repeat(np.arange(ns), counts)
+        (chord_a, chord_b, u_off, sv_s, su_s, limv_h, lim_u, start_s, count_s,
+         group) = np.array(rows).T[:, side]
+        idx = np.arange(n_total, dtype=np.float64)
+        u = idx + u_off  # integer-valued major-axis coordinate of each sample
+        self.n_sides = ns
+        self.horizontal = np.array(hz)
+        self.counts_f = np.array(counts, dtype=np.float64)
+        self.starts = np.array([r[7] for r in rows], dtype=np.intp)
+        self.side = side
+        self.u = u
+        self.centre0 = chord_a + chord_b * u
+        # Sample ranges per image (its 8 sides are contiguous).
+        bounds = [int(r[7]) for r in rows[::8]] + [n_total]
+        self.image_slices = [slice(bounds[j], bounds[j + 1]) for j in range(len(jobs))]
+        self.image_sides = [slice(8 * j, 8 * j + 8) for j in range(len(jobs))]
+        self.sv = sv_s.astype(np.intp)
+        self.u_su = (u * su_s).astype(np.intp)
+        self.limv_h = limv_h
+        self.u_ok = (u >= 0) & (u < lim_u)
+        self.offsets = np.arange(-h, h + 1, dtype=np.intp)[:, None] * self.sv
+        self.flats = [job.img.reshape(-1) for job in jobs]
+        # For the robust line fits: position along the side (0 … 1), side size, and the
+        # offset that keeps each image's 8 sides apart in one sort.
+        self.pos_in_side = (idx - start_s) / count_s
+        self.count_s = count_s
+        self.group = group
+
+    def measure(self, centre: Array, min_contrast: float) -> tuple[Array, Array]:
+        """One sub-pixel edge estimate per sample (area method), and a validity mask.
+
+        For sample k on side s, pixels at (u_k, round(centre_k) + w), w = −h … h, along the
+        minor axis; I = G + B. With plateaus I_a (first pixel) and I_b (last) averaged per
+        side, the normalised values c = (I − I_a)/(I_b − I_a) sum to the length of the window
+        beyond the edge, so the edge sits at v0 + h + ½ − Σc.
+        """
+        h = self.h
+        s = self.side
+        v0 = np.rint(centre)
+        # Window ends must be inside the image (the window is a straight segment).
+        ok = (v0 >= h) & (v0 < self.limv_h) & self.u_ok
+        if bool(ok.all()):
+            base = v0.astype(np.intp) * self.sv + self.u_su
+        else:
+            base = np.where(ok, v0, h).astype(np.intp) * self.sv + np.where(ok, self.u_su, 0)
+        pos = self.offsets + base  # (2h+1, N), B channel
+        inten = np.empty(pos.shape)
+        if len(self.flats) == 1:
+            np.add(self.flats[0].take(pos), self.flats[0].take(pos + 1), out=inten,
+                   dtype=np.float64)  # B + G
+        else:
+            for flat, sl in zip(self.flats, self.image_slices, strict=True):
+                p_img = pos[:, sl]
+                np.add(flat.take(p_img), flat.take(p_img + 1), out=inten[:, sl],
+                       dtype=np.float64)
+        # Rows: 1, I_a, I_b per sample; their per-side sums over the samples kept.
+        ends = np.empty((3, s.size))
+        ends[0] = 1.0
+        ends[1] = inten[0]
+        ends[2] = inten[-1]
+        side_stats = np.empty((3, self.n_sides))  # per side: I_a, I_b plateaus, tolerance
+        keep = ok
+        for _ in range(2):  # plateau means; the second round without samples that disagree
+            cnt, s_top, s_bot = np.add.reduceat(ends * keep, self.starts, axis=1)
+            np.divide([s_top, s_bot], np.maximum(cnt, 1.0), out=side_stats[:2])
+            step = side_stats[1] - side_stats[0]
+            # A sample's own window ends must show the side's two plateaus: an occluder, a
+            # shadow or clutter across the edge changes them (a quarter of the step is far
+            # above noise).
+            np.multiply(np.abs(step), 0.25, out=side_stats[2])
+            per = side_stats[:, s]
+            keep = (np.abs(ends[1:] - per[:2]) < per[2]).all(axis=0) & ok
+        good_side = (np.abs(step) >= min_contrast) & (cnt >= 3)
+        step_safe = np.where(good_side, step, 1.0)
+        c_sum = (inten.sum(axis=0) - (2 * h + 1) * per[0]) / step_safe[s]
+        est = v0 + (h + 0.5) - c_sum
+        valid = keep & good_side[s] & (np.abs(est - centre) <= h - 0.5)
+        return est, valid
+
+
+def _fit_lines(X: Array, starts: Array, keep: Array) -> tuple[Array, Array, Array]:
     """Per-side least-squares v = a + b·u over the kept samples (sides contiguous, starting
-    at `starts`); returns (a, b, count)."""
-    w = keep.astype(np.float64)
-    wu = w * u
-    S, Su, Sv, Suu, Suv = np.add.reduceat(np.vstack([w, wu, w * v, wu * u, wu * v]), starts,
-                                          axis=1)
+    at `starts`); `X` (5, N) holds 1, u, v, u², u·v per sample. Returns (a, b, count)."""
+    S, Su, Sv, Suu, Suv = np.add.reduceat(X * keep, starts, axis=1)
     det = S * Suu - Su * Su
     b = (S * Suv - Su * Sv) / np.where(np.abs(det) > 1e-12, det, 1.0)
     a = (Sv - b * Su) / np.where(S > 0, S, 1.0)
     return a, b, S
 
 
-def _homogeneous(a: Array, b: Array, hz: Array) -> list[tuple[float, float, float]]:
-    """Lines from per-side fits: horizontal y = a + b·x → (b, −1, a); vertical x = a + b·y →
-    (−1, b, a)."""
-    return [(bb, -1.0, aa) if h else (-1.0, bb, aa)
-            for aa, bb, h in zip(a.tolist(), b.tolist(), hz.tolist(), strict=True)]
+_ROBUST_ROUNDS = 2  # re-inclusion rounds after the middle-half fit
+
+
+def _robust_lines(smp: _Samples, u: Array, v: Array, valid: Array) -> tuple[Array, Array, Array]:
+    """Per-side line fits robust to occluders; returns (a, b, kept count).
+
+    Occluders and clutter usually sit at a corner, where they bend a run of samples at one end
+    of a side — too many, and with too much leverage, for a least-squares fit to shrug off. So
+    the first fit uses only the middle half of each side (all of a side with fewer than 8
+    samples); then every sample within 4 robust standard deviations (1.4826 × the median
+    absolute residual, at least 0.05 px) of the line is taken back, twice.
+    """
+    s = smp.side
+    starts = smp.starts
+    pos = smp.pos_in_side
+    short = smp.count_s < 8  # too few samples to spare half of them: start from all
+    keep = valid & ((pos >= 0.25) & (pos < 0.75) | short)
+    X = np.empty((5, s.size))
+    X[0] = 1.0
+    X[1] = u
+    X[2] = v
+    np.multiply(u, u, out=X[3])
+    np.multiply(u, v, out=X[4])
+    a, b, n = _fit_lines(X, starts, keep)
+    # Per-side medians with one sort per image: samples are grouped by side, and offsetting
+    # side k (0–7 within its image) by k·10⁶ keeps the sides apart in the sorted order.
+    group = smp.group
+    group_start = group[starts]
+    last = s.size - 1
+    for _ in range(_ROBUST_ROUNDS):
+        r = np.abs(v - (a[s] + b[s] * u))
+        key = np.where(keep, np.minimum(r, 1e5), 5e5)
+        key += group
+        for sl in smp.image_slices:
+            key[sl].sort()
+        mid = [min(st + int(max(nn, 1.0) // 2), last)
+               for st, nn in zip(starts.tolist(), n.tolist(), strict=True)]
+        thr = np.maximum(4.0 * 1.4826 * (key[mid] - group_start), 0.05)
+        keep = valid & (r <= thr[s])
+        a, b, n = _fit_lines(X, starts, keep)
+    return a, b, n
 
 
 def _corners_from_lines(lines: list[tuple[float, float, float]]) -> Array | None:
@@ -430,119 +647,120 @@ def _corners_from_lines(lines: list[tuple[float, float, float]]) -> Array | None
     return arr if np.all(np.isfinite(arr)) else None
 
 
-_ROBUST_ROUNDS = 2  # re-inclusion rounds after the middle-half fit
-
-
-def _robust_lines(sides: _Sides, u: Array, v: Array, valid: Array) -> tuple[Array, Array, Array]:
-    """Per-side line fits robust to occluders; returns (a, b, kept count).
-
-    Occluders and clutter usually sit at a corner, where they bend a run of samples at one end
-    of a side — too many, and with too much leverage, for a least-squares fit to shrug off. So
-    the first fit uses only the middle half of each side (all of a side with fewer than 8
-    samples); then every sample within 4 robust standard deviations (1.4826 × the median
-    absolute residual, at least 0.05 px) of the line is taken back, twice.
-    """
-    s = sides.sample_side
-    counts = np.bincount(s, minlength=8).astype(np.float64)
-    pos = (np.arange(s.size) - sides.starts[s]) / counts[s]
-    short = counts[s] < 8  # too few samples to spare half of them: start from all
-    keep = valid & ((pos >= 0.25) & (pos < 0.75) | short)
-    a, b, n = _fit_lines(u, v, sides.starts, keep)
-    group = s * 1e6  # per-side medians with one sort: samples are grouped by side
-    for _ in range(_ROBUST_ROUNDS):
-        r = np.abs(v - (a[s] + b[s] * u))
-        key = np.sort(np.where(keep, np.minimum(r, 1e5), 5e5) + group)
-        mid = sides.starts + (np.maximum(n, 1.0) // 2).astype(np.intp)
-        median = key[np.minimum(mid, s.size - 1)] - group[sides.starts]
-        thr = np.maximum(4.0 * 1.4826 * median, 0.05)
-        keep = valid & (r <= thr[s])
-        a, b, n = _fit_lines(u, v, sides.starts, keep)
-    return a, b, n
-
-
-def _refine(
-    img: Array, coarse: _Coarse, p: DetectionParams, K: Array | None, D: Array | None
-) -> Array | str:
-    """Sub-pixel corners (8, 2) from the coarse quads, or the reason refinement failed.
+def _refine_group(jobs: list[_Job], layouts: list[list[tuple]], h: int, p: DetectionParams
+                  ) -> list[Array | str]:
+    """Sub-pixel corners (8, 2) of each job, or the reason refinement failed.
 
     Each side is sampled in windows centred on the chord between its coarse corners (good to
     ~1.5 px). The area estimate does not depend on where in the window the edge falls, so one
     pass is exact whenever every window holds the whole edge profile with clean plateaus at
-    its ends; if some samples failed or the edge sat near a window end, a second pass re-centres
-    each window on the first pass's estimate. Lines are fitted per side (in undistorted
-    coordinates when a lens model is given) and intersected.
+    its ends; if some samples of an image failed or its edge sat near a window end, a second
+    pass re-centres that image's windows on the first pass's estimate. Lines are fitted per
+    side (in undistorted coordinates when a lens model is given) and intersected.
     """
-    H, W = img.shape[:2]
-    flat = img.reshape(-1)
-    corners0 = np.vstack([coarse.outer, coarse.inner])
-    too_small = "target too small in the image to refine its corners"
-    # The window must not reach the other rectangle's edge: the red band limits it.
-    h = int(min(p.window_half + 1, np.floor(_band_width(coarse.outer, coarse.inner) - 2.0)))
-    if h < 2:
-        return too_small
-    # Keep windows off the neighbouring edge's (blurred) profile near each corner: 5 px covers
-    # the coarse corners' error (≤ ~2.5 px) plus a blurred ramp; less on a small target, whose
-    # coarse corners come from a full-resolution mask (≤ ~1 px).
-    shortest = min(float(np.hypot(*(corners0[k] - corners0[(k + 1) % 4 + (k // 4) * 4])))
-                   for k in range(8))
-    sides = _make_sides(corners0, margin_min=min(5.0, max(2.0, 0.25 * shortest)))
-    counts = np.bincount(sides.sample_side, minlength=8)
-    if np.any(counts < 3):
-        return too_small  # (also guarantees every side has samples, as reduceat needs)
-    s = sides.sample_side
-    centre = sides.chord_a[s] + sides.chord_b[s] * sides.sample_u
-    est, valid = _edge_samples(flat, W, H, sides, centre, h, p.min_contrast)
-    frac = np.add.reduceat(valid.astype(np.float64), sides.starts) / counts
-    near_end = np.abs(np.where(valid, est - centre, 0.0)).max() > h - 2.0
-    if float(frac.min()) < 0.8 or near_end:
-        centre = np.where(valid, est, centre)
-        est, valid = _edge_samples(flat, W, H, sides, centre, h, p.min_contrast)
+    smp = _Samples(jobs, layouts, h)
+    centre = smp.centre0
+    est, valid = smp.measure(centre, p.min_contrast)
+    frac = (np.add.reduceat(valid.astype(np.float64), smp.starts) / smp.counts_f).tolist()
+    dev = np.where(valid, np.abs(est - centre), 0.0)
+    near = np.maximum.reduceat(dev, [sl.start for sl in smp.image_slices]).tolist()
+    again = [min(frac[ss]) < 0.8 or near[j] > h - 2.0 for j, ss in enumerate(smp.image_sides)]
+    if any(again):
+        move = valid
+        if not all(again):
+            move = valid & np.repeat(np.array(again), [sl.stop - sl.start
+                                                       for sl in smp.image_slices])
+        # Images that do not move their windows measure exactly what they measured before.
+        centre = np.where(move, est, centre)
+        est, valid = smp.measure(centre, p.min_contrast)
 
-    u_s, v_s = sides.sample_u, est
-    use_lens = K is not None and D is not None and bool(np.any(D != 0))
-    if use_lens:
-        hz_s = sides.horizontal[s]
-        xy = np.column_stack([np.where(hz_s, u_s, v_s), np.where(hz_s, v_s, u_s)])
+    u_s, v_s = smp.u, est
+    lens = [job.K is not None and job.D is not None and bool(np.any(job.D != 0)) for job in jobs]
+    if any(lens):
+        u_s, v_s = u_s.copy(), v_s.copy()
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-9)
-        und = cv2.undistortPoints(xy.reshape(-1, 1, 2), K, D, P=K, criteria=crit).reshape(-1, 2)
-        u_s = np.where(hz_s, und[:, 0], und[:, 1])
-        v_s = np.where(hz_s, und[:, 1], und[:, 0])
-    a, b, n_keep = _robust_lines(sides, u_s, v_s, valid)
-    seen = n_keep / counts
-    if float(seen.min()) < p.min_edge_fraction:
-        k = int(np.argmin(seen))
-        which = ("outer", "inner")[k // 4]
-        return (f"{which} edge {k % 4} measured along only {100 * seen[k]:.0f} % of its "
-                "length (target partly occluded or low contrast)")
-    out = _corners_from_lines(_homogeneous(a, b, sides.horizontal))
-    if out is None:
-        return "corner refinement did not converge"
-    if use_lens:
-        xn = np.column_stack([(out[:, 0] - K[0, 2]) / K[0, 0], (out[:, 1] - K[1, 2]) / K[1, 1],
-                              np.ones(8)])
-        out, _ = cv2.projectPoints(xn.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
-        out = out.reshape(8, 2)
-    if not np.all(np.isfinite(out)) or float(np.abs(out - corners0).max()) > 4.0:
-        return "corner refinement did not converge"
-    return out
+        for job, sl, use in zip(jobs, smp.image_slices, lens, strict=True):
+            if not use:
+                continue
+            hz_s = smp.horizontal[smp.side[sl]]
+            uu, vv = u_s[sl], v_s[sl]
+            xy = np.column_stack([np.where(hz_s, uu, vv), np.where(hz_s, vv, uu)])
+            und = cv2.undistortPoints(xy.reshape(-1, 1, 2), job.K, job.D, P=job.K,
+                                      criteria=crit).reshape(-1, 2)
+            u_s[sl] = np.where(hz_s, und[:, 0], und[:, 1])
+            v_s[sl] = np.where(hz_s, und[:, 1], und[:, 0])
+    a, b, n_keep = _robust_lines(smp, u_s, v_s, valid)
+    seen_all = (n_keep / smp.counts_f).tolist()
+    a_l, b_l, hz_l = a.tolist(), b.tolist(), smp.horizontal.tolist()
+    results: list[Array | str] = []
+    for j, (job, ss) in enumerate(zip(jobs, smp.image_sides, strict=True)):
+        seen = seen_all[ss]
+        if min(seen) < p.min_edge_fraction:
+            k = seen.index(min(seen))
+            which = ("outer", "inner")[k // 4]
+            results.append(f"{which} edge {k % 4} measured along only {100 * seen[k]:.0f} % of "
+                           "its length (target partly occluded or low contrast)")
+            continue
+        # Lines from per-side fits: horizontal y = a + b·x → (b, −1, a); vertical
+        # x = a + b·y → (−1, b, a).
+        lines = [(bb, -1.0, aa) if hh else (-1.0, bb, aa)
+                 for aa, bb, hh in zip(a_l[ss], b_l[ss], hz_l[ss], strict=True)]
+        out = _corners_from_lines(lines)
+        if out is None:
+            results.append(_NO_CONVERGENCE)
+            continue
+        if lens[j]:
+            K, D = job.K, job.D
+            xn = np.column_stack([(out[:, 0] - K[0, 2]) / K[0, 0],
+                                  (out[:, 1] - K[1, 2]) / K[1, 1], np.ones(8)])
+            out, _ = cv2.projectPoints(xn.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
+            out = out.reshape(8, 2)
+        corners0 = np.array(job.coarse.outer + job.coarse.inner)
+        if not np.all(np.isfinite(out)) or float(np.abs(out - corners0).max()) > 4.0:
+            results.append(_NO_CONVERGENCE)
+            continue
+        results.append(out)
+    return results
 
 
-def _band_width(outer: Array, inner: Array) -> float:
-    """Smallest distance from an inner corner to an outer side's line (the red band)."""
-    o, ins = outer.tolist(), inner.tolist()
-    best = math.inf
-    for k in range(4):
-        (ax, ay), (bx, by) = o[k], o[(k + 1) % 4]
-        dx, dy = bx - ax, by - ay
-        n = math.hypot(dx, dy) or 1e-9
-        for x, y in ins:
-            best = min(best, abs((x - ax) * dy - (y - ay) * dx) / n)
-    return best
+def _refine_all(jobs: list[_Job], p: DetectionParams) -> list[Array | str]:
+    """Refine every job; jobs with the same window half-height share one set of array ops."""
+    results: list[Array | str | None] = [None] * len(jobs)
+    groups: dict[int, list[int]] = {}
+    layouts: list[list[tuple] | None] = [None] * len(jobs)
+    for j, job in enumerate(jobs):
+        # The window must not reach the other rectangle's edge: the red band limits it.
+        h = min(p.window_half + 1, math.floor(job.coarse.band - 2.0))
+        layouts[j] = _side_layout(job) if h >= 2 else None
+        if layouts[j] is None:
+            results[j] = _TOO_SMALL
+        else:
+            groups.setdefault(h, []).append(j)
+    for h, idx in groups.items():
+        try:
+            out = _refine_group([jobs[j] for j in idx], [layouts[j] for j in idx], h, p)
+        except cv2.error:
+            if len(idx) == 1:
+                raise
+            # Find out which image OpenCV refused (reported per image below).
+            out = []
+            for j in idx:
+                try:
+                    out += _refine_group([jobs[j]], [layouts[j]], h, p)
+                except cv2.error as exc:
+                    out.append(_opencv_reason(exc))
+        for j, r in zip(idx, out, strict=True):
+            results[j] = r
+    return results  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------------------------
-# Public entry point
+# Public entry points
 # --------------------------------------------------------------------------------------------
+
+
+def _opencv_reason(exc: cv2.error) -> str:
+    return f"OpenCV error ({str(exc).strip().splitlines()[-1]})"
 
 
 def detect_target_vertices(
@@ -557,41 +775,56 @@ def detect_target_vertices(
     undistorted coordinates; the vertices returned are raw (distorted) pixel coordinates
     either way. Never raises: odd input gives a "not found: …" reason.
     """
+    return detect_target_vertices_many([image_bgr], [(camera_matrix, dist_coeffs)], params)[0]
+
+
+def detect_target_vertices_many(
+    images: list[Array],
+    lenses: list[tuple[Array | None, Array | None]] | None = None,
+    params: DetectionParams | None = None,
+    stop_at_first_miss: bool = False,
+    search_boxes: list[tuple[int, int, int, int] | None] | None = None,
+) -> list[DetectionResult | None]:
+    """`detect_target_vertices` of several images (e.g. a stereo pair) in one call.
+
+    Same results as one call per image; the sub-pixel refinement of all images runs as one
+    set of array operations, which is what makes the pair cheaper than two single images.
+    `lenses`: per image (camera_matrix, dist_coeffs) or (None, None). With
+    `stop_at_first_miss`, the images after the first one whose target is not found are not
+    examined (their entries are None) — a stereo pair needs both. `search_boxes`: per image,
+    where to look first (see `search_box`; a box only saves time, see _coarse_target).
+    """
     p = params if params is not None else DetectionParams()
-    try:
-        img = _check_image(image_bgr)
-        if isinstance(img, str):
-            return _not_found(img)
-        H, W = img.shape[:2]
-        K = None if camera_matrix is None else np.asarray(camera_matrix, dtype=np.float64)
-        D = None if dist_coeffs is None else np.asarray(dist_coeffs, dtype=np.float64).ravel()
-        coarse: _Coarse | str
-        if W >= 64 and H >= 64:
-            small = cv2.resize(img, (W // 2, H // 2), interpolation=cv2.INTER_AREA)
-            coarse = _coarse_quads(_red_mask(small, p), 2, (0, 0), (W, H), p)
-            if isinstance(coarse, _Coarse) and _band_width(coarse.outer, coarse.inner) < 12.0:
-                coarse = _full_res_roi(img, coarse, p)
-        else:
-            coarse = _coarse_quads(_red_mask(img, p), 1, (0, 0), (W, H), p)
+    n = len(images)
+    lenses = lenses if lenses is not None else [(None, None)] * n
+    boxes = search_boxes if search_boxes is not None else [None] * n
+    results: list[DetectionResult | None] = [None] * n
+    jobs: list[_Job] = []
+    job_of: list[int] = []
+    for i, (image, (K, D), box) in enumerate(zip(images, lenses, boxes, strict=True)):
+        try:
+            img = _check_image(image)
+            coarse = img if isinstance(img, str) else _coarse_target(img, p, box)
+        except cv2.error as exc:  # odd input OpenCV refuses: report, never raise
+            coarse = _opencv_reason(exc)
         if isinstance(coarse, str):
-            return _not_found(coarse)
-        refined = _refine(img, coarse, p, K, D)
-        if isinstance(refined, str):
-            return _not_found(refined)
-        return DetectionResult(vertices_px=refined, reason="ok")
-    except cv2.error as exc:  # odd input OpenCV refuses: report, never raise
-        return _not_found(f"OpenCV error ({str(exc).strip().splitlines()[-1]})")
-
-
-def _full_res_roi(img: Array, coarse: _Coarse, p: DetectionParams) -> _Coarse | str:
-    """Coarse quads again, at full resolution in a box around a small target."""
-    H, W = img.shape[:2]
-    x0 = max(int(np.floor(coarse.outer[:, 0].min())) - 8, 0)
-    y0 = max(int(np.floor(coarse.outer[:, 1].min())) - 8, 0)
-    x1 = min(int(np.ceil(coarse.outer[:, 0].max())) + 9, W)
-    y1 = min(int(np.ceil(coarse.outer[:, 1].max())) + 9, H)
-    roi = np.ascontiguousarray(img[y0:y1, x0:x1])
-    return _coarse_quads(_red_mask(roi, p), 1, (x0, y0), (W, H), p)
+            results[i] = _not_found(coarse)
+            if stop_at_first_miss:
+                break
+            continue
+        Km = None if K is None else np.asarray(K, dtype=np.float64)
+        Dm = None if D is None else np.asarray(D, dtype=np.float64).ravel()
+        jobs.append(_Job(img, coarse, Km, Dm))  # type: ignore[arg-type]
+        job_of.append(i)
+    if jobs:
+        try:
+            refined = _refine_all(jobs, p)
+        except cv2.error as exc:
+            refined = [_opencv_reason(exc)] * len(jobs)
+        for i, r in zip(job_of, refined, strict=True):
+            results[i] = (_not_found(r) if isinstance(r, str)
+                          else DetectionResult(vertices_px=r, reason="ok"))
+    return results
 
 
 def _check_image(image: object) -> Array | str:
