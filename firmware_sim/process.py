@@ -50,7 +50,7 @@ class VehicleProcess:
         self.cfg = cfg
         self.mode = mode
         self.out = out
-        self.clock = SimClock() if mode == "lockstep" else WallClock()
+        self.clock = SimClock() if mode == "lockstep" else WallClock(autostart=False)
         self.sched = Scheduler(self.clock)
         self.rx = open_transport(radio)
         self.tx = open_transport(ground)

@@ -65,17 +65,23 @@ class WallClock:
 
     is_simulated = False
 
-    def __init__(self, spin_us: int = 1000) -> None:
+    def __init__(self, spin_us: int = 1000, autostart: bool = True) -> None:
+        """`autostart=False`: the clock reads 0 until `restart()` — so a task table built
+        before a session starts gets its first deadlines at phase + 0·period, not late."""
         self._t0_ns = time.monotonic_ns()
+        self._started = autostart
         self.spin_us = int(spin_us)
 
     def now_us(self) -> int:
+        if not self._started:
+            return 0
         return (time.monotonic_ns() - self._t0_ns) // 1000
 
     def restart(self) -> None:
         """Move session time 0 to now (before a session starts: e.g. after waiting for a
         peer to connect, so the first deadlines are not already in the past)."""
         self._t0_ns = time.monotonic_ns()
+        self._started = True
 
     @property
     def epoch_monotonic_us(self) -> int:
