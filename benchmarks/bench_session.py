@@ -182,6 +182,8 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--no-components", action="store_true",
                     help="skip the per-component replays")
+    ap.add_argument("--lockstep-runs", type=int, default=3,
+                    help="lockstep two-process sessions (stereo vision) to time; 0 = none")
     args = ap.parse_args()
     steal = _steal_share()
     print(f"machine: {describe()}"
@@ -210,6 +212,23 @@ def main() -> int:
               "ms per 30 s flight):")
         for name, (us, calls) in component_costs().items():
             print(f"  {name:52s} {us:8.2f} µs × {calls:6d} = {us * calls / 1000:6.1f} ms")
+    if args.lockstep_runs:
+        import tempfile
+        from pathlib import Path as _P
+
+        from tools.two_process import run_two_process
+
+        lrtf = []
+        for _ in range(args.lockstep_runs):
+            with tempfile.TemporaryDirectory() as d:
+                s2 = run_two_process("lockstep", _P(d), None,
+                                     [f"session.duration_s={args.duration}", "session.seed=7"],
+                                     gcs="")
+            lrtf.append(s2["real_time_factor"])
+        print(f"lockstep (vehicle + ground station, stereo vision, UDP modem), "
+              f"{args.duration:.0f} s: real-time factor median {statistics.median(lrtf):.1f}x "
+              f"({args.lockstep_runs} runs: {', '.join(f'{x:.1f}' for x in lrtf)})")
+    print("MAVLink encode + decode cost per message: benchmarks/bench_mavlink.py")
     return 0
 
 
