@@ -239,7 +239,10 @@ class VehicleSim:
             s.add_periodic("truth_port", 20_000, self._truth_out, priority=PRIO_LOG,
                            record=False)
         truth_period = int(round(1e6 / cfg.session.truth_rate_hz))
-        s.add_periodic("truth_log", truth_period, lambda t: self.truth.row(self.plant.t_us, self.plant),
+        # Rows are stamped with the plant's own time: on WallClock a late release still
+        # labels the state with the instant it describes.
+        s.add_periodic("truth_log", truth_period,
+                       lambda t: self.truth.row(self.plant.t_us, self.plant),
                        priority=PRIO_LOG, record=False)
 
     # -- wiring ----------------------------------------------------------------------------
