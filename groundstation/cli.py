@@ -159,7 +159,8 @@ def cmd_locate(args: argparse.Namespace) -> int:
         raise NotFound(f"target not found in the right image {args.right}: "
                        f"{det_r.reason.removeprefix('not found: ')}")
     fix = locate_from_points(det_l.vertices_px, det_r.vertices_px, calib, target,
-                             inlier_threshold_px=args.inlier_threshold)
+                             inlier_threshold_px=args.inlier_threshold,
+                             vertex_noise_px=args.vertex_noise)
     elapsed_ms = (time.perf_counter() - t0) * 1e3
     if fix is None:
         raise NotFound("target found in both images but not located: fewer than 6 vertex "
@@ -256,8 +257,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--right", required=True, help="right camera image")
     p.add_argument("--calibration", required=True, help="stereo calibration (OpenCV YAML)")
     p.add_argument("--target", help="TOML file with TargetGeometry fields (default: paper's)")
-    p.add_argument("--inlier-threshold", type=_positive_float, default=2.0,
-                   help="Sampson distance (px) above which a vertex pair is rejected")
+    inl = p.add_mutually_exclusive_group()
+    inl.add_argument("--inlier-threshold", type=_positive_float, default=None,
+                   help="Sampson distance (px) above which a vertex pair is rejected "
+                        "(default: 3.29 x --vertex-noise)")
+    inl.add_argument("--vertex-noise", type=_positive_float, default=None,
+                   help="assumed noise (px) of each detected vertex coordinate; sets the "
+                        "inlier threshold (default 0.6 px)")
     p.set_defaults(func=cmd_locate)
 
     c = sub.add_parser("calibrate", help="stereo calibration from chessboard image pairs")

@@ -15,12 +15,26 @@ class VisionParams:
     """
 
     processing_ms: float = 10.0
-    inlier_threshold_px: float = 2.0
+    # The epipolar inlier test (stereo_pipeline, "Inlier rule"): the assumed noise σ of each
+    # detected vertex coordinate sets the Sampson threshold τ = 3.29 σ (99.9 % of correct pairs
+    # kept); an explicit inlier_threshold_px replaces that rule.
+    vertex_noise_px: float = 0.6
+    inlier_threshold_px: float | None = None
     # Fit only the translation, with the attitude from the vehicle's ATTITUDE telemetry.
     use_attitude_prior: bool = False
 
     def __post_init__(self) -> None:
         if self.processing_ms < 0:
             raise ValueError("processing_ms must be ≥ 0")
-        if self.inlier_threshold_px <= 0:
+        if not self.vertex_noise_px > 0:
+            raise ValueError("vertex_noise_px must be > 0")
+        if self.inlier_threshold_px is not None and not self.inlier_threshold_px > 0:
             raise ValueError("inlier_threshold_px must be > 0")
+
+    def inlier_threshold(self) -> float:
+        """The Sampson threshold (px) in use: the explicit one, else 3.29 × vertex_noise_px."""
+        from groundstation.vision.stereo_pipeline import inlier_threshold_for_noise
+
+        if self.inlier_threshold_px is not None:
+            return float(self.inlier_threshold_px)
+        return inlier_threshold_for_noise(self.vertex_noise_px)

@@ -55,7 +55,7 @@ class GroundStation:
         Lockstep and in-process stations have no clock of their own: everything they send
         depends on frames only."""
         self.params = params
-        self.vision = VisionProcessor(calib, target, params.inlier_threshold_px)
+        self.vision = VisionProcessor(calib, target, params.inlier_threshold())
         self.mav = mavlink2.MAVLink(None, GCS_SYSID, GCS_COMPID)
         rx, _ = InMemoryPair("gs-downlink")
         self.downlink = MavlinkEndpoint(rx, GCS_SYSID, GCS_COMPID)

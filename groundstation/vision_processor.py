@@ -9,6 +9,7 @@ the aircraft only through these frames: it never reads the simulator's truth.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -16,7 +17,11 @@ import numpy as np
 
 from groundstation.vision.calibration import StereoCalibration
 from groundstation.vision.detection import detect_target_vertices_many, search_box
-from groundstation.vision.stereo_pipeline import StereoFix, locate_from_points
+from groundstation.vision.stereo_pipeline import (
+    StereoFix,
+    locate_from_points,
+    resolve_inlier_threshold,
+)
 from protocol.records import PositionMeasurement
 from protocol.target import TargetGeometry
 
@@ -30,6 +35,8 @@ class VisionResult:
     fix: StereoFix | None
     reason: str  # "ok" or why the target was not found
     cpu_ms: float  # host time spent on detection + geometry
+    detect_ms: float = float("nan")  # of which: detection in both images
+    locate_ms: float = float("nan")  # of which: the stereo geometry (nan if not reached)
 
 
 class VisionProcessor:
@@ -41,10 +48,15 @@ class VisionProcessor:
     """
 
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
-                 inlier_threshold_px: float = 2.0) -> None:
+                 inlier_threshold_px: float | None = None, *,
+                 vertex_noise_px: float | None = None) -> None:
+        """`inlier_threshold_px`: Sampson-distance threshold (px) of the epipolar inlier test,
+        as given; or, by default, τ = 3.29 σ for the vertex noise σ = `vertex_noise_px`
+        (default 0.6 px, τ = 1.97 px) — the chi-square rule of `stereo_pipeline`. Give σ for
+        the cameras' real pixel noise, not both."""
         self.calib = calib
         self.target = target
-        self.inlier_threshold_px = inlier_threshold_px
+        self.inlier_threshold_px = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
         self.frames = 0
         self.located = 0
         self.not_found: dict[str, int] = {}
@@ -71,6 +83,7 @@ class VisionProcessor:
             if d is not None:  # an image not examined keeps its box
                 self._boxes[k] = (None if d.vertices_px is None else
                                   search_box(d.vertices_px, (img.shape[1], img.shape[0])))
+        t1 = time.perf_counter()
         fix = None
         if dl.vertices_px is None:
             reason = f"left image: {dl.reason}"
@@ -80,13 +93,16 @@ class VisionProcessor:
             fix = locate_from_points(dl.vertices_px, dr.vertices_px, self.calib, self.target,
                                      self.inlier_threshold_px, attitude_prior=attitude_prior)
             reason = "ok" if fix is not None else "not found: too few epipolar inliers"
-        cpu_ms = (time.perf_counter() - t0) * 1e3
+        t2 = time.perf_counter()
+        cpu_ms = (t2 - t0) * 1e3
+        detect_ms = (t1 - t0) * 1e3
+        locate_ms = (t2 - t1) * 1e3 if dr is not None and dr.vertices_px is not None else math.nan
         if fix is None:
             key = reason.split(":", 1)[-1].strip()
             self.not_found[key] = self.not_found.get(key, 0) + 1
-            return VisionResult(exposure_us, None, None, reason, cpu_ms)
+            return VisionResult(exposure_us, None, None, reason, cpu_ms, detect_ms, locate_ms)
         self.located += 1
         p = fix.position_m
         meas = PositionMeasurement(exposure_us, (float(p[0]), float(p[1]), float(p[2])),
                                    float(fix.yaw_rad), "stereo")
-        return VisionResult(exposure_us, meas, fix, "ok", cpu_ms)
+        return VisionResult(exposure_us, meas, fix, "ok", cpu_ms, detect_ms, locate_ms)

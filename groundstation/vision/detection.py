@@ -39,6 +39,16 @@ Pipeline (each step says why):
    protocol.target (the board faces the cameras, image x = target X, image y = −target Y).
 
 Never raises on odd input (grey, black, all red, tiny, wrong dtype): returns "not found: …".
+
+Speed (a stereo pair every 55 ms, on one core, in Python): `detect_target_vertices_many`
+detects several images in one call — the sub-pixel refinement of all of them is one set of
+array operations on a table of sides × samples (padded to the longest side), so a pair costs
+far less than two single images; and a *search box* (where the target was last seen,
+`search_box`) limits the segmentation of step 1 to that box, snapped to even pixels so that
+its half-resolution mask is exactly the whole mask's cut-out — the result is the whole
+image's, and the whole image is searched whenever the box does not hold the complete target.
+Small per-quad and per-side work is plain Python on lists (numpy's per-call overhead
+dominates on 4–16 values); the contour moments are exact integer sums.
 """
 
 from __future__ import annotations
@@ -76,6 +86,9 @@ class DetectionParams:
     window_half: int = 4
     min_contrast: float = 60.0
     min_edge_fraction: float = 0.5
+
+
+_DEFAULT_PARAMS = DetectionParams()
 
 
 @dataclass(frozen=True)
@@ -215,7 +228,7 @@ def _fit_quad_sides(contour: Array, quad: Array, towards_centre: bool) -> list[l
 class _Coarse:
     outer: list[list[float]]  # 4 × [x, y] full-resolution pixels, image order TL, TR, BR, BL
     inner: list[list[float]]
-    band: float  # _band_width(outer, inner): the red band's narrowest width (px)
+    band: float  # _band_inside(inner, outer): the red band's narrowest width (px)
 
 
 class _LeavesBox(Exception):
@@ -287,9 +300,10 @@ def _coarse_quads(
              for qx, qy in (q_in.tolist() if f_in is None else f_in)]
     outer = _order_tl_tr_br_bl(outer)
     inner = _match_cyclic_order(outer, _order_tl_tr_br_bl(inner))
-    if not _inside(inner, outer):
+    band = _band_inside(inner, outer)
+    if band is None:
         return "inner rectangle is not inside the red one"
-    return _Coarse(outer=outer, inner=inner, band=_band_width(outer, inner))
+    return _Coarse(outer=outer, inner=inner, band=band)
 
 
 def _order_tl_tr_br_bl(pts: list[list[float]]) -> list[list[float]]:
@@ -326,34 +340,27 @@ def _match_cyclic_order(outer: list[list[float]], inner: list[list[float]]) -> l
     return inner[best:] + inner[:best]
 
 
-def _inside(inner: list[list[float]], outer: list[list[float]]) -> bool:
-    """True if every corner of `inner` lies strictly inside the convex quadrilateral `outer`."""
-    pos = neg = False
-    for x, y in inner:
-        for k in range(4):
-            (ax, ay), (bx, by) = outer[k], outer[(k + 1) % 4]
-            cr = (bx - ax) * (y - ay) - (by - ay) * (x - ax)
-            if cr > 0:
-                pos = True
-            elif cr < 0:
-                neg = True
-            else:
-                return False
-    return pos != neg
-
-
-def _band_width(outer: list[list[float]], inner: list[list[float]]) -> float:
-    """Smallest distance from an inner corner to an outer side's line (the red band)."""
+def _band_inside(inner: list[list[float]], outer: list[list[float]]) -> float | None:
+    """The red band's width — the smallest distance from an inner corner to an outer side's
+    line — or None unless every corner of `inner` lies strictly inside the convex `outer`."""
     best = math.inf
+    pos = neg = False
     for k in range(4):
         (ax, ay), (bx, by) = outer[k], outer[(k + 1) % 4]
         dx, dy = bx - ax, by - ay
         n = math.hypot(dx, dy) or 1e-9
         for x, y in inner:
-            d = abs((x - ax) * dy - (y - ay) * dx) / n
+            cr = dx * (y - ay) - dy * (x - ax)  # which side of the line; |cr|/n the distance
+            if cr > 0:
+                pos = True
+            elif cr < 0:
+                neg = True
+            else:
+                return None
+            d = abs(cr) / n
             if d < best:
                 best = d
-    return best
+    return best if pos != neg else None
 
 
 def _coarse_target(img: Array, p: DetectionParams,
@@ -461,10 +468,12 @@ def _side_layout(job: _Job, margin_frac: float = 0.12) -> list[tuple] | None:
         ua, ub, va, vb = (ax, bx, ay, by) if h else (ay, by, ax, bx)
         du = ub - ua
         slope = (vb - va) / du if abs(du) > 1e-9 else 0.0
-        lo, hi = min(ua, ub), max(ua, ub)
-        m = max(margin_frac * (hi - lo), margin_min)
+        lo, hi = (ua, ub) if ua <= ub else (ub, ua)
+        m = margin_frac * (hi - lo)
+        if m < margin_min:
+            m = margin_min
         f, last = math.ceil(lo + m), math.floor(hi - m)
-        n = max(last - f + 1, 0)
+        n = last - f + 1
         if n < 3:
             return None
         out.append((h, va - slope * ua, slope, f, n))
@@ -474,115 +483,106 @@ def _side_layout(job: _Job, margin_frac: float = 0.12) -> list[tuple] | None:
 class _Samples:
     """Edge samples of a group of images refined together (same window half-height h).
 
-    Samples are grouped by side (contiguous, sides in image order, 8 per image); every
-    per-sample constant of the window geometry is computed once here, from one table of
-    per-side values gathered to the samples in a single indexing operation.
+    Laid out as a table: one row per side (8 per image, in image order), one column per
+    sample along the side, padded to the longest side (`slot` marks the real samples). Every
+    per-side quantity then broadcasts along its row — no per-sample gathers — and per-side
+    sums are row sums. The window geometry is computed once here.
     """
 
     def __init__(self, jobs: list[_Job], layouts: list[list[tuple]], h: int) -> None:
         self.jobs = jobs
         self.h = h
-        ns = 8 * len(jobs)
         hz: list[bool] = []
-        counts: list[int] = []
-        rows: list[tuple[float, ...]] = []  # per side, the columns of `table` below
-        start = 0
+        cols: list[tuple[float, ...]] = []  # per side, the columns of `side` below
         for job, lay in zip(jobs, layouts, strict=True):
             H, W = job.img.shape[:2]
-            for k, (horiz, a, b, f, n) in enumerate(lay):
+            for horiz, a, b, f, n in lay:
                 hz.append(horiz)
-                counts.append(n)
                 # Flat index of pixel (x, y), B channel: (y·W + x)·3. Horizontal sides:
                 # x = u, y = v; vertical: x = v, y = u. Minor-axis stride sv, major-axis su.
                 sv, su = (3 * W, 3) if horiz else (3, 3 * W)
                 lim_v, lim_u = (H, W) if horiz else (W, H)
-                rows.append((a, b, f - start, sv, su, lim_v - h, lim_u, start, n, k * 1e6))
-                start += n
-        n_total = start
-        side = np.repeat(np.arange(ns), counts)
-        (chord_a, chord_b, u_off, sv_s, su_s, limv_h, lim_u, start_s, count_s,
-         group) = np.array(rows).T[:, side]
-        idx = np.arange(n_total, dtype=np.float64)
-        u = idx + u_off  # integer-valued major-axis coordinate of each sample
-        self.n_sides = ns
-        self.horizontal = np.array(hz)
-        self.counts_f = np.array(counts, dtype=np.float64)
-        self.starts = np.array([r[7] for r in rows], dtype=np.intp)
-        self.side = side
+                cols.append((a, b, f, sv, su, lim_v - h, lim_u, n))
+        side = np.array(cols)  # (n_sides, 8)
+        count = side[:, 7:8]
+        j = np.arange(int(count.max()), dtype=np.float64)
+        self.n_sides = len(cols)
+        self.horizontal = hz
+        self.count = count  # (n_sides, 1)
+        self.slot = j < count  # (n_sides, L): real samples
+        # Integer-valued major-axis coordinate of each sample; the padding repeats the side's
+        # first sample (a harmless window position, never counted).
+        u = np.where(self.slot, side[:, 2:3] + j, side[:, 2:3])
         self.u = u
-        self.centre0 = chord_a + chord_b * u
-        # Sample ranges per image (its 8 sides are contiguous).
-        bounds = [int(r[7]) for r in rows[::8]] + [n_total]
-        self.image_slices = [slice(bounds[j], bounds[j + 1]) for j in range(len(jobs))]
-        self.image_sides = [slice(8 * j, 8 * j + 8) for j in range(len(jobs))]
-        self.sv = sv_s.astype(np.intp)
-        self.u_su = (u * su_s).astype(np.intp)
-        self.limv_h = limv_h
-        self.u_ok = (u >= 0) & (u < lim_u)
-        self.offsets = np.arange(-h, h + 1, dtype=np.intp)[:, None] * self.sv
+        self.centre0 = side[:, 0:1] + side[:, 1:2] * u
+        self.sv = side[:, 3:4].astype(np.intp)
+        self.u_su = (u * side[:, 4:5]).astype(np.intp)
+        self.limv_h = side[:, 5:6]
+        self.u_ok = (u >= 0) & (u < side[:, 6:7])
+        self.offsets = np.arange(-h, h + 1, dtype=np.intp)[:, None, None] * self.sv
         self.flats = [job.img.reshape(-1) for job in jobs]
-        # For the robust line fits: position along the side (0 … 1), side size, and the
-        # offset that keeps each image's 8 sides apart in one sort.
-        self.pos_in_side = (idx - start_s) / count_s
-        self.count_s = count_s
-        self.group = group
+        self.flats1 = [f[1:] for f in self.flats]  # G channel at the B channel's index
+        self.image_rows = [slice(8 * k, 8 * k + 8) for k in range(len(jobs))]
+        # For the robust line fits: position along the side (0 … 1).
+        self.pos_in_side = j / count
 
     def measure(self, centre: Array, min_contrast: float) -> tuple[Array, Array]:
         """One sub-pixel edge estimate per sample (area method), and a validity mask.
 
-        For sample k on side s, pixels at (u_k, round(centre_k) + w), w = −h … h, along the
+        For sample k of a side, pixels at (u_k, round(centre_k) + w), w = −h … h, along the
         minor axis; I = G + B. With plateaus I_a (first pixel) and I_b (last) averaged per
         side, the normalised values c = (I − I_a)/(I_b − I_a) sum to the length of the window
         beyond the edge, so the edge sits at v0 + h + ½ − Σc.
         """
         h = self.h
-        s = self.side
         v0 = np.rint(centre)
         # Window ends must be inside the image (the window is a straight segment).
-        ok = (v0 >= h) & (v0 < self.limv_h) & self.u_ok
-        if bool(ok.all()):
+        inside = (v0 >= h) & (v0 < self.limv_h) & self.u_ok
+        if bool(inside.all()):
             base = v0.astype(np.intp) * self.sv + self.u_su
         else:
-            base = np.where(ok, v0, h).astype(np.intp) * self.sv + np.where(ok, self.u_su, 0)
-        pos = self.offsets + base  # (2h+1, N), B channel
-        inten = np.empty(pos.shape)
+            base = (np.where(inside, v0, h).astype(np.intp) * self.sv
+                    + np.where(inside, self.u_su, 0))
+        ok = inside & self.slot
+        pos = self.offsets + base  # (2h+1, n_sides, L), B channel
+        # B + G in uint16 (exact): window sums and plateau values are integers.
         if len(self.flats) == 1:
-            np.add(self.flats[0].take(pos), self.flats[0].take(pos + 1), out=inten,
-                   dtype=np.float64)  # B + G
+            inten = np.add(self.flats[0].take(pos), self.flats1[0].take(pos), dtype=np.uint16)
         else:
-            for flat, sl in zip(self.flats, self.image_slices, strict=True):
-                p_img = pos[:, sl]
-                np.add(flat.take(p_img), flat.take(p_img + 1), out=inten[:, sl],
-                       dtype=np.float64)
+            inten = np.empty(pos.shape, dtype=np.uint16)
+            for flat, flat1, rows in zip(self.flats, self.flats1, self.image_rows, strict=True):
+                p_img = pos[:, rows]
+                np.add(flat.take(p_img), flat1.take(p_img), out=inten[:, rows],
+                       dtype=np.uint16)
         # Rows: 1, I_a, I_b per sample; their per-side sums over the samples kept.
-        ends = np.empty((3, s.size))
+        ends = np.empty((3,) + v0.shape)
         ends[0] = 1.0
         ends[1] = inten[0]
         ends[2] = inten[-1]
-        side_stats = np.empty((3, self.n_sides))  # per side: I_a, I_b plateaus, tolerance
+        first, last = ends[1], ends[2]
         keep = ok
         for _ in range(2):  # plateau means; the second round without samples that disagree
-            cnt, s_top, s_bot = np.add.reduceat(ends * keep, self.starts, axis=1)
-            np.divide([s_top, s_bot], np.maximum(cnt, 1.0), out=side_stats[:2])
-            step = side_stats[1] - side_stats[0]
+            cnt, s_top, s_bot = np.einsum("ikj,kj->ik", ends, keep.astype(np.float64))
+            cnt_safe = np.maximum(cnt, 1.0)
+            top = (s_top / cnt_safe)[:, None]
+            step = (s_bot / cnt_safe)[:, None] - top
             # A sample's own window ends must show the side's two plateaus: an occluder, a
             # shadow or clutter across the edge changes them (a quarter of the step is far
             # above noise).
-            np.multiply(np.abs(step), 0.25, out=side_stats[2])
-            per = side_stats[:, s]
-            keep = (np.abs(ends[1:] - per[:2]) < per[2]).all(axis=0) & ok
-        good_side = (np.abs(step) >= min_contrast) & (cnt >= 3)
+            tol = 0.25 * np.abs(step)
+            keep = (np.abs(first - top) < tol) & (np.abs(last - top - step) < tol) & ok
+        good_side = (np.abs(step) >= min_contrast) & (cnt >= 3)[:, None]
         step_safe = np.where(good_side, step, 1.0)
-        c_sum = (inten.sum(axis=0) - (2 * h + 1) * per[0]) / step_safe[s]
+        c_sum = (inten.sum(axis=0, dtype=np.float64) - (2 * h + 1) * top) / step_safe
         est = v0 + (h + 0.5) - c_sum
-        valid = keep & good_side[s] & (np.abs(est - centre) <= h - 0.5)
+        valid = keep & good_side & (np.abs(est - centre) <= h - 0.5)
         return est, valid
 
 
-def _fit_lines(X: Array, starts: Array, keep: Array) -> tuple[Array, Array, Array]:
-    """Per-side least-squares v = a + b·u over the kept samples (sides contiguous, starting
-    at `starts`); `X` (5, N) holds 1, u, v, u², u·v per sample. Returns (a, b, count)."""
-    S, Su, Sv, Suu, Suv = np.add.reduceat(X * keep, starts, axis=1)
+def _fit_lines(X: Array, keep: Array) -> tuple[Array, Array, Array]:
+    """Per-side (row) least-squares v = a + b·u over the kept samples; `X` (5, n_sides, L)
+    holds 1, u, v, u², u·v per sample. Returns (a, b, count), each (n_sides,)."""
+    S, Su, Sv, Suu, Suv = np.einsum("ikj,kj->ik", X, keep.astype(np.float64))
     det = S * Suu - Su * Su
     b = (S * Suv - Su * Sv) / np.where(np.abs(det) > 1e-12, det, 1.0)
     a = (Sv - b * Su) / np.where(S > 0, S, 1.0)
@@ -601,50 +601,45 @@ def _robust_lines(smp: _Samples, u: Array, v: Array, valid: Array) -> tuple[Arra
     samples); then every sample within 4 robust standard deviations (1.4826 × the median
     absolute residual, at least 0.05 px) of the line is taken back, twice.
     """
-    s = smp.side
-    starts = smp.starts
     pos = smp.pos_in_side
-    short = smp.count_s < 8  # too few samples to spare half of them: start from all
-    keep = valid & ((pos >= 0.25) & (pos < 0.75) | short)
-    X = np.empty((5, s.size))
+    short = smp.count < 8  # too few samples to spare half of them: start from all
+    keep = valid & (((pos >= 0.25) & (pos < 0.75)) | short)
+    X = np.empty((5,) + u.shape)
     X[0] = 1.0
     X[1] = u
     X[2] = v
     np.multiply(u, u, out=X[3])
     np.multiply(u, v, out=X[4])
-    a, b, n = _fit_lines(X, starts, keep)
-    # Per-side medians with one sort per image: samples are grouped by side, and offsetting
-    # side k (0–7 within its image) by k·10⁶ keeps the sides apart in the sorted order.
-    group = smp.group
-    group_start = group[starts]
-    last = s.size - 1
+    a, b, n = _fit_lines(X, keep)
+    rows = np.arange(smp.n_sides)
     for _ in range(_ROBUST_ROUNDS):
-        r = np.abs(v - (a[s] + b[s] * u))
+        r = np.abs(v - (a[:, None] + b[:, None] * u))
+        # Per-side median of the kept residuals: sort each row, samples not kept last.
         key = np.where(keep, np.minimum(r, 1e5), 5e5)
-        key += group
-        for sl in smp.image_slices:
-            key[sl].sort()
-        mid = [min(st + int(max(nn, 1.0) // 2), last)
-               for st, nn in zip(starts.tolist(), n.tolist(), strict=True)]
-        thr = np.maximum(4.0 * 1.4826 * (key[mid] - group_start), 0.05)
-        keep = valid & (r <= thr[s])
-        a, b, n = _fit_lines(X, starts, keep)
+        key.sort(axis=1)
+        median = key[rows, (np.maximum(n, 1.0) // 2).astype(np.intp)]
+        thr = np.maximum(4.0 * 1.4826 * median, 0.05)
+        keep = valid & (r <= thr[:, None])
+        a, b, n = _fit_lines(X, keep)
     return a, b, n
 
 
-def _corners_from_lines(lines: list[tuple[float, float, float]]) -> Array | None:
-    """Corner k of each quad is side k−1 ∩ side k (side k runs from corner k to k + 1)."""
+def _corners_from_lines(lines: list[tuple[float, float, float]]) -> list[list[float]] | None:
+    """Corner k of each quad is side k−1 ∩ side k (side k runs from corner k to k + 1);
+    None if two neighbouring sides do not meet at a finite point."""
     out = []
     for q in (0, 4):
         for k in range(4):
             a1, b1, c1 = lines[q + (k - 1) % 4]
             a2, b2, c2 = lines[q + k]
             w = a1 * b2 - b1 * a2
-            if abs(w) < 1e-12:
+            if not abs(w) >= 1e-12:
                 return None
-            out.append(((b1 * c2 - c1 * b2) / w, (c1 * a2 - a1 * c2) / w))
-    arr = np.array(out)
-    return arr if np.all(np.isfinite(arr)) else None
+            x, y = (b1 * c2 - c1 * b2) / w, (c1 * a2 - a1 * c2) / w
+            if not (math.isfinite(x) and math.isfinite(y)):
+                return None
+            out.append([x, y])
+    return out
 
 
 def _refine_group(jobs: list[_Job], layouts: list[list[tuple]], h: int, p: DetectionParams
@@ -661,15 +656,13 @@ def _refine_group(jobs: list[_Job], layouts: list[list[tuple]], h: int, p: Detec
     smp = _Samples(jobs, layouts, h)
     centre = smp.centre0
     est, valid = smp.measure(centre, p.min_contrast)
-    frac = (np.add.reduceat(valid.astype(np.float64), smp.starts) / smp.counts_f).tolist()
-    dev = np.where(valid, np.abs(est - centre), 0.0)
-    near = np.maximum.reduceat(dev, [sl.start for sl in smp.image_slices]).tolist()
-    again = [min(frac[ss]) < 0.8 or near[j] > h - 2.0 for j, ss in enumerate(smp.image_sides)]
+    frac = (valid.sum(axis=1) / smp.count[:, 0]).tolist()
+    dev = np.where(valid, np.abs(est - centre), 0.0).max(axis=1).tolist()
+    again = [min(frac[rows]) < 0.8 or max(dev[rows]) > h - 2.0 for rows in smp.image_rows]
     if any(again):
         move = valid
         if not all(again):
-            move = valid & np.repeat(np.array(again), [sl.stop - sl.start
-                                                       for sl in smp.image_slices])
+            move = valid & np.repeat(np.array(again), 8)[:, None]
         # Images that do not move their windows measure exactly what they measured before.
         centre = np.where(move, est, centre)
         est, valid = smp.measure(centre, p.min_contrast)
@@ -679,47 +672,51 @@ def _refine_group(jobs: list[_Job], layouts: list[list[tuple]], h: int, p: Detec
     if any(lens):
         u_s, v_s = u_s.copy(), v_s.copy()
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-9)
-        for job, sl, use in zip(jobs, smp.image_slices, lens, strict=True):
+        hz_all = np.array(smp.horizontal)[:, None]
+        for job, rows, use in zip(jobs, smp.image_rows, lens, strict=True):
             if not use:
                 continue
-            hz_s = smp.horizontal[smp.side[sl]]
-            uu, vv = u_s[sl], v_s[sl]
-            xy = np.column_stack([np.where(hz_s, uu, vv), np.where(hz_s, vv, uu)])
+            hz_s = np.broadcast_to(hz_all[rows], u_s[rows].shape)
+            uu, vv = u_s[rows], v_s[rows]
+            xy = np.stack([np.where(hz_s, uu, vv), np.where(hz_s, vv, uu)], axis=-1)
             und = cv2.undistortPoints(xy.reshape(-1, 1, 2), job.K, job.D, P=job.K,
-                                      criteria=crit).reshape(-1, 2)
-            u_s[sl] = np.where(hz_s, und[:, 0], und[:, 1])
-            v_s[sl] = np.where(hz_s, und[:, 1], und[:, 0])
+                                      criteria=crit).reshape(xy.shape)
+            u_s[rows] = np.where(hz_s, und[..., 0], und[..., 1])
+            v_s[rows] = np.where(hz_s, und[..., 1], und[..., 0])
     a, b, n_keep = _robust_lines(smp, u_s, v_s, valid)
-    seen_all = (n_keep / smp.counts_f).tolist()
-    a_l, b_l, hz_l = a.tolist(), b.tolist(), smp.horizontal.tolist()
+    seen_all = (n_keep / smp.count[:, 0]).tolist()
+    a_l, b_l, hz_l = a.tolist(), b.tolist(), smp.horizontal
     results: list[Array | str] = []
-    for j, (job, ss) in enumerate(zip(jobs, smp.image_sides, strict=True)):
-        seen = seen_all[ss]
-        if min(seen) < p.min_edge_fraction:
-            k = seen.index(min(seen))
+    for j, (job, rows) in enumerate(zip(jobs, smp.image_rows, strict=True)):
+        seen = seen_all[rows]
+        least = min(seen)
+        if least < p.min_edge_fraction:
+            k = seen.index(least)
             which = ("outer", "inner")[k // 4]
-            results.append(f"{which} edge {k % 4} measured along only {100 * seen[k]:.0f} % of "
+            results.append(f"{which} edge {k % 4} measured along only {100 * least:.0f} % of "
                            "its length (target partly occluded or low contrast)")
             continue
         # Lines from per-side fits: horizontal y = a + b·x → (b, −1, a); vertical
         # x = a + b·y → (−1, b, a).
-        lines = [(bb, -1.0, aa) if hh else (-1.0, bb, aa)
-                 for aa, bb, hh in zip(a_l[ss], b_l[ss], hz_l[ss], strict=True)]
-        out = _corners_from_lines(lines)
-        if out is None:
+        corners = _corners_from_lines([(bb, -1.0, aa) if hh else (-1.0, bb, aa) for aa, bb, hh
+                                       in zip(a_l[rows], b_l[rows], hz_l[rows], strict=True)])
+        if corners is None:
             results.append(_NO_CONVERGENCE)
             continue
+        coarse = job.coarse.outer + job.coarse.inner
         if lens[j]:
             K, D = job.K, job.D
+            out = np.array(corners)
             xn = np.column_stack([(out[:, 0] - K[0, 2]) / K[0, 0],
                                   (out[:, 1] - K[1, 2]) / K[1, 1], np.ones(8)])
             out, _ = cv2.projectPoints(xn.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)
-            out = out.reshape(8, 2)
-        corners0 = np.array(job.coarse.outer + job.coarse.inner)
-        if not np.all(np.isfinite(out)) or float(np.abs(out - corners0).max()) > 4.0:
+            corners = out.reshape(8, 2).tolist()
+        # The refined corners must be finite and within 4 px of the coarse ones.
+        if not all(abs(x - cx) <= 4.0 and abs(y - cy) <= 4.0
+                   for (x, y), (cx, cy) in zip(corners, coarse, strict=True)):
             results.append(_NO_CONVERGENCE)
             continue
-        results.append(out)
+        results.append(np.array(corners))
     return results
 
 
@@ -737,8 +734,9 @@ def _refine_all(jobs: list[_Job], p: DetectionParams) -> list[Array | str]:
         else:
             groups.setdefault(h, []).append(j)
     for h, idx in groups.items():
+        lays = [layouts[j] for j in idx]
         try:
-            out = _refine_group([jobs[j] for j in idx], [layouts[j] for j in idx], h, p)
+            out = _refine_group([jobs[j] for j in idx], lays, h, p)  # type: ignore[arg-type]
         except cv2.error:
             if len(idx) == 1:
                 raise
@@ -746,7 +744,7 @@ def _refine_all(jobs: list[_Job], p: DetectionParams) -> list[Array | str]:
             out = []
             for j in idx:
                 try:
-                    out += _refine_group([jobs[j]], [layouts[j]], h, p)
+                    out += _refine_group([jobs[j]], [layouts[j]], h, p)  # type: ignore[list-item]
                 except cv2.error as exc:
                     out.append(_opencv_reason(exc))
         for j, r in zip(idx, out, strict=True):
@@ -787,14 +785,15 @@ def detect_target_vertices_many(
 ) -> list[DetectionResult | None]:
     """`detect_target_vertices` of several images (e.g. a stereo pair) in one call.
 
-    Same results as one call per image; the sub-pixel refinement of all images runs as one
-    set of array operations, which is what makes the pair cheaper than two single images.
+    Same results as one call per image (the vertices to rounding, ~1e-12 px); the sub-pixel
+    refinement of all images runs as one set of array operations, which is what makes the
+    pair cheaper than two single images.
     `lenses`: per image (camera_matrix, dist_coeffs) or (None, None). With
     `stop_at_first_miss`, the images after the first one whose target is not found are not
     examined (their entries are None) — a stereo pair needs both. `search_boxes`: per image,
     where to look first (see `search_box`; a box only saves time, see _coarse_target).
     """
-    p = params if params is not None else DetectionParams()
+    p = params if params is not None else _DEFAULT_PARAMS
     n = len(images)
     lenses = lenses if lenses is not None else [(None, None)] * n
     boxes = search_boxes if search_boxes is not None else [None] * n

@@ -27,6 +27,7 @@ Implementation notes:
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -160,89 +161,146 @@ def optimal_correction(
         raise ValueError("x1 and x2 must hold the same number of points")
     if n == 0:
         return x1.copy(), x2.copy()
+    frame = CorrectionFrame(F, x1, x2)
+    return frame.correct(range(n))
 
-    # Common scaling of both images (module notes): p = x / sc, F_s = S⁻ᵀ F S⁻¹, S = diag(1/sc).
-    sc = float(max(np.abs(x1).max(), np.abs(x2).max(), 1.0))
-    Fs = F * np.array([[sc * sc, sc * sc, sc], [sc * sc, sc * sc, sc], [sc, sc, 1.0]])
-    Fs = Fs / np.linalg.norm(Fs)
-    (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = Fs.tolist()
 
-    # Epipoles of F: F e = 0 and e*ᵀ F = 0; of F_s: S e and S e*.
-    (ex, ey, ez), (esx, esy, esz) = _epipoles(F)
-    ex, ey, esx, esy = ex / sc, ey / sc, esx / sc, esy / sc
+class CorrectionFrame:
+    """Steps (9)–(12) of the correction for N correspondences, and their Sampson distances.
 
-    p1 = (x1 / sc).tolist()
-    p2 = (x2 / sc).tolist()
-    geo = []  # per point: (γ, ρ, γ*, ρ*, e1x, e1y, e2x, e2y, f, f*, a, b, c, d)
-    coeffs = []
-    for (u, v), (us, vs) in zip(p1, p2, strict=True):
-        # (9) T_a, T_a* translate (γ, ρ), (γ*, ρ*) to the origin; (10) F_n1 = T_a*⁻ᵀ F T_a⁻¹
-        # with T_a⁻¹ = [[1, 0, γ], [0, 1, ρ], [0, 0, 1]]; its upper-left 2×2 block is F's.
-        n02 = g00 * u + g01 * v + g02
-        n12 = g10 * u + g11 * v + g12
-        n20 = us * g00 + vs * g10 + g20
-        n21 = us * g01 + vs * g11 + g21
-        n22 = us * n02 + vs * n12 + (g20 * u + g21 * v + g22)
-        # Epipoles of F_n1: T_a e and T_a* e*, scaled so that e1² + e2² = 1 (the paper's
-        # "scale factor", applied as 1/sqrt(e1² + e2²)).
-        e1x, e1y = ex - u * ez, ey - v * ez
-        r = math.hypot(e1x, e1y)
-        e1x, e1y, f = e1x / r, e1y / r, ez / r
-        e2x, e2y = esx - us * esz, esy - vs * esz
-        r = math.hypot(e2x, e2y)
-        e2x, e2y, fs = e2x / r, e2y / r, esz / r
-        # (12) R_a = [[e1, e2, 0], [−e2, e1, 0], [0, 0, 1]] (and R_a*) move the epipoles to
-        # (1, 0, f); (11) F_n2 = R_a* F_n1 R_aᵀ = [[f f* d, −f* c, −f* d], [−f b, a, b],
-        # [−f d, c, d]] — only a, b, c, d are needed.
-        a = -e2y * (g01 * e1x - g00 * e1y) + e2x * (g11 * e1x - g10 * e1y)
-        b = e2x * n12 - e2y * n02
-        c = n21 * e1x - n20 * e1y
-        d = n22
-        geo.append((u, v, us, vs, e1x, e1y, e2x, e2y, f, fs, a, b, c, d))
-        coeffs.append(_poly17_scalar(a, b, c, d, f, fs))
+    Building the frame costs a few arithmetic operations per point beyond what the correction
+    needs anyway, and gives the first-order geometric error of every pair (the Sampson
+    distance, in pixels) for free: the per-frame pipeline selects its inliers from
+    `sampson_px` and then `correct`s only those. Points must be finite.
+    """
 
-    # (17) stationary points of s(t): real parts of the roots, all points in one batch.
-    cand = _candidates(coeffs)
+    __slots__ = ("sc", "geo", "coeffs", "sampson_px")
 
-    x1c = np.empty((n, 2))
-    x2c = np.empty((n, 2))
-    for i, (u, v, us, vs, e1x, e1y, e2x, e2y, f, fs, a, b, c, d) in enumerate(geo):
-        # Pick t_min: the candidate of least s(t) (eq. 16), polished by one Newton step on (17).
-        t_min, s_min = 0.0, math.inf
-        for t in cand[i]:
-            s = _cost_scalar(t, a, b, c, d, f, fs)
-            if s < s_min:
-                t_min, s_min = t, s
-        e_val, e_der = 0.0, 0.0
-        for ck in coeffs[i]:  # Horner for ε and ε'
-            e_der = e_der * t_min + e_val
-            e_val = e_val * t_min + ck
-        if e_der != 0.0:
-            t_new = t_min - e_val / e_der
-            s_new = _cost_scalar(t_new, a, b, c, d, f, fs)
-            if s_new <= s_min:
-                t_min, s_min = t_new, s_new
-        # t → ∞: s(∞) = 1/f² + c²/(a² + f*² c²) (limit of eq. 16).
-        s_inf = (1.0 / (f * f) if f != 0.0 else math.inf) + (
-            c * c / (a * a + fs * fs * c * c) if (a != 0.0 or fs * c != 0.0) else math.inf
-        )
-        if s_inf < s_min:
-            # Lines at t = ∞: l = (f, 0, −1), l* = (−f* c, a, c).
-            la, lb, lc = f, 0.0, -1.0
-            ma, mb, mc = -fs * c, a, c
-        else:
-            # Lines of the optimum: l = (t f, 1, −t), l* = (−f*(ct + d), at + b, ct + d) (14).
-            ctd = c * t_min + d
-            la, lb, lc = t_min * f, 1.0, -t_min
-            ma, mb, mc = -fs * ctd, a * t_min + b, ctd
-        # Closest point of a line (a_l, b_l, c_l) to the origin: (−a_l c_l, −b_l c_l, a_l² + b_l²).
-        w = la * la + lb * lb
-        qx, qy = -la * lc / w, -lb * lc / w
-        w = ma * ma + mb * mb
-        qsx, qsy = -ma * mc / w, -mb * mc / w
-        # Back to the original coordinates: q̃ = T_a⁻¹ R_aᵀ q̂, q̃* = T_a*⁻¹ R_a*ᵀ q̂* (then × sc).
-        x1c[i, 0] = (e1x * qx - e1y * qy + u) * sc
-        x1c[i, 1] = (e1y * qx + e1x * qy + v) * sc
-        x2c[i, 0] = (e2x * qsx - e2y * qsy + us) * sc
-        x2c[i, 1] = (e2y * qsx + e2x * qsy + vs) * sc
-    return x1c, x2c
+    def __init__(self, F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> None:
+        # Common scaling of both images (module notes): p = x / sc, F_s = S⁻ᵀ F S⁻¹,
+        # S = diag(1/sc, 1/sc, 1).
+        p1 = x1.tolist()
+        p2 = x2.tolist()
+        sc = 1.0
+        for row in p1 + p2:
+            for v in row:
+                if abs(v) > sc:
+                    sc = abs(v)
+        (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = F.tolist()
+        s2 = sc * sc
+        g00, g01, g10, g11 = g00 * s2, g01 * s2, g10 * s2, g11 * s2
+        g02, g12, g20, g21 = g02 * sc, g12 * sc, g20 * sc, g21 * sc
+        norm = math.sqrt(g00 * g00 + g01 * g01 + g02 * g02 + g10 * g10 + g11 * g11
+                         + g12 * g12 + g20 * g20 + g21 * g21 + g22 * g22)
+        g00, g01, g02, g10, g11, g12, g20, g21, g22 = (
+            g / norm for g in (g00, g01, g02, g10, g11, g12, g20, g21, g22))
+
+        # Epipoles of F: F e = 0 and e*ᵀ F = 0; of F_s: S e and S e*.
+        (ex, ey, ez), (esx, esy, esz) = _epipoles(F)
+        ex, ey, esx, esy = ex / sc, ey / sc, esx / sc, esy / sc
+
+        # Per point: (γ, ρ, γ*, ρ*, e1x, e1y, e2x, e2y, f, f*, a, b, c, d) and the polynomial
+        # (17), or None for a point at an epipole (no pencil to move along; never an inlier).
+        geo: list[tuple[float, ...] | None] = []
+        coeffs: list[list[float] | None] = []
+        sampson = []
+        for (u, v), (us, vs) in zip(p1, p2, strict=True):
+            u, v, us, vs = u / sc, v / sc, us / sc, vs / sc
+            # (9) T_a, T_a* translate (γ, ρ), (γ*, ρ*) to the origin; (10) F_n1 = T_a*⁻ᵀ F T_a⁻¹
+            # with T_a⁻¹ = [[1, 0, γ], [0, 1, ρ], [0, 0, 1]]; its upper-left 2×2 block is F's.
+            n02 = g00 * u + g01 * v + g02
+            n12 = g10 * u + g11 * v + g12
+            n20 = us * g00 + vs * g10 + g20
+            n21 = us * g01 + vs * g11 + g21
+            n22 = us * n02 + vs * n12 + (g20 * u + g21 * v + g22)
+            # Sampson distance: |x2ᵀ F x1| over the gradient's norm, × sc back to pixels.
+            den = math.sqrt(n02 * n02 + n12 * n12 + n20 * n20 + n21 * n21)
+            sampson.append(abs(n22) / den * sc if den > 0.0 else math.inf)
+            # Epipoles of F_n1: T_a e and T_a* e*, scaled so that e1² + e2² = 1 (the paper's
+            # "scale factor", applied as 1/sqrt(e1² + e2²)).
+            e1x, e1y = ex - u * ez, ey - v * ez
+            e2x, e2y = esx - us * esz, esy - vs * esz
+            r1, r2 = math.hypot(e1x, e1y), math.hypot(e2x, e2y)
+            if r1 == 0.0 or r2 == 0.0:
+                sampson[-1] = math.inf
+                geo.append(None)
+                coeffs.append(None)
+                continue
+            e1x, e1y, f = e1x / r1, e1y / r1, ez / r1
+            e2x, e2y, fs = e2x / r2, e2y / r2, esz / r2
+            # (12) R_a = [[e1, e2, 0], [−e2, e1, 0], [0, 0, 1]] (and R_a*) move the epipoles to
+            # (1, 0, f); (11) F_n2 = R_a* F_n1 R_aᵀ = [[f f* d, −f* c, −f* d], [−f b, a, b],
+            # [−f d, c, d]] — only a, b, c, d are needed.
+            a = -e2y * (g01 * e1x - g00 * e1y) + e2x * (g11 * e1x - g10 * e1y)
+            b = e2x * n12 - e2y * n02
+            c = n21 * e1x - n20 * e1y
+            d = n22
+            geo.append((u, v, us, vs, e1x, e1y, e2x, e2y, f, fs, a, b, c, d))
+            coeffs.append(_poly17_scalar(a, b, c, d, f, fs))
+        self.sc = sc
+        self.geo = geo
+        self.coeffs = coeffs
+        self.sampson_px = sampson
+
+    def correct(self, which: Iterable[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Corrected pairs (x1c, x2c), each (k, 2), of the points `which` (indices); NaN for a
+        point at an epipole."""
+        nan = (math.nan, math.nan)
+        idx = [i for i in which]
+        usable = [i for i in idx if self.geo[i] is not None]
+        # (17) stationary points of s(t): real parts of the roots, all points in one batch.
+        coeffs = [self.coeffs[i] for i in usable]
+        cand = dict(zip(usable, _candidates(coeffs), strict=True))  # type: ignore[arg-type]
+        sc = self.sc
+        out1: list[tuple[float, float]] = []
+        out2: list[tuple[float, float]] = []
+        for i in idx:
+            g = self.geo[i]
+            if g is None:
+                out1.append(nan)
+                out2.append(nan)
+                continue
+            u, v, us, vs, e1x, e1y, e2x, e2y, f, fs, a, b, c, d = g
+            cf, cands = self.coeffs[i], cand[i]
+            # Pick t_min: the candidate of least s(t) (eq. 16), polished by one Newton step
+            # on (17).
+            t_min, s_min = 0.0, math.inf
+            for t in cands:
+                s = _cost_scalar(t, a, b, c, d, f, fs)
+                if s < s_min:
+                    t_min, s_min = t, s
+            e_val, e_der = 0.0, 0.0
+            for ck in cf:  # Horner for ε and ε'
+                e_der = e_der * t_min + e_val
+                e_val = e_val * t_min + ck
+            if e_der != 0.0:
+                t_new = t_min - e_val / e_der
+                s_new = _cost_scalar(t_new, a, b, c, d, f, fs)
+                if s_new <= s_min:
+                    t_min, s_min = t_new, s_new
+            # t → ∞: s(∞) = 1/f² + c²/(a² + f*² c²) (limit of eq. 16).
+            s_inf = (1.0 / (f * f) if f != 0.0 else math.inf) + (
+                c * c / (a * a + fs * fs * c * c) if (a != 0.0 or fs * c != 0.0) else math.inf
+            )
+            if s_inf < s_min:
+                # Lines at t = ∞: l = (f, 0, −1), l* = (−f* c, a, c).
+                la, lb, lc = f, 0.0, -1.0
+                ma, mb, mc = -fs * c, a, c
+            else:
+                # Lines of the optimum: l = (t f, 1, −t), l* = (−f*(ct + d), at + b, ct + d)
+                # (14).
+                ctd = c * t_min + d
+                la, lb, lc = t_min * f, 1.0, -t_min
+                ma, mb, mc = -fs * ctd, a * t_min + b, ctd
+            # Closest point of a line (a_l, b_l, c_l) to the origin:
+            # (−a_l c_l, −b_l c_l, a_l² + b_l²).
+            w = la * la + lb * lb
+            qx, qy = -la * lc / w, -lb * lc / w
+            w = ma * ma + mb * mb
+            qsx, qsy = -ma * mc / w, -mb * mc / w
+            # Back to the original coordinates: q̃ = T_a⁻¹ R_aᵀ q̂, q̃* = T_a*⁻¹ R_a*ᵀ q̂*
+            # (then × sc).
+            out1.append(((e1x * qx - e1y * qy + u) * sc, (e1y * qx + e1x * qy + v) * sc))
+            out2.append(((e2x * qsx - e2y * qsy + us) * sc, (e2y * qsx + e2x * qsy + vs) * sc))
+        return (np.array(out1, dtype=float).reshape(-1, 2),
+                np.array(out2, dtype=float).reshape(-1, 2))

@@ -36,9 +36,9 @@ def fit_rigid(points_a: np.ndarray, points_b: np.ndarray) -> tuple[np.ndarray, n
     cb = b.sum(axis=0) / n
     H = (a - ca).T @ (b - cb)  # cross-covariance Σ (a − ā)(b − b̄)ᵀ
     U, _, Vt = np.linalg.svd(H)
-    M = Vt.T @ U.T
-    D = np.diag([1.0, 1.0, 1.0 if _det3(M) >= 0 else -1.0])  # forbids a reflection
-    R = Vt.T @ D @ U.T
+    R = Vt.T @ U.T
+    if _det3(R) < 0:  # a reflection: flip the axis of the least singular value
+        R = Vt.T @ np.diag([1.0, 1.0, -1.0]) @ U.T
     t = cb - R @ ca
     r = b - (a @ R.T + t)
     rms = float(np.sqrt((r * r).sum() / n))

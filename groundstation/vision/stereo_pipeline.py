@@ -6,7 +6,7 @@ The chain of sections II–III of the paper, for the 8 vertices of the target:
 2. select inliers by their Sampson distance under the **calibrated** fundamental matrix
    F = K2⁻ᵀ [T]× R K1⁻¹ (eq. 8 read backwards) — not an F estimated from this frame: the
    target's vertices are coplanar, a degenerate configuration for the 7-/8-point estimators
-   (see epipolar.py);
+   (see epipolar.py) — with a threshold set by the vertex noise (below);
 3. move each inlier pair onto a pair of corresponding epipolar lines with the Hartley–Sturm
    optimal correction (eqs. 9–17);
 4. triangulate linearly (eqs. 18–19) with P1 = K1[I|0], P2 = K2[R|T];
@@ -20,8 +20,35 @@ lateral position error (≈ 0.11 m in x and 0.14 m in z at σ = 0.5 px at the ho
 from the ATTITUDE telemetry) to estimate the translation only; the paper's vision supplies the
 x–y position while the IMU supplies the attitude.
 
+**Inlier rule.** Let every detected vertex coordinate carry independent N(0, σ²) noise, σ the
+*vertex noise* (pixel noise plus the detector's own error, `vertex_noise_px`). For a correct
+correspondence the epipolar residual x2ᵀ F x1 is, to first order, a linear function of the
+four coordinates, and the Sampson distance d is that residual divided by the norm of its
+gradient — so d/σ ~ |N(0, 1)|, i.e. d²/σ² ~ χ²(1 dof) (exactly so for the rectified rig,
+where d is the row difference over √2). A correspondence is an inlier when
+d²/σ² < χ²₁(c) for the confidence c = `INLIER_CONFIDENCE` = 0.999, i.e.
+
+    d < τ = σ · Φ⁻¹((1 + c)/2) = 3.29 σ:
+
+a correct pair is rejected with probability 1 − c = 0.1 %, a frame of 8 correct pairs loses any
+with probability 0.8 % and is lost (3 rejections, fewer than `MIN_INLIERS` left) with
+probability ≈ 6·10⁻⁸. A wrong correspondence of this target — a vertex matched to one on
+another row (outer ↔ inner, top ↔ bottom: ≥ 17 px apart in rows at the hover range, a
+Sampson distance ≥ 12 px) — lies beyond τ for any σ up to 3.5 px. (A mismatch along the same
+row, TL ↔ TR, is invisible to any epipolar test with a horizontal baseline.) The default
+σ = `DEFAULT_VERTEX_NOISE_PX` = 0.6 px gives τ = 1.97 px, the former fixed 2 px; configure σ
+for the noise the cameras really have (or pass an explicit `inlier_threshold_px`). A fixed
+2 px threshold at σ = 2 px is only τ = 1σ: it rejects 32 % of correct pairs and loses more
+than half of the frames.
+
 Fewer than `MIN_INLIERS` usable vertices is a clean "not found" (None), never an exception:
 the estimator downstream simply has no measurement for this frame.
+
+Speed: the Sampson distances come out of the correction's own per-point set-up
+(optimal_triangulation.CorrectionFrame), which is then finished for the inliers only; the
+corrected pairs, whose rays meet, are triangulated by one batched eigen-solve
+(triangulation.triangulate_consistent, the same solution of eq. 18); the rig's constants
+(F, P1, P2, the mount, its epipoles) are computed once per calibration.
 
 `position_std_first_order` propagates i.i.d. pixel noise through the whole mapping (numeric
 Jacobian), the bound a benchmark compares with the Monte-Carlo error.
@@ -31,22 +58,50 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from statistics import NormalDist
 
 import cv2
 import numpy as np
 
 from groundstation.vision.calibration import StereoCalibration
-from groundstation.vision.epipolar import sampson_distance
-from groundstation.vision.optimal_triangulation import optimal_correction
+from groundstation.vision.optimal_triangulation import CorrectionFrame
 from groundstation.vision.pose import (
     body_pose_from_camera_pose,
     camera_pose_from_points,
     position_with_known_attitude,
 )
-from groundstation.vision.triangulation import project, triangulate_linear
+from groundstation.vision.triangulation import triangulate_consistent
 from protocol.target import TargetGeometry
 
 MIN_INLIERS = 6
+INLIER_CONFIDENCE = 0.999  # probability that the inlier test keeps a correct correspondence
+DEFAULT_VERTEX_NOISE_PX = 0.6  # assumed σ per vertex coordinate: τ = 1.97 px (module notes)
+
+
+def inlier_threshold_for_noise(vertex_noise_px: float,
+                               confidence: float = INLIER_CONFIDENCE) -> float:
+    """Sampson-distance threshold τ (px) that keeps a correct correspondence with probability
+    `confidence` when each vertex coordinate has N(0, σ²) noise, σ = `vertex_noise_px`:
+    τ = σ·sqrt(χ²₁⁻¹(confidence)) = σ·Φ⁻¹((1 + confidence)/2) (module notes)."""
+    if not (vertex_noise_px > 0 and math.isfinite(vertex_noise_px)):
+        raise ValueError(f"vertex_noise_px must be finite and > 0, got {vertex_noise_px!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    return vertex_noise_px * NormalDist().inv_cdf(0.5 * (1.0 + confidence))
+
+
+def resolve_inlier_threshold(inlier_threshold_px: float | None,
+                             vertex_noise_px: float | None = None) -> float:
+    """The Sampson threshold in use: `inlier_threshold_px` when given explicitly, else the
+    chi-square rule for `vertex_noise_px` (default DEFAULT_VERTEX_NOISE_PX)."""
+    if inlier_threshold_px is not None:
+        if vertex_noise_px is not None:
+            raise ValueError("give either inlier_threshold_px or vertex_noise_px, not both")
+        if not inlier_threshold_px > 0:
+            raise ValueError(f"inlier_threshold_px must be > 0, got {inlier_threshold_px!r}")
+        return float(inlier_threshold_px)
+    return inlier_threshold_for_noise(
+        DEFAULT_VERTEX_NOISE_PX if vertex_noise_px is None else vertex_noise_px)
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-10)
 
 
@@ -89,7 +144,8 @@ def _undistort(uv: np.ndarray, K: np.ndarray, D: np.ndarray) -> np.ndarray:
 class _Rig:
     """Per-calibration constants (F, P1, P2, mount, distortion flag), computed once."""
 
-    __slots__ = ("F", "P1", "P2", "R", "T", "K1", "D1", "K2", "D2", "R_BL", "T_BL", "distorted")
+    __slots__ = ("F", "P1", "P2", "R", "T", "K1", "D1", "K2", "D2", "R_BL", "T_BL", "distorted",
+                 "R2", "T2")
 
     def __init__(self, calib: StereoCalibration) -> None:
         self.F = calib.fundamental()
@@ -103,6 +159,9 @@ class _Rig:
         self.R_BL = None if calib.R_BL is None else np.asarray(calib.R_BL, dtype=float)
         self.T_BL = None if calib.T_BL is None else np.asarray(calib.T_BL, float).reshape(3)
         self.distorted = bool(np.any(self.D1 != 0) or np.any(self.D2 != 0))
+        # Depth of a left-frame point in the right camera: X·R[2] + T[2] (cheirality).
+        self.R2 = self.R[2].copy()
+        self.T2 = float(self.T[2])
 
 
 _RIG_CACHE: list[tuple[StereoCalibration, _Rig]] = []
@@ -135,7 +194,7 @@ def _locate(
     uv_right: np.ndarray,
     rig: _Rig,
     target: TargetGeometry,
-    inlier_threshold_px: float,
+    threshold_px: float,
     attitude_prior: np.ndarray | None = None,
     fixed_mask: np.ndarray | None = None,
 ) -> StereoFix | None:
@@ -146,46 +205,50 @@ def _locate(
     else:
         xl, xr = uv_left, uv_right
     finite = np.isfinite((xl + xr).sum(axis=1))  # NaN/inf anywhere in a row → not detected
-    all_finite = bool(finite.all())
-
-    if all_finite:
-        d = sampson_distance(rig.F, xl, xr)
+    if bool(finite.all()):
+        rows = list(range(8))
+        frame = CorrectionFrame(rig.F, xl, xr)
+        d = frame.sampson_px
     else:
-        d = np.full(8, np.inf)
-        if finite.any():
-            d[finite] = sampson_distance(rig.F, xl[finite], xr[finite])
+        rows = np.flatnonzero(finite).tolist()
+        frame = CorrectionFrame(rig.F, xl[rows], xr[rows]) if rows else None
+        d = [math.inf] * 8
+        for k, i in enumerate(rows):
+            d[i] = frame.sampson_px[k]  # type: ignore[union-attr]
     if fixed_mask is None:
-        mask = d < inlier_threshold_px  # inf (missing) and nan compare False
+        keep = [k for k, i in enumerate(rows) if d[i] < threshold_px]  # nan compares False
     else:
-        mask = np.asarray(fixed_mask, dtype=bool) & finite
-    n_in = int(mask.sum())
-    if n_in < MIN_INLIERS:
+        fm = np.asarray(fixed_mask, dtype=bool).tolist()
+        keep = [k for k, i in enumerate(rows) if fm[i]]
+    if len(keep) < MIN_INLIERS or frame is None:
         return None
+    idx = [rows[k] for k in keep]  # vertex numbers of the inliers
 
     # Optimal correction (eqs. 9–17), then linear triangulation (eqs. 18–19), left-camera frame.
-    x1c, x2c = optimal_correction(rig.F, xl[mask], xr[mask])
-    X_L = triangulate_linear(rig.P1, rig.P2, x1c, x2c)
+    x1c, x2c = frame.correct(keep)
+    X_L = triangulate_consistent(rig.P1, rig.P2, x1c, x2c)
 
     # Cheirality: a vertex must lie in front of both cameras (NaN fails too).
-    front = (X_L[:, 2] > 0) & (X_L @ rig.R[2] + rig.T[2] > 0)
-    if not front.all():
-        idx = np.flatnonzero(mask)
-        mask = mask.copy()
-        mask[idx[~front]] = False
-        n_in = int(mask.sum())
-        if n_in < MIN_INLIERS:
+    front = ((X_L[:, 2] > 0) & (X_L @ rig.R2 + rig.T2 > 0)).tolist()
+    if not all(front):
+        idx = [i for i, ok in zip(idx, front, strict=True) if ok]
+        if len(idx) < MIN_INLIERS:
             return None
         X_L = X_L[front]
-
+        x1c, x2c = x1c[front], x2c[front]
+    n_in = len(idx)
+    mask = np.zeros(8, dtype=bool)
+    mask[idx] = True
     pts_L = np.full((8, 3), np.nan)
-    pts_L[mask] = X_L
+    pts_L[idx] = X_L
 
     # Reprojection error against the measured (undistorted) corners, both images.
-    r1 = project(rig.P1, X_L) - xl[mask]
-    r2 = project(rig.P2, X_L) - xr[mask]
+    h1 = X_L @ rig.P1[:, :3].T + rig.P1[:, 3]
+    h2 = X_L @ rig.P2[:, :3].T + rig.P2[:, 3]
+    r1 = h1[:, :2] / h1[:, 2:3] - xl[idx]
+    r2 = h2[:, :2] / h2[:, 2:3] - xr[idx]
     reproj = math.sqrt(float((r1 * r1).sum() + (r2 * r2).sum()) / (2 * n_in))
-    dm = d[mask]
-    f_res = math.sqrt(float(dm @ dm) / n_in)
+    f_res = math.sqrt(sum(d[i] * d[i] for i in idx) / n_in)
 
     C_L, R_wL, fit_rms = camera_pose_from_points(pts_L, target, mask)
     position, R_wB, yaw = body_pose_from_camera_pose(C_L, R_wL, rig.R_BL, rig.T_BL)
@@ -212,8 +275,10 @@ def locate_from_points(
     uv_right: np.ndarray,
     calib: StereoCalibration,
     target: TargetGeometry,
-    inlier_threshold_px: float = 2.0,
+    inlier_threshold_px: float | None = None,
     attitude_prior: np.ndarray | None = None,
+    *,
+    vertex_noise_px: float | None = None,
 ) -> StereoFix | None:
     """The aircraft's pose from the 8 target vertices seen in both images (sections II–III).
 
@@ -222,20 +287,25 @@ def locate_from_points(
             the vertex order of protocol/target.py; a row of NaN marks a vertex not detected.
         calib: the stereo calibration (K, D, R, T and, for the aircraft pose, the mount).
         target: the target's geometry and placement.
-        inlier_threshold_px: Sampson distance (px, see epipolar.sampson_distance) above which a
-            correspondence is rejected.
+        inlier_threshold_px: Sampson distance (px, see epipolar.sampson_distance) from which
+            a correspondence is rejected. Default: the chi-square rule for `vertex_noise_px`
+            (module notes).
         attitude_prior: optional R_world_body (3×3) known from elsewhere (the IMU's attitude in
             the ATTITUDE telemetry). If given, position_m and points_m use this rotation and
             only the translation comes from vision (pose.position_with_known_attitude) — far
             better conditioned laterally than the 6-DoF fit; R_world_body and yaw_rad of the
             fix remain the vision's own 6-DoF estimate.
+        vertex_noise_px: σ (px) of the noise on each detected vertex coordinate, for the inlier
+            threshold τ = 3.29 σ (`inlier_threshold_for_noise`); default
+            DEFAULT_VERTEX_NOISE_PX. Not together with `inlier_threshold_px`.
 
     Returns:
         A StereoFix, or None when fewer than 6 vertices survive (not found).
     """
+    threshold = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
     uv_left = _check_points(uv_left, "uv_left")
     uv_right = _check_points(uv_right, "uv_right")
-    return _locate(uv_left, uv_right, _rig_for(calib), target, inlier_threshold_px, attitude_prior)
+    return _locate(uv_left, uv_right, _rig_for(calib), target, threshold, attitude_prior)
 
 
 def position_std_first_order(
@@ -244,9 +314,11 @@ def position_std_first_order(
     calib: StereoCalibration,
     target: TargetGeometry,
     sigma_px: float,
-    inlier_threshold_px: float = 2.0,
+    inlier_threshold_px: float | None = None,
     step_px: float = 1e-3,
     attitude_prior: np.ndarray | None = None,
+    *,
+    vertex_noise_px: float | None = None,
 ) -> np.ndarray:
     """First-order standard deviation (3,) of the fix position under pixel noise σ.
 
@@ -255,14 +327,16 @@ def position_std_first_order(
     (undistortion, correction, triangulation, rigid fit, mount) is computed by central
     differences of `step_px`, holding the inlier set of the unperturbed fix fixed; then
     Σ = σ² J Jᵀ and the result is sqrt(diag Σ), per scenario axis, in metres. `attitude_prior`
-    as in locate_from_points (held fixed: the prior's own error is not included).
+    as in locate_from_points (held fixed: the prior's own error is not included); the inlier
+    threshold of the unperturbed fix as in locate_from_points.
 
     Raises ValueError if the unperturbed points give no fix.
     """
+    threshold = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
     uv_left = _check_points(uv_left, "uv_left")
     uv_right = _check_points(uv_right, "uv_right")
     rig = _rig_for(calib)
-    nominal = _locate(uv_left, uv_right, rig, target, inlier_threshold_px, attitude_prior)
+    nominal = _locate(uv_left, uv_right, rig, target, threshold, attitude_prior)
     if nominal is None:
         raise ValueError("no stereo fix at the given points: the bound is undefined")
     mask = nominal.inlier_mask
@@ -275,10 +349,8 @@ def position_std_first_order(
             minus = uv.copy()
             plus[i, j] += step_px
             minus[i, j] -= step_px
-            fp = _locate(plus[:8], plus[8:], rig, target, inlier_threshold_px, attitude_prior, mask)
-            fm = _locate(
-                minus[:8], minus[8:], rig, target, inlier_threshold_px, attitude_prior, mask
-            )
+            fp = _locate(plus[:8], plus[8:], rig, target, threshold, attitude_prior, mask)
+            fm = _locate(minus[:8], minus[8:], rig, target, threshold, attitude_prior, mask)
             if fp is None or fm is None:
                 raise ValueError("fix lost under a perturbation of step_px; reduce step_px")
             cols.append((fp.position_m - fm.position_m) / (2.0 * step_px))

@@ -47,3 +47,32 @@ def project(P: np.ndarray, X: np.ndarray) -> np.ndarray:
     """Pixel projections (N, 2) of 3-D points X (N, 3) by a 3×4 matrix P."""
     h = np.asarray(X, dtype=float) @ P[:, :3].T + P[:, 3]
     return h[:, :2] / h[:, 2:3]
+
+
+def triangulate_consistent(
+    P1: np.ndarray, P2: np.ndarray, x1: np.ndarray, x2: np.ndarray
+) -> np.ndarray:
+    """`triangulate_linear` for correspondences that satisfy the epipolar constraint — the
+    corrected pairs of the optimal correction: the same homogeneous system (18) and eq. (19),
+    its solution found through the symmetric 4×4 matrix AᵀA (its eigenvector of least
+    eigenvalue is A's right singular vector of least singular value), with unit rows.
+
+    For such pairs the rays meet and A is singular, so both routes give the exact intersection
+    (for the project's rig to ~1e-13 relative, see the tests); one batched symmetric
+    eigen-solve costs less than the SVDs. For noisy, uncorrected pairs use
+    `triangulate_linear` (the least-squares point of the unscaled rows, as
+    cv2.triangulatePoints).
+    """
+    x1 = np.asarray(x1, dtype=float).reshape(-1, 2)
+    x2 = np.asarray(x2, dtype=float).reshape(-1, 2)
+    A = np.empty((x1.shape[0], 4, 4))
+    A[:, 0] = x1[:, 0:1] * P1[2] - P1[0]
+    A[:, 1] = x1[:, 1:2] * P1[2] - P1[1]
+    A[:, 2] = x2[:, 0:1] * P2[2] - P2[0]
+    A[:, 3] = x2[:, 1:2] * P2[2] - P2[1]
+    # Unit rows: the null vector of a singular A is unchanged, the conditioning evened out.
+    A /= np.sqrt(np.einsum("nij,nij->ni", A, A))[:, :, None]
+    _, vecs = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
+    p = vecs[:, :, 0]  # eigenvalues ascending: the least one first
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return p[:, :3] / p[:, 3:4]

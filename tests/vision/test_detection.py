@@ -262,3 +262,98 @@ def test_random_noise_images_never_raise() -> None:
         img = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
         det = detect_target_vertices(img)
         assert det.found or det.reason.startswith("not found: ")
+
+
+# ------------------------------------------------------------------------------------------
+# Several images in one call, and search boxes: speed only, never a different answer
+# ------------------------------------------------------------------------------------------
+
+
+def _same(a: DetectionResult | None, b: DetectionResult | None, tol: float = 0.0) -> bool:
+    """Same outcome; vertices equal (to `tol` px)."""
+    if a is None or b is None:
+        return a is b
+    if a.reason != b.reason or a.found != b.found:
+        return False
+    return not a.found or float(np.abs(a.vertices_px - b.vertices_px).max()) <= tol
+
+
+def _test_images() -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]:
+    """Rendered views (noise, blur, lens, far and near, occluded, out of view) and odd input."""
+    out: list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]] = []
+    rng = np.random.default_rng(7)
+    base = StereoRig.paper_default()
+    D = np.array([-0.15, 0.05, 0.001, -0.001, 0.0])
+    lens_rig = StereoRig(*(PinholeCamera(c.width, c.height, c.fx, c.fy, c.cx, c.cy, D, c.R_BC,
+                                         c.t_BC) for c in (base.left, base.right)))
+    rigs = [(StereoRig.paper_default(RenderOptions(pixel_noise_px=1.0, image_noise=2.0)), False),
+            (StereoRig.paper_default(RenderOptions(image_noise=5.0, blur_sigma_px=1.0)), False),
+            (lens_rig, True)]
+    for k, (R, p) in enumerate(poses(5, seed=3, ang=0.2, pos=0.15)):
+        rig, lens = rigs[k % 3]
+        for dist in (0.0, 1.3):
+            pos = p + np.array([0.0, dist, 0.0])
+            r = rig.render_pair_with_truth(R, pos, rng)
+            for img, cam in ((r.left, rig.left), (r.right, rig.right)):
+                out.append((img, cam.K if lens else None, cam.dist if lens else None))
+    occluded = out[0][0].copy()
+    cv2.circle(occluded, (150, 90), 9, (90, 90, 90), -1)
+    out.append((occluded, None, None))
+    out.append((render_left(euler_zyx_to_R(0.42, 0.0, 0.0), HOVER), None, None))  # border
+    out.append((np.full((240, 320, 3), 128, np.uint8), None, None))
+    out.append((np.zeros((240, 320), np.uint8), None, None))
+    return out
+
+
+def test_many_images_in_one_call_equal_one_call_each() -> None:
+    """The same outcomes; the vertices agree to rounding (the line fits' sums run over rows
+    padded to the longest side of the batch)."""
+    from groundstation.vision.detection import detect_target_vertices_many
+
+    items = _test_images()
+    single = [detect_target_vertices(img, K, D) for img, K, D in items]
+    assert sum(d.found for d in single) >= 10 and sum(not d.found for d in single) >= 3
+    many = detect_target_vertices_many([i[0] for i in items], [(i[1], i[2]) for i in items])
+    assert all(_same(a, b, 1e-9) for a, b in zip(single, many, strict=True))
+    for k in range(0, len(items) - 1, 2):  # as pairs, stopping at the first miss
+        pair = detect_target_vertices_many([items[k][0], items[k + 1][0]],
+                                           [items[k][1:], items[k + 1][1:]],
+                                           stop_at_first_miss=True)
+        assert _same(pair[0], single[k], 1e-9)
+        assert _same(pair[1], single[k + 1], 1e-9) if single[k].found else pair[1] is None
+
+
+def test_search_boxes_change_no_result() -> None:
+    """A box around the last position, a shifted or too small one, one elsewhere, one over
+    part of the target: the results are bit for bit those of the whole image."""
+    from groundstation.vision.detection import detect_target_vertices_many, search_box
+
+    rng = np.random.default_rng(8)
+    for img, K, D in _test_images():
+        ref = detect_target_vertices(img, K, D)
+        if not isinstance(img, np.ndarray) or img.ndim != 3:
+            continue
+        H, W = img.shape[:2]
+        boxes = [(0, 0, W, H), (int(rng.integers(0, W)), int(rng.integers(0, H)), W, H),
+                 (100, 60, 140, 90), (5, 5, 40, 40)]
+        if ref.found:
+            v = ref.vertices_px
+            boxes += [search_box(v, (W, H)), search_box(v + rng.normal(0, 5, 2), (W, H), 6, 0),
+                      search_box(v[4:], (W, H), 2, 0)]  # around the inner rectangle only
+        for box in boxes:
+            got = detect_target_vertices_many([img], [(K, D)], search_boxes=[box])[0]
+            assert _same(got, ref), (box, ref.reason, got.reason if got else None)
+
+
+def test_half_resolution_box_is_the_whole_mask_cut_out() -> None:
+    """The box's 2 × 2 area averages are the whole image's (even offsets), so its red mask is
+    the whole mask's cut-out — what makes the box search exact."""
+    from groundstation.vision.detection import DetectionParams, _red_mask
+
+    p = DetectionParams()
+    img = np.random.default_rng(9).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    full = _red_mask(cv2.resize(img, (160, 120), interpolation=cv2.INTER_AREA), p)
+    x0, y0, x1, y1 = 98, 40, 250, 176
+    box = _red_mask(cv2.resize(img[y0:y1, x0:x1], ((x1 - x0) // 2, (y1 - y0) // 2),
+                               interpolation=cv2.INTER_AREA), p)
+    np.testing.assert_array_equal(box, full[y0 // 2:y1 // 2, x0 // 2:x1 // 2])

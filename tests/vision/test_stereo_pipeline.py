@@ -9,10 +9,14 @@ import cv2
 import numpy as np
 import pytest
 
+from groundstation.vision.epipolar import sampson_distance
 from groundstation.vision.stereo_pipeline import (
+    DEFAULT_VERTEX_NOISE_PX,
     StereoFix,
+    inlier_threshold_for_noise,
     locate_from_points,
     position_std_first_order,
+    resolve_inlier_threshold,
 )
 from protocol.target import TargetGeometry
 
@@ -217,3 +221,104 @@ def test_locate_is_fast(scenario, synth):
         locate_from_points(uv_l, uv_r, scenario.calib, TARGET)
         times.append(time.perf_counter() - t0)
     assert np.median(times) < 3e-3
+
+
+# ------------------------------------------------------------------------------------------
+# The inlier rule: a chi-square threshold for the vertex noise, robust to gross mismatches
+# ------------------------------------------------------------------------------------------
+
+
+def test_inlier_threshold_is_the_chi_square_quantile():
+    """τ = σ·sqrt(χ²₁(0.999)) = 3.2905 σ; the default σ = 0.6 px is the former fixed 2 px."""
+    assert inlier_threshold_for_noise(1.0) == pytest.approx(np.sqrt(10.827566), rel=1e-5)
+    assert inlier_threshold_for_noise(2.0) == pytest.approx(2 * inlier_threshold_for_noise(1.0))
+    assert inlier_threshold_for_noise(1.0, 0.99) == pytest.approx(2.5758, rel=1e-4)
+    assert DEFAULT_VERTEX_NOISE_PX * 3.2905 == pytest.approx(1.974, abs=1e-3)
+    assert resolve_inlier_threshold(None) == pytest.approx(1.974, abs=1e-3)
+    assert resolve_inlier_threshold(5.0) == 5.0  # an explicit threshold is used as given
+    assert resolve_inlier_threshold(None, 2.0) == pytest.approx(6.581, abs=1e-3)
+    for bad in (lambda: resolve_inlier_threshold(2.0, 1.0), lambda: resolve_inlier_threshold(0.0),
+                lambda: inlier_threshold_for_noise(0.0), lambda: inlier_threshold_for_noise(-1),
+                lambda: inlier_threshold_for_noise(1.0, 1.0)):
+        with pytest.raises(ValueError):
+            bad()
+
+
+def _noisy_pairs(scenario, synth, sigma, n, seed):
+    rng = np.random.default_rng(seed)
+    uv_l, uv_r = scenario.views(TARGET.vertices_world(), synth.HOVER, np.eye(3))
+    for _ in range(n):
+        yield uv_l + rng.normal(0, sigma, uv_l.shape), uv_r + rng.normal(0, sigma, uv_r.shape)
+
+
+def test_sampson_distance_over_sigma_is_half_normal(scenario, synth):
+    """What the rule assumes: for correct pairs with N(0, σ²) coordinates, d/σ ~ |N(0, 1)|."""
+    sigma = 2.0
+    d = np.concatenate([sampson_distance(scenario.calib.fundamental(), a, b)
+                        for a, b in _noisy_pairs(scenario, synth, sigma, 500, 51)]) / sigma
+    assert np.mean(d * d) == pytest.approx(1.0, rel=0.05)  # χ²₁ has mean 1
+    assert np.mean(d > 3.2905) == pytest.approx(0.001, abs=0.0012)  # the 0.999 quantile
+
+
+def test_configured_noise_keeps_correct_pairs_and_frames(scenario, synth):
+    """At σ = 2 px the fixed 2 px threshold (τ = 1σ) rejects a third of the correct pairs and
+    loses most frames; τ = 3.29σ rejects 0.1 % and locates (essentially) every frame."""
+    frames = list(_noisy_pairs(scenario, synth, 2.0, 1000, 52))
+    fixed = [locate_from_points(a, b, scenario.calib, TARGET, inlier_threshold_px=2.0)
+             for a, b in frames]
+    rule = [locate_from_points(a, b, scenario.calib, TARGET, vertex_noise_px=2.0)
+            for a, b in frames]
+    assert sum(f is not None for f in fixed) < 0.6 * len(frames)
+    assert sum(f is not None for f in rule) >= 0.995 * len(frames)
+    rejected = sum(8 - f.inliers for f in rule if f is not None)
+    assert rejected / (8 * len(frames)) < 0.004  # expected 0.001
+
+
+@pytest.mark.parametrize("sigma", [0.0, 2.0])
+def test_wrong_correspondences_are_rejected_at_the_configured_noise(scenario, synth, sigma):
+    """Gross mismatches — a vertex matched to another vertex of the target — lie far beyond
+    τ = 6.6 px (σ = 2 px): they are rejected and the fix comes from the rest."""
+    f_calib = scenario.calib.fundamental()
+    for k, (a, b) in enumerate(_noisy_pairs(scenario, synth, sigma, 50, 53 + int(sigma))):
+        wrong = b.copy()
+        wrong[[1, 2]] = b[[2, 1]]  # outer TR ↔ BR in the right image: 67 px apart in rows
+        fix = locate_from_points(a, wrong, scenario.calib, TARGET, vertex_noise_px=2.0)
+        assert fix is not None and not fix.inlier_mask[[1, 2]].any(), k
+        assert sampson_distance(f_calib, a[[1, 2]], wrong[[1, 2]]).min() > 40
+        wrong = b.copy()
+        wrong[5] = b[6]  # inner TR matched to inner BR: 33 px apart in rows
+        fix = locate_from_points(a, wrong, scenario.calib, TARGET, vertex_noise_px=2.0)
+        assert fix is not None and not fix.inlier_mask[5] and fix.inliers >= 6, k
+    # Three wrong correspondences leave five: not found, at any configured noise.
+    bad = b.copy()
+    bad[[0, 3, 6], 1] += [25.0, -30.0, 28.0]
+    assert locate_from_points(a, bad, scenario.calib, TARGET, vertex_noise_px=2.0) is None
+
+
+def test_one_outlier_is_rejected_with_the_default_rule(scenario, synth):
+    """The default (σ = 0.6 px, τ = 1.97 px) rejects an 8 px row error (d = 5.7 px), which a
+    σ = 2 px configuration (τ = 6.58 px) keeps: at that noise it is a plausible measurement."""
+    uv_l, uv_r = scenario.views(TARGET.vertices_world(), synth.HOVER, np.eye(3))
+    uv_r = uv_r.copy()
+    uv_r[5, 1] += 8.0  # d = 5.66 px
+    assert not locate_from_points(uv_l, uv_r, scenario.calib, TARGET).inlier_mask[5]
+    assert locate_from_points(uv_l, uv_r, scenario.calib, TARGET,
+                              vertex_noise_px=2.0).inlier_mask[5]
+
+
+def test_correction_frame_sampson_equals_epipolar_sampson(general_rig, synth):
+    """The pipeline takes its Sampson distances from the correction's set-up."""
+    from groundstation.vision.optimal_triangulation import CorrectionFrame, optimal_correction
+
+    rng = np.random.default_rng(54)
+    X = synth.cloud(rng, 30)
+    x1, x2 = general_rig.views(X)
+    x1 = x1 + rng.normal(0, 1.5, x1.shape)
+    x2 = x2 + rng.normal(0, 1.5, x2.shape)
+    frame = CorrectionFrame(general_rig.F, x1, x2)
+    np.testing.assert_allclose(frame.sampson_px, sampson_distance(general_rig.F, x1, x2),
+                               rtol=1e-9)
+    c1, c2 = optimal_correction(general_rig.F, x1, x2)
+    s1, s2 = frame.correct([3, 7, 11])
+    np.testing.assert_allclose(s1, c1[[3, 7, 11]], atol=1e-9)
+    np.testing.assert_allclose(s2, c2[[3, 7, 11]], atol=1e-9)

@@ -127,3 +127,20 @@ def test_correction_then_triangulation_minimises_reprojection_error(general_rig,
     assert np.mean(err_opt) < np.mean(err_raw)
     # And the reconstruction is close to the truth (1 px noise at 1–1.8 m, 0.12 m baseline).
     assert np.median(np.linalg.norm(opt - X, axis=1)) < 0.05
+
+
+def test_triangulate_consistent_is_triangulate_linear(general_rig, synth):
+    """On corrected pairs (rays that meet) the eigen-solve of AᵀA gives the SVD's point."""
+    from groundstation.vision.triangulation import triangulate_consistent
+
+    X, x1, x2 = _noisy_views(general_rig, synth, seed=28, n=40, sigma=1.0)
+    P1 = synth.K @ np.hstack([np.eye(3), np.zeros((3, 1))])
+    P2 = synth.K @ np.hstack([general_rig.R, general_rig.T.reshape(3, 1)])
+    c1, c2 = optimal_correction(general_rig.F, x1, x2)
+    np.testing.assert_allclose(triangulate_consistent(P1, P2, c1, c2),
+                               triangulate_linear(P1, P2, c1, c2), rtol=1e-9, atol=1e-12)
+    # A rectified rig (the project's): the right image's v row repeats the left one's.
+    P2r = synth.K @ np.hstack([np.eye(3), np.array([[-0.12], [0.0], [0.0]])])
+    x1r = project(P1, X)
+    x2r = project(P2r, X)
+    np.testing.assert_allclose(triangulate_consistent(P1, P2r, x1r, x2r), X, atol=1e-9)
