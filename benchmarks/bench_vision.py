@@ -15,6 +15,14 @@ noise σ_v = max(σ, 0.6 px) (0.6 px, τ = 1.97 px, is the default), so its Samp
 tau_px = 3.29 σ_v — the chi-square rule of groundstation.vision.stereo_pipeline, which keeps
 a correct correspondence with probability 0.999.
 
+The aircraft is not frozen: each frame it sits on the hover's typical motion — a 16 mm,
+4 s-period circle about the hover point and ±1° of roll/pitch (the paper hover's rms_xy and
+tilt) — and its errors are measured against that frame's true position. The ground station
+tracks the target from pair to pair (groundstation.vision_processor: the previous vertices
+seed the refinement, a full detection at least every 18 pairs and after any lost track);
+`tracked` is the share of pairs found that way, and `cold_ms` the median per pair with
+tracking off (every pair fully detected), for comparison.
+
 "One core": the process pins itself to one CPU (`--cpu`, default the last one) before
 OpenCV starts its thread pool, so OpenCV runs single-threaded as well.
 """
@@ -65,24 +73,34 @@ def main() -> int:
     target = TargetGeometry()
     print(f"{'sigma_px':>8} {'tau_px':>6} {'rms_x_mm':>9} {'rms_y_mm':>9} {'rms_z_mm':>9} "
           f"{'bound_x':>8} {'bound_y':>8} {'bound_z':>8} {'rms/bound':>9} "
-          f"{'located':>8} {'median_ms':>9} {'p99_ms':>7} {'det_us':>7} {'loc_us':>7}")
+          f"{'located':>8} {'median_ms':>9} {'p99_ms':>7} {'det_us':>7} {'loc_us':>7} "
+          f"{'tracked':>7} {'cold_ms':>7}")
     for sigma in (0.0, 0.25, 0.5, 1.0, 2.0):
         rig = StereoRig.paper_default(options=RenderOptions(pixel_noise_px=sigma))
         calib = rig.calibration()
         vp = VisionProcessor(calib, target, vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX))
+        cold = VisionProcessor(calib, target,
+                               vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX))
+        cold.redetect_every = 0  # tracking off: every pair fully detected
         rng = np.random.default_rng(1234)
-        errs, times, det, loc = [], [], [], []
-        truth = None
-        for _ in range(args.frames):
-            r = rig.render_pair_with_truth(R, hover, rng)
-            truth = r
+        errs, times, det, loc, cold_times = [], [], [], [], []
+        truth = rig.render_pair_with_truth(R, hover, rng)
+        for k in range(args.frames):
+            phase = 2.0 * np.pi * k * 0.055 / 4.0  # 55 ms frames on a 4 s period
+            pos = hover + 0.016 * np.array([np.cos(phase), 0.0, np.sin(phase)])
+            R_k = euler_zyx_to_R(0.0, np.radians(1.0) * np.sin(phase),
+                                 np.radians(1.0) * np.cos(phase))
+            r = rig.render_pair_with_truth(R_k, pos, rng)
             t0 = time.perf_counter()
             res = vp.process(0, r.left, r.right)
             times.append((time.perf_counter() - t0) * 1e3)
+            t0 = time.perf_counter()
+            cold.process(0, r.left, r.right)
+            cold_times.append((time.perf_counter() - t0) * 1e3)
             det.append(res.detect_ms * 1e3)
             loc.append(res.locate_ms * 1e3)
             if res.measurement is not None:
-                errs.append(np.asarray(res.measurement.position_m) - hover)
+                errs.append(np.asarray(res.measurement.position_m) - pos)
         e = np.array(errs)
         rms = np.sqrt(np.mean(e**2, axis=0)) if len(e) else np.full(3, np.nan)
         bound = (position_std_first_order(truth.left_true_px, truth.right_true_px, calib,
@@ -93,7 +111,8 @@ def main() -> int:
               f"{rms[2]*1e3:9.2f} {bound[0]*1e3:8.2f} {bound[1]*1e3:8.2f} {bound[2]*1e3:8.2f} "
               f"{ratio:9.2f} {len(e)/args.frames:8.1%} {np.median(times):9.2f} "
               f"{np.percentile(times, 99):7.2f} {np.median(det):7.0f} "
-              f"{np.median(loc_ok) if loc_ok else float('nan'):7.0f}")
+              f"{np.median(loc_ok) if loc_ok else float('nan'):7.0f} "
+              f"{vp.tracked / args.frames:7.0%} {np.median(cold_times):7.2f}")
     print("bounds: first-order propagation of sigma through detection-free geometry "
           "(position_std_first_order); rms/bound = |rms| / |bound|; tau_px: the inlier test's "
           "Sampson threshold for the assumed vertex noise max(sigma, 0.6 px)")

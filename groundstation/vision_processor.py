@@ -16,7 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from groundstation.vision.calibration import StereoCalibration
-from groundstation.vision.detection import detect_target_vertices_many, search_box
+from groundstation.vision.detection import (
+    DetectionResult,
+    detect_target_vertices_many,
+    search_box,
+    track_target_vertices_many,
+)
 from groundstation.vision.stereo_pipeline import (
     StereoFix,
     locate_from_points,
@@ -63,6 +68,48 @@ class VisionProcessor:
         # Each camera's lens model for the detector (edges are fitted undistorted).
         self._lenses = [(calib.K1, calib.D1), (calib.K2, calib.D2)]
         self._boxes: list[tuple[int, int, int, int] | None] = [None, None]
+        # Tracking (detection.track_target_vertices_many): the previous pair's vertices seed
+        # the next pair's refinement; a full detection runs on any miss and at least every
+        # `redetect_every` pairs (1 s at 18 FPS), so a target swapped or recoloured in view
+        # is noticed within a second.
+        self.redetect_every = 18
+        self.tracked = 0  # pairs found by tracking
+        self.detected = 0  # pairs that ran the full detection
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        self._since_detect = 0
+        # After a lost track, the next `track_backoff` pairs go straight to detection: with
+        # vertex noise of pixels (or fast motion) tracking fails every time and would only
+        # add its cost.
+        self.track_backoff = 8
+        self._skip_tracking = 0
+
+    def _detect(self, left: np.ndarray, right: np.ndarray
+                ) -> tuple[DetectionResult, DetectionResult | None]:
+        """Both images' vertices: by tracking when the previous pair was found and a full
+        detection is not due, else (or when tracking loses either image) by detection."""
+        if self._skip_tracking > 0:
+            self._skip_tracking -= 1
+        elif self._previous is not None and self._since_detect < self.redetect_every:
+            tl, tr = track_target_vertices_many([left, right], list(self._previous),
+                                                self._lenses)
+            if tl.found and tr.found:
+                self.tracked += 1
+                self._since_detect += 1
+                self._previous = (tl.vertices_px, tr.vertices_px)
+                return tl, tr
+            self._skip_tracking = self.track_backoff
+        self.detected += 1
+        self._since_detect = 0
+        dl, dr = detect_target_vertices_many([left, right], self._lenses,
+                                             stop_at_first_miss=True, search_boxes=self._boxes)
+        assert dl is not None
+        for k, (d, img) in enumerate(((dl, left), (dr, right))):
+            if d is not None:  # an image not examined keeps its box
+                self._boxes[k] = (None if d.vertices_px is None else
+                                  search_box(d.vertices_px, (img.shape[1], img.shape[0])))
+        self._previous = ((dl.vertices_px, dr.vertices_px)
+                          if dl.found and dr is not None and dr.found else None)
+        return dl, dr
 
     def process(self, exposure_us: int, left: np.ndarray, right: np.ndarray,
                 attitude_prior: np.ndarray | None = None) -> VisionResult:
@@ -76,13 +123,7 @@ class VisionProcessor:
         """
         t0 = time.perf_counter()
         self.frames += 1
-        dl, dr = detect_target_vertices_many([left, right], self._lenses,
-                                             stop_at_first_miss=True, search_boxes=self._boxes)
-        assert dl is not None
-        for k, (d, img) in enumerate(((dl, left), (dr, right))):
-            if d is not None:  # an image not examined keeps its box
-                self._boxes[k] = (None if d.vertices_px is None else
-                                  search_box(d.vertices_px, (img.shape[1], img.shape[0])))
+        dl, dr = self._detect(left, right)
         t1 = time.perf_counter()
         fix = None
         if dl.vertices_px is None:

@@ -826,6 +826,64 @@ def detect_target_vertices_many(
     return results
 
 
+def track_target_vertices_many(
+    images: list[Array],
+    previous_px: list[Array],
+    lenses: list[tuple[Array | None, Array | None]] | None = None,
+    params: DetectionParams | None = None,
+    border_px: float = 2.0,
+) -> list[DetectionResult]:
+    """The 8 vertices of each image refined from where they were in the previous frame.
+
+    Tracking, the usual shortcut of a video-rate detector: at 18 FPS the target moves well
+    under a pixel between frames in a hover, so the previous frame's vertices are better
+    coarse corners than a fresh segmentation (steps 1–3), and step 4 alone — the same
+    sub-pixel edge measurement and line fits, the same checks (edge contrast, plateaus, each
+    side measured along ≥ half its length, corners within 4 px of where they started) —
+    finds them again. Any doubt is a miss, never a guess: a side that no longer shows the
+    target's edge, a corner that moved too far, or a vertex within `border_px` of the image
+    edge (the target may be leaving the view) gives "not found: lost track", and the caller
+    runs the full detection (`detect_target_vertices_many`), which says why.
+    `previous_px`: per image, the (8, 2) vertices of the previous frame in contract order.
+    """
+    p = params if params is not None else _DEFAULT_PARAMS
+    n = len(images)
+    lenses = lenses if lenses is not None else [(None, None)] * n
+    results: list[DetectionResult] = [_not_found("lost track")] * n
+    jobs: list[_Job] = []
+    job_of: list[int] = []
+    for i, (image, prev, (K, D)) in enumerate(zip(images, previous_px, lenses, strict=True)):
+        img = _check_image(image)
+        if isinstance(img, str):
+            results[i] = _not_found(img)
+            continue
+        q = np.asarray(prev, dtype=np.float64).reshape(8, 2).tolist()
+        outer, inner = q[:4], q[4:]
+        band = _band_inside(inner, outer)
+        if band is None:
+            continue
+        jobs.append(_Job(img, _Coarse(outer=outer, inner=inner, band=band),
+                         None if K is None else np.asarray(K, dtype=np.float64),
+                         None if D is None else np.asarray(D, dtype=np.float64).ravel()))
+        job_of.append(i)
+    if not jobs:
+        return results
+    try:
+        refined = _refine_all(jobs, p)
+    except cv2.error:
+        return results
+    for i, job, r in zip(job_of, jobs, refined, strict=True):
+        if isinstance(r, str):
+            continue
+        H, W = job.img.shape[:2]
+        xs, ys = r[:4, 0], r[:4, 1]
+        if (xs.min() < border_px or ys.min() < border_px or xs.max() > W - 1 - border_px
+                or ys.max() > H - 1 - border_px):
+            continue
+        results[i] = DetectionResult(vertices_px=r, reason="ok")
+    return results
+
+
 def _check_image(image: object) -> Array | str:
     """A C-contiguous uint8 H×W×3 array, or why the input cannot be one."""
     if not isinstance(image, np.ndarray):
