@@ -4,6 +4,8 @@
     0x110  MCU2 → MCU1  8    float32 u_x [N], float32 u_y [N]   lateral forces (67)–(68), body
     0x111  MCU2 → MCU1  8    float32 z [m], float32 ż [m/s]      filtered altitude for law (69)
     0x120  MCU1 → MCU2  8    int16 ψ, θ, φ [1e-4 rad], uint16 seq  attitude (MCU2 rotates u by ψ)
+    0x112  MCU2 → MCU1  8    uint8 action (1 = land), 7 zero bytes  failsafe request
+    0x121  MCU1 → MCU2  8    uint8 action (2 = disarm), 7 zero bytes failsafe notice
 
 MCU1 needs u_x, u_y for the −b·u_x, −b·u_y terms of (58)–(59) and the extra lift b·ū of (69);
 MCU2 needs ψ to express its inertial-frame law in the body frame. A frame with an unknown id,
@@ -17,14 +19,21 @@ import struct
 
 import can
 
-from protocol.records import AltitudeEstimate, AttitudeEstimate, LateralCommand
+from protocol.plausibility import PlausibilityLimits
+from protocol.records import AltitudeEstimate, AttitudeEstimate, FailsafeCommand, LateralCommand
+from protocol.rejections import Rejected
 
 ID_LATERAL = 0x110
 ID_ALTITUDE = 0x111
 ID_ATTITUDE = 0x120
+ID_FAILSAFE_2TO1 = 0x112
+ID_FAILSAFE_1TO2 = 0x121
+FAILSAFE_ACTIONS = {1: "land", 2: "disarm"}
+_FS = struct.Struct("<B7x")
 _FF = struct.Struct("<ff")
 _ATT = struct.Struct("<hhhH")
 ATT_LSB = 1e-4
+_LIMITS = PlausibilityLimits()  # |u| ≤ max_force_n, |z| ≤ max_position_m, |ż| ≤ max_speed_m_s
 
 
 def _i16(x: float) -> int:
@@ -45,19 +54,40 @@ def attitude_frame(psi: float, theta: float, phi: float, seq: int) -> can.Messag
     return can.Message(arbitration_id=ID_ATTITUDE, data=data, is_extended_id=False)
 
 
-def decode(msg: can.Message, t_us: int) -> LateralCommand | AltitudeEstimate | AttitudeEstimate:
-    """Frame → record; raises ValueError on an unknown id, bad DLC or non-finite payload."""
+def failsafe_frame(action: str) -> can.Message:
+    """A failsafe request/notice: "land" goes MCU2 → MCU1, "disarm" MCU1 → MCU2."""
+    code = {v: k for k, v in FAILSAFE_ACTIONS.items()}[action]
+    fid = ID_FAILSAFE_2TO1 if action == "land" else ID_FAILSAFE_1TO2
+    return can.Message(arbitration_id=fid, data=_FS.pack(code), is_extended_id=False)
+
+
+def decode(msg: can.Message, t_us: int
+           ) -> LateralCommand | AltitudeEstimate | AttitudeEstimate | FailsafeCommand:
+    """Frame → record; raises `Rejected` (a ValueError) with the cause: ``bad_frame`` (bad
+    DLC, a malformed failsafe frame, an extended id), ``unknown_id``, ``nan`` or
+    ``out_of_range`` (a force beyond `max_force_n`, an altitude or climb rate beyond the
+    `protocol.plausibility` defaults)."""
     data = bytes(msg.data)
-    if len(data) != 8:
-        raise ValueError(f"CAN id 0x{msg.arbitration_id:x}: DLC {len(data)} != 8")
+    if len(data) != 8 or msg.is_extended_id:
+        raise Rejected("bad_frame", f"CAN id 0x{msg.arbitration_id:x}: DLC {len(data)}")
     if msg.arbitration_id in (ID_LATERAL, ID_ALTITUDE):
         a, b = _FF.unpack(data)
         if not (math.isfinite(a) and math.isfinite(b)):
-            raise ValueError("non-finite value")
+            raise Rejected("nan", "non-finite value")
         if msg.arbitration_id == ID_LATERAL:
+            if max(abs(a), abs(b)) > _LIMITS.max_force_n:
+                raise Rejected("out_of_range", f"lateral force {a:g}, {b:g} N")
             return LateralCommand(t_us, a, b)
+        if abs(a) > _LIMITS.max_position_m or abs(b) > _LIMITS.max_speed_m_s:
+            raise Rejected("out_of_range", f"altitude {a:g} m, {b:g} m/s")
         return AltitudeEstimate(t_us, a, b)
     if msg.arbitration_id == ID_ATTITUDE:
         psi, th, ph, _ = _ATT.unpack(data)
         return AttitudeEstimate(t_us, (psi * ATT_LSB, th * ATT_LSB, ph * ATT_LSB), (0.0, 0.0, 0.0))
-    raise ValueError(f"unknown CAN id 0x{msg.arbitration_id:x}")
+    if msg.arbitration_id in (ID_FAILSAFE_2TO1, ID_FAILSAFE_1TO2):
+        (code,) = _FS.unpack(data)
+        action = FAILSAFE_ACTIONS.get(code)
+        if action is None or data[1:] != bytes(7):
+            raise Rejected("bad_frame", f"bad failsafe frame {data.hex()}")
+        return FailsafeCommand(t_us, action)
+    raise Rejected("unknown_id", f"unknown CAN id 0x{msg.arbitration_id:x}")

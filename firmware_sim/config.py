@@ -117,3 +117,38 @@ class CameraParams:
                 raise ValueError(f"{name} must be ≥ 0")
         if self.bytes_per_pixel <= 0:
             raise ValueError("bytes_per_pixel must be > 0")
+
+
+@dataclass(frozen=True)
+class FailsafeParams:
+    """The vehicle's failsafes (see docs/failsafes.md); times in s, limits in °/s and g.
+
+    vision_stale_s: no fresh position fix for this long → MCU2 zero lateral thrust, MCU1 holds
+    attitude and (on the accelerometer) altitude; vision_descend_s: still none after this long
+    (from the last fix) → controlled descent and disarm on the ground; imu_stale_s: no valid
+    IMU frame for this long (counted in MCU1 loop releases, T × loop rate) → MCU1 descends on
+    MCU2's altitude and disarms on the ground; gyro_limit_dps / accel_limit_g: a frame beyond
+    these (or non-finite) is implausible and not used; descent_rate_m_s: of every landing;
+    link_lost_s: nothing received on the modem for this long → "modem lost" (a HEARTBEAT
+    comes every ~1 s, so keep this above that); watchdog_period_us: MCU2's failsafe check.
+    """
+
+    enabled: bool = True
+    vision_stale_s: float = 0.5
+    vision_descend_s: float = 5.0
+    imu_stale_s: float = 0.1
+    gyro_limit_dps: float = 2000.0
+    accel_limit_g: float = 16.0
+    link_lost_s: float = 1.5
+    descent_rate_m_s: float = 0.3
+    watchdog_period_us: int = 20_000
+
+    def __post_init__(self) -> None:
+        for name in ("vision_stale_s", "imu_stale_s", "gyro_limit_dps", "accel_limit_g",
+                     "link_lost_s", "descent_rate_m_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0")
+        if not self.vision_descend_s > self.vision_stale_s:
+            raise ValueError("vision_descend_s must be > vision_stale_s")
+        if self.watchdog_period_us <= 0:
+            raise ValueError("watchdog_period_us must be > 0")

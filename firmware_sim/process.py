@@ -16,6 +16,7 @@ Two clocks:
 
 from __future__ import annotations
 
+import gc
 import json
 import select
 import socket
@@ -26,9 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from firmware_sim.render_worker import RenderProcess
 from firmware_sim.vehicle_sim import VehicleSim
 from protocol.clock import SimClock, WallClock, s_to_us
-from protocol.scheduler import PRIO_DELIVERY, Scheduler
+from protocol.scheduler import Scheduler
 from protocol.stereo_calibration import StereoCalibration
 from protocol.transports import open_transport
 from protocol.video_link import encode_end, encode_frame, read_record
@@ -44,7 +46,8 @@ class VehicleProcess:
     """Runs one session of the vehicle side against a ground station on sockets."""
 
     def __init__(self, cfg: Any, mode: str, out: Path, radio: str, ground: str,
-                 video_port_listener: socket.socket, truth: str = "") -> None:
+                 video_port_listener: socket.socket, truth: str = "",
+                 signing_key: bytes | None = None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, not {mode!r}")
         self.cfg = cfg
@@ -61,10 +64,13 @@ class VehicleProcess:
         self.truth_tx = open_transport(truth) if truth else None
         self.vehicle = VehicleSim(cfg, self.sched, out, frame_sink=self._frame,
                                   downlink_sink=self._downlink,
-                                  truth_sink=self.truth_tx.write if self.truth_tx else None)
+                                  truth_sink=self.truth_tx.write if self.truth_tx else None,
+                                  signing_key=signing_key)
         if mode == "realtime":
-            self.sched.add_periodic("radio_poll", 1000, self._poll_radio,
-                                    priority=PRIO_DELIVERY, record=False)
+            # The radio's input is taken the moment it arrives: the scheduler waits on the
+            # socket between deadlines (Scheduler.io_wait) instead of a polling task.
+            self.sched.io_wait = self._wait_radio
+        self.camera: RenderProcess | None = None
 
     def calibration(self) -> StereoCalibration | None:
         return self.vehicle.rig.calibration() if self.vehicle.position_source == "stereo" \
@@ -81,9 +87,22 @@ class VehicleProcess:
     def _downlink(self, t_us: int, frame: bytes) -> None:
         self.tx.write(frame)
 
-    def _poll_radio(self, t_us: int) -> None:
+    def _wait_radio(self, timeout_s: float) -> None:
+        """Wait up to `timeout_s` for uplink datagrams; hand each to the radio on arrival."""
+        if timeout_s > 0:
+            ready, _, _ = select.select([self.rx], [], [], timeout_s)
+            if not ready:
+                return
         while (d := self.rx.read_datagram()) is not None:  # type: ignore[attr-defined]
             self.vehicle.radio_receive(self.clock.now_us(), d)
+
+    def start_camera_process(self) -> None:
+        """Realtime: render in a separate process (firmware_sim.render_worker)."""
+        assert self.video is not None
+        self.camera = RenderProcess(self.video, self.vehicle.rig.options,
+                                    self.cfg.session.seed, self.clock,
+                                    listener=self.listener)  # a restarted station reconnects
+        self.vehicle.exposure_sink = self.camera
 
     def _frame(self, exposure_us: int, arrival_us: int, left: np.ndarray,
                right: np.ndarray) -> None:
@@ -117,17 +136,35 @@ class VehicleProcess:
 
 def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
                 video_listener: socket.socket, summary_fn: Any,
-                timing_fn: Any = None, truth: str = "") -> dict:
+                timing_fn: Any = None, truth: str = "",
+                signing_key: bytes | None = None) -> dict:
     """Accept the station, fly the session, write summary.json; return it."""
-    vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener, truth)
+    vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener, truth, signing_key)
+    if signing_key is None:
+        print("vehicle: WARNING: MAVLink signing is OFF: uplink commands are not "
+              "authenticated (--signing-key FILE on both sides)", file=sys.stderr, flush=True)
     if vp.vehicle.position_source == "stereo":
         vp.accept_ground_station()
+        if mode == "realtime":
+            vp.start_camera_process()
     if isinstance(vp.clock, WallClock):
+        # Everything built so far lives for the whole session: out of the cyclic garbage
+        # collector's sight, so that its passes stay short (no multi-ms pause in front of a
+        # deadline).
+        gc.collect()
+        gc.freeze()
         vp.clock.restart()  # session time 0 = now, not when the tasks were tabled
+        # In the log at once: what a post-mortem (or a test that kills the process) needs to
+        # put host times on the session clock.
+        print(f"vehicle: session clock zero at host monotonic {vp.clock.epoch_monotonic_us} "
+              "µs", file=sys.stderr, flush=True)
     wall0 = time.perf_counter()
     try:
         vp.sched.run_until(s_to_us(cfg.session.duration_s))
     finally:
+        if vp.camera is not None:
+            camera_stats = vp.camera.close()
+            vp.frames_sent = int(camera_stats.get("frames_sent", 0))
         if vp.video is not None:
             try:
                 vp.video.sendall(encode_end())
@@ -137,6 +174,8 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
         vp.vehicle.close()
     summary = summary_fn(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0)
     summary["frames_sent"] = vp.frames_sent
+    if vp.camera is not None:
+        summary["camera_process"] = vp.camera.stats
     if isinstance(vp.clock, WallClock):
         # Where session time 0 sits on the host's monotonic clock: lets the supervisor check
         # the offset the ground station measures by TIMESYNC against the true one.

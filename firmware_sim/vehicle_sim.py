@@ -26,11 +26,14 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from firmware_sim.events import EventLog, FailsafeEvent
+from firmware_sim.faults import in_windows, windows_us
 from firmware_sim.imu_frame import ImuScales, encode
 from firmware_sim.mavlink_commands import CommandHandler
 from firmware_sim.mavlink_params import ParamServer, ParamTable
 from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.mcu1.program import Mcu1
+from firmware_sim.mcu2.link_monitor import LinkMonitor
 from firmware_sim.mcu2.program import Mcu2
 from firmware_sim.vehicle.dynamics import Aircraft
 from firmware_sim.vehicle.ideal_position_sensor import IdealPositionSensor
@@ -38,11 +41,15 @@ from firmware_sim.vehicle.imu import Imu
 from firmware_sim.vehicle.rotors import motor_maps
 from firmware_sim.vehicle.stereo_rig import RenderOptions, StereoRig
 from protocol import mavlink_mapping as mm
-from protocol.clock import ClockView
+from protocol import signing as mavsign
+from protocol.clock import ClockView, SimClock
 from protocol.link import Channel, Link, LinkConfig
 from protocol.mavlink_endpoint import MavlinkEndpoint
+from protocol.plausibility import check_uplink
 from protocol.records import AttitudeEstimate, PositionMeasurement
+from protocol.rejections import IngressLedger, Rejected
 from protocol.scheduler import (
+    PRIO_CAMERA,
     PRIO_CONTROL,
     PRIO_DELIVERY,
     PRIO_LOG,
@@ -50,7 +57,14 @@ from protocol.scheduler import (
     PRIO_SENSOR,
     Scheduler,
 )
-from protocol.telemetry_records import Heartbeat, LocalPosition, MotorOutputs, VehicleTruth
+from protocol.stats import FoldingFloats, FoldingRows, HoverAccumulator
+from protocol.telemetry_records import (
+    Heartbeat,
+    LocalPosition,
+    MotorOutputs,
+    StatusText,
+    VehicleTruth,
+)
 from protocol.tlog import TlogWriter
 from protocol.transports import InMemoryPair
 from protocol.wire import CanWire, SerialWire
@@ -63,8 +77,12 @@ TRUTH_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "psi_
                  "theta_rad", "phi_rad", "p_rad_s", "q_rad_s", "r_rad_s"] + [
                      f"pwm{i}_us" for i in range(1, 9)]
 
+# A watchdog release later than this (a stalled host, WallClock) does not judge staleness.
+STALL_US = 10_000
 # Downlink schedule, in 10 Hz telemetry ticks: (message, every n-th tick).
 TELEMETRY_PERIOD_US = 100_000
+#: Every log file is flushed to the OS at least this often (session µs).
+LOG_FLUSH_PERIOD_US = 100_000
 
 
 def child_rng(seed: int, name: str) -> np.random.Generator:
@@ -72,31 +90,50 @@ def child_rng(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(name.encode())])
 
 
-class TruthLog:
-    """truth.csv writer, flushed at least every 100 ms of simulated time."""
+def _end_to_end_series(rows: np.ndarray) -> list[np.ndarray]:
+    """What folding keeps of end-to-end rows (exposure, arrival, sent, delivered, start,
+    end): the 5 stage durations and the total, in µs (tools.timing_report.STAGES order)."""
+    return [*(rows[:, i + 1] - rows[:, i] for i in range(5)), rows[:, 5] - rows[:, 0]]
 
-    def __init__(self, path: Path | None, flush_every_us: int = 100_000) -> None:
+
+class TruthLog:
+    """truth.csv writer plus the flight's running hover figures (bounded memory).
+
+    The file is handed to the OS at least every 100 ms of session time (the vehicle's
+    `log_flush` task, and here by row time), so a killed process leaves every row but the last
+    ≤ 100 ms (the last line may be cut short). The hover figures of summary.json are
+    accumulated row by row (`protocol.stats.HoverAccumulator`): a 1-hour flight keeps no
+    per-row lists in memory.
+    """
+
+    def __init__(self, path: Path | None, flush_every_us: int = 100_000,
+                 hover: HoverAccumulator | None = None) -> None:
         self.f = open(path, "w", encoding="ascii", newline="") if path else None
         if self.f:
             self.f.write(",".join(TRUTH_COLUMNS) + "\n")
         self.flush_every_us = flush_every_us
         self._last_flush = 0
-        self.t: list[float] = []
-        self.pos: list[tuple[float, ...]] = []
-        self.euler: list[tuple[float, ...]] = []
+        self.hover = hover
+        self.rows = 0
 
     def row(self, t_us: int, plant: Aircraft) -> None:
         psi, th, ph = plant.euler()
         vals = [t_us / 1e6, *plant.pos, *plant.vel, psi, th, ph, *plant.rates]
-        self.t.append(t_us / 1e6)
-        self.pos.append(tuple(plant.pos))
-        self.euler.append((psi, th, ph))
+        self.rows += 1
+        if self.hover is not None:
+            self.hover.add(t_us / 1e6, plant.pos, th, ph)
         if self.f:
             self.f.write(",".join(repr(float(v)) for v in vals) + ","
                          + ",".join(str(p) for p in plant.pwm) + "\n")
             if t_us - self._last_flush >= self.flush_every_us:
-                self.f.flush()
+                self.flush()
                 self._last_flush = t_us
+
+    def flush(self) -> None:
+        """Hand the buffered rows to the OS (no fsync: a killed process loses nothing
+        the OS has; see docs/durable_logs.md)."""
+        if self.f:
+            self.f.flush()
 
     def close(self) -> None:
         if self.f:
@@ -110,12 +147,19 @@ class VehicleSim:
     def __init__(self, cfg: Any, sched: Scheduler, out_dir: Path | None,
                  frame_sink: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
                  downlink_sink: Callable[[int, bytes], None] | None = None,
-                 truth_sink: Callable[[bytes], None] | None = None) -> None:
+                 truth_sink: Callable[[bytes], None] | None = None,
+                 signing_key: bytes | None = None) -> None:
+        """`signing_key` (32 bytes, `protocol.signing`): the radio refuses uplink frames
+        that are unsigned, wrongly signed or replayed (counted in `uplink_ledger`)."""
         self.cfg = cfg
         self.sched = sched
         self.clock = sched.clock
         self.out = out_dir
         self.frame_sink = frame_sink
+        # exposure_sink(exposure_us, R_world_body, p_world_body, blank, arrivals_us): set by
+        # a realtime vehicle process that renders in a separate process (render_worker), so
+        # that rendering never holds up the MCU tasks; None renders here, in line.
+        self.exposure_sink: Callable[..., None] | None = None
         self.downlink_sink = downlink_sink
         seed = cfg.session.seed
         s = sched
@@ -142,12 +186,24 @@ class VehicleSim:
         self.can_2to1 = CanWire(self._link("can_mcu2_to_mcu1", cfg.can, can_bus), s,
                                 self._to_mcu1_can)
         field = cfg.imu.earth_field_gauss
+        # Failsafe events (summary.json events[]), each also a STATUSTEXT down the modem.
+        self.events = EventLog(self.clock.now_us, self._event_downlink)
+        fs = cfg.failsafe
         self.mcu1 = Mcu1(cfg.mcu1, cfg.control, cfg.vehicle,
                          MainRotorMixer(self.plant.W, maps), scales, self.plant.set_pwm,
                          self.can_1to2.send, sc.setpoint_m, math.radians(sc.setpoint_yaw_deg),
-                         math.atan2(field[1], field[0]))
+                         math.atan2(field[1], field[0]), failsafe=fs,
+                         on_event=self.events.sink("mcu1"))
         self.mcu2 = Mcu2(cfg.mcu2, cfg.control, cfg.vehicle, maps, self.plant.set_pwm,
-                         self.can_2to1.send, sc.setpoint_m)
+                         self.can_2to1.send, sc.setpoint_m, failsafe=fs,
+                         on_event=self.events.sink("mcu2"))
+        self.link_monitor = LinkMonitor(int(round(fs.link_lost_s * 1e6)), fs.enabled)
+        self._radio_event = self.events.sink("radio")
+        # Injected faults ([faults]), as µs windows of session time.
+        fl = cfg.faults
+        self._camera_blackout = windows_us(fl.camera_blackout_s)
+        self._imu_dropout = windows_us(fl.imu_dropout_s)
+        self._imu_implausible = windows_us(fl.imu_implausible_s)
         self.imu = Imu(cfg.imu, child_rng(seed, "imu"))
         self.imu_scales = scales
         self.imu_wire = SerialWire(self._link("imu_serial", cfg.imu_link), s,
@@ -168,7 +224,17 @@ class VehicleSim:
             self.fixes_csv.write("exposure_s,received_s,x_m,y_m,z_m,source\n")
         self._rx_side, self._rx_feed = InMemoryPair("radio")
         self.radio = MavlinkEndpoint(self._rx_side, VEHICLE_SYSID, MCU2_COMPID)
+        self.signing = signing_key is not None
+        if signing_key is not None:
+            # SimClock sessions start at a fixed timestamp (bit-identical logs); realtime at
+            # the wall clock, so frames recorded in an earlier session are stale.
+            ts = mavsign.LOCKSTEP_TIMESTAMP if isinstance(self.clock, SimClock) else \
+                mavsign.wallclock_timestamp()
+            mavsign.enable(self.radio.mav, signing_key, timestamp=ts, sign_outgoing=False)
         self.uplink_counts: dict[str, int] = {}
+        # Every uplink input judged once: accepted, or rejected by cause (summary rejected{}).
+        self.uplink_ledger = IngressLedger("modem_up")
+        self.uplink_internal_errors = 0
         # Parameters (each MCU owns its own) and commands (MCU1 is the autopilot component).
         yaw_d = math.radians(sc.setpoint_yaw_deg)
         self.params1 = ParamTable.from_gains(cfg.control, "mcu1", setpoint_m=sc.setpoint_m,
@@ -182,12 +248,13 @@ class VehicleSim:
         self.commands = CommandHandler(VEHICLE_SYSID, MCU1_COMPID, on_arm=self._on_arm,
                                        on_land=self.mcu1.land, on_setpoint=self._on_setpoint,
                                        armed=True)
-        self.vision_errors: list[float] = []
+        # Bounded: the oldest entries fold into statistics (protocol.stats) in long sessions.
+        self.vision_errors = FoldingFloats()  # m; percentiles to 0.1 % once folded
         self._fixes_flushed_us = 0
         # End-to-end timing of each fix (timing.json): see `_lateral`.
         self.frame_arrival_us: dict[int, int] = {}
         self._fix_path: dict[int, tuple[int, int, int, int]] = {}
-        self.end_to_end: list[tuple[int, int, int, int, int, int]] = []
+        self.end_to_end = FoldingRows(_end_to_end_series)
         self.gcs_heartbeats = 0
         self._telemetry_tick = 0
 
@@ -213,24 +280,30 @@ class VehicleSim:
             self.truth_at_exposure: dict[int, tuple[float, float, float]] = {}
 
         # The task table.
-        self.truth = TruthLog(self.out / "truth.csv" if self.out else None)
+        self.truth = TruthLog(self.out / "truth.csv" if self.out else None,
+                              hover=HoverAccumulator(sc.setpoint_m, cfg.session.settle_window_s,
+                                                     cfg.session.settle_tolerance_m))
         s.add_periodic("physics", dt_us, self.plant.step, phase_us=dt_us, priority=PRIO_PHYSICS,
                        batch=True)
         s.add_periodic("imu", cfg.imu.period_us, self._imu_sample, phase_us=cfg.imu.phase_us,
                        priority=PRIO_SENSOR)
-        s.add_periodic("attitude_loop", int(round(1e6 / cfg.mcu1.loop_rate_hz)),
-                       lambda t: self.mcu1.attitude_loop(self.mcu1_clock.local_us(t)),
-                       phase_us=cfg.mcu1.loop_phase_us, view=self.mcu1_clock,
-                       priority=PRIO_CONTROL)
+        self._attitude_task = s.add_periodic(
+            "attitude_loop", int(round(1e6 / cfg.mcu1.loop_rate_hz)), self._attitude,
+            phase_us=cfg.mcu1.loop_phase_us, view=self.mcu1_clock, priority=PRIO_CONTROL)
         if self.position_source == "ideal":
             s.add_periodic("position_source", cfg.ideal_sensor.period_us, self._ideal_fix,
                            phase_us=cfg.ideal_sensor.phase_us, priority=PRIO_SENSOR)
         else:
             s.add_periodic("camera", cfg.camera.period_us, self._expose,
-                           phase_us=cfg.camera.phase_us, priority=PRIO_SENSOR)
+                           phase_us=cfg.camera.phase_us, priority=PRIO_CAMERA)
         self.lateral_task = s.add_triggered("lateral_loop", self._lateral, priority=PRIO_CONTROL)
         s.add_periodic("telemetry", TELEMETRY_PERIOD_US, self._telemetry, view=self.mcu2_clock,
                        phase_us=TELEMETRY_PERIOD_US // 2, priority=PRIO_CONTROL)
+        # MCU2's failsafe timer: vision staleness and the modem-link monitor. It changes
+        # nothing until a failsafe fires, so a flight without one is unchanged by it.
+        self._watchdog_task = s.add_periodic(
+            "failsafe_watchdog", fs.watchdog_period_us, self._watchdog, view=self.mcu2_clock,
+            phase_us=fs.watchdog_period_us // 2, priority=PRIO_CONTROL, record=False)
         self.truth_sink = truth_sink
         if truth_sink is not None:
             # Simulator-truth port for analysis tools: HIL_STATE_QUATERNION at 50 Hz — a
@@ -244,6 +317,11 @@ class VehicleSim:
         s.add_periodic("truth_log", truth_period,
                        lambda t: self.truth.row(self.plant.t_us, self.plant),
                        priority=PRIO_LOG, record=False)
+        # Durable logs: every log file is handed to the OS at least every 100 ms of session
+        # time, so a killed session leaves all but its last ≤ 100 ms (docs/durable_logs.md).
+        # Not recorded, and it touches no flight state: the flight is the same without it.
+        s.add_periodic("log_flush", LOG_FLUSH_PERIOD_US, lambda t: self.flush_logs(),
+                       phase_us=LOG_FLUSH_PERIOD_US, priority=PRIO_LOG, record=False)
 
     # -- wiring ----------------------------------------------------------------------------
     def _link(self, name: str, config: LinkConfig, channel: Channel | None = None) -> Link:
@@ -260,19 +338,40 @@ class VehicleSim:
     def _imu_sample(self, t_us: int) -> None:
         p = self.plant
         sample = self.imu.sample(t_us, p.rates, p.specific_force, p.rotation())
+        if self._imu_dropout and in_windows(t_us, self._imu_dropout):
+            return  # injected fault: the IMU is silent
+        if self._imu_implausible and in_windows(t_us, self._imu_implausible):
+            spin = math.radians(self.cfg.faults.imu_fault_gyro_dps)
+            sample = type(sample)(sample.t_us, (spin, *sample.gyro_rad_s[1:]),
+                                  sample.accel_m_s2, sample.mag_gauss)
         self.imu_wire.write(t_us, encode(sample, self.imu_scales))
 
     def _ideal_fix(self, t_us: int) -> None:
         meas = self.ideal.measure(t_us, self.plant.pos)
+        if self._camera_blackout and in_windows(t_us, self._camera_blackout):
+            return  # injected fault: no fix
         self.ideal_measurements += 1
         for t in self.position_link.send(t_us, 0):
             self.sched.trigger(self.lateral_task, t, meas)
 
     def _expose(self, t_us: int) -> None:
-        """Camera exposure: render the pair the aircraft's cameras see now."""
+        """Camera exposure: render the pair the aircraft's cameras see now (or, with an
+        `exposure_sink`, hand the pose to whatever renders and delivers it elsewhere)."""
         p = self.plant
+        if self.exposure_sink is not None:
+            blank = bool(self._camera_blackout and in_windows(t_us, self._camera_blackout))
+            self.truth_at_exposure[t_us] = tuple(p.pos)
+            if len(self.truth_at_exposure) > 1000:
+                del self.truth_at_exposure[min(self.truth_at_exposure)]
+            arrivals = self.video_link.send(t_us, self.frame_bytes)
+            self.exposure_sink(t_us, p.rotation(), tuple(p.pos), blank, arrivals)
+            for t in arrivals:  # bookkeeping only: the images travel on their own
+                self.sched.at(t, self._frame_arrives, t_us, None, None, priority=PRIO_DELIVERY)
+            return
         left, right = self.rig.render_pair(np.array(p.rotation()), np.array(p.pos),
                                            self.render_rng)
+        if self._camera_blackout and in_windows(t_us, self._camera_blackout):
+            left, right = np.zeros_like(left), np.zeros_like(right)  # injected: lens covered
         self.truth_at_exposure[t_us] = tuple(p.pos)
         if len(self.truth_at_exposure) > 1000:  # fixes that never came back
             del self.truth_at_exposure[min(self.truth_at_exposure)]
@@ -283,7 +382,7 @@ class VehicleSim:
         self.frame_arrival_us[exposure_us] = self.clock.now_us()
         if len(self.frame_arrival_us) > 1000:
             del self.frame_arrival_us[min(self.frame_arrival_us)]
-        if self.frame_sink is not None:
+        if self.frame_sink is not None and left is not None:
             self.frame_sink(exposure_us, self.clock.now_us(), left, right)
 
     def _log_fix(self, now_us: int, meas: PositionMeasurement) -> None:
@@ -317,20 +416,47 @@ class VehicleSim:
     def radio_receive(self, send_us: int, frame: bytes) -> None:
         """Uplink: a datagram the ground station sent at `send_us` enters the modem model."""
         for t in self.modem_up.send(send_us, len(frame)):
-            self.sched.at(t, self._uplink_arrives, frame, send_us, priority=PRIO_DELIVERY)
+            self.sched.at(t, self._uplink_guarded, frame, send_us, priority=PRIO_DELIVERY)
+
+    def _uplink_guarded(self, frame: bytes, send_us: int = 0) -> None:
+        """Hostile input must never stop the vehicle: a handler that still raises on a
+        message that passed the checks is counted (`uplink_internal_errors`), not fatal."""
+        try:
+            self._uplink_arrives(frame, send_us)
+        except Exception:  # noqa: BLE001 - counted and reported in summary.json
+            self.uplink_internal_errors += 1
+
+    def _uplink_plausible(self, msg: Any, now_us: int) -> bool:
+        """Source, target and plausibility checks (`protocol.plausibility`), counted."""
+        try:
+            check_uplink(msg, now_us, self.cfg.plausibility, VEHICLE_SYSID,
+                         (MCU1_COMPID, MCU2_COMPID))
+        except Rejected as rej:
+            self.uplink_ledger.reject(rej.cause)
+            return False
+        self.uplink_ledger.accept()
+        return True
 
     def _uplink_arrives(self, frame: bytes, send_us: int = 0) -> None:
         now = self.clock.now_us()
         if self.tlog is not None:
             self.tlog.write(now, frame)
-        for msg in self.radio.feed(frame, end_of_datagram=True):
+        msgs = self.radio.feed(frame, end_of_datagram=True)
+        if not msgs:  # nothing decodable: one rejection, for the datagram's first failure
+            self.uplink_ledger.reject(self.radio.last_datagram_cause or "junk")
+        for msg in msgs:
+            if not self._uplink_plausible(msg, now):
+                continue
+            silence = self.link_monitor.on_message(now)
+            if silence is not None:
+                self._radio_event("modem_restored", "resume", silence)
             kind = msg.get_type()
             self.uplink_counts[kind] = self.uplink_counts.get(kind, 0) + 1
             if kind == "VISION_POSITION_ESTIMATE":
                 try:
                     meas = mm.msg_to_vision_position(msg)
-                except ValueError:
-                    self.uplink_counts["rejected"] = self.uplink_counts.get("rejected", 0) + 1
+                except ValueError:  # unreachable after the checks; kept as a guard
+                    self.uplink_internal_errors += 1
                     continue
                 truth = self.truth_at_exposure.pop(meas.exposure_us, None) \
                     if self.position_source == "stereo" else None
@@ -373,6 +499,34 @@ class VehicleSim:
         for name, v in values.items():
             (self.params2 if name in self.params2 else self.params1).set(name, v)
 
+    @staticmethod
+    def _on_time(task: Any, local_us: int) -> bool:
+        """False for a release the host ran more than `STALL_US` late (WallClock only): a
+        catch-up after the emulator's own process stalled, when every input is late too —
+        the failsafe watchdogs skip it rather than mistake the host for a failed sensor."""
+        return local_us - task.local_deadline(task.k) <= STALL_US
+
+    def _attitude(self, t_us: int) -> None:
+        local = self.mcu1_clock.local_us(t_us)
+        self.mcu1.attitude_loop(local, self._on_time(self._attitude_task, local))
+
+    def _watchdog(self, t_us: int) -> None:
+        """MCU2's failsafe timer (session `t_us`; MCU2 sees its local time)."""
+        local = self.mcu2_clock.local_us(t_us)
+        if not self._on_time(self._watchdog_task, local):
+            return
+        self.mcu2.watchdog(local)
+        silence = self.link_monitor.check(t_us)
+        if silence is not None:
+            self._radio_event("modem_lost", "failsafe: no ground station (vision failsafe "
+                              "holds or lands)", silence)
+
+    def _event_downlink(self, ev: FailsafeEvent) -> None:
+        """Each failsafe event as a STATUSTEXT (a GCS shows it; modem.tlog keeps it)."""
+        text = f"FS {ev.cause}: {ev.action}"[:50]
+        mav = self.mav1 if ev.source == "mcu1" else self.mav2
+        self._downlink(ev.t_us, mav, mm.status_text_to_msg(StatusText("warning", text)))
+
     def _downlink(self, t_us: int, mav: mavlink2.MAVLink, msg: Any) -> None:
         frame = bytes(msg.pack(mav))
         if self.tlog is not None:
@@ -403,6 +557,14 @@ class VehicleSim:
             hb = Heartbeat("octorotor", armed=armed, state="active" if armed else "standby")
             self._downlink(t_us, self.mav1, mm.heartbeat_to_msg(hb))
             self._downlink(t_us, self.mav2, mm.heartbeat_to_msg(hb))
+
+    def flush_logs(self) -> None:
+        """Hand every log's buffered records to the OS (truth.csv, fixes.csv, modem.tlog)."""
+        self.truth.flush()
+        if self.fixes_csv:
+            self.fixes_csv.flush()
+        if self.tlog is not None:
+            self.tlog.flush()
 
     def close(self) -> None:
         """Close logs and buses (idempotent)."""

@@ -1,4 +1,4 @@
-"""The ground station's command line: `groundstation locate` and `groundstation calibrate`.
+"""The ground station's command line: `groundstation locate`, `calibrate`, `run`, `replay`.
 
     groundstation locate --left L.png --right R.png --calibration C.yaml [--target T.toml]
         Detect the target's 8 vertices in both images and print ONE JSON object: position_m,
@@ -7,6 +7,11 @@
     groundstation calibrate --pairs DIR --pattern 9x6 --square 0.025 --out C.yaml
         Stereo calibration from chessboard pairs DIR/left_*.png, DIR/right_*.png; prints the
         RMS reprojection error.
+    groundstation replay DIR [--calibration C.yaml] [--vertex-noise PX | --inlier-threshold PX]
+                         [--out FILE]
+        Run the pairs a session recorded (`sitl run --record-frames`) through vision again;
+        print frames, located, RMS error vs truth per axis and max |replay − recorded| (0 with
+        the recorded settings); write DIR/replay.csv (groundstation/replay.py).
 
 A sample input to try `locate` at once: `python -m tools.render_sample --out DIR` (it needs the
 simulator, so it lives in tools/, not here: the ground station imports only `protocol`).
@@ -289,7 +294,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="test knob: sleep this long per frame (a slow ground PC)")
     r.add_argument("--gcs", default="udpout:127.0.0.1:14550",
                    help="MAVLink router port for a GCS ('' = none; default %(default)s)")
+    r.add_argument("--record-frames", metavar="DIR",
+                   help="keep every pair received, with the station's fixes, in DIR")
+    r.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing: passphrase file (SHA-256, as MAVProxy) or "
+                        "'hex:' + 64 digits; sign the uplink, verify the GCS's frames")
     r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("replay", help="run a recorded session's frames through vision again")
+    rp.add_argument("dir", help="session directory recorded with `sitl run --record-frames`")
+    rp.add_argument("--calibration", help="stereo calibration (default DIR/calibration.yaml)")
+    rinl = rp.add_mutually_exclusive_group()
+    rinl.add_argument("--inlier-threshold", type=_positive_float, default=None,
+                      help="Sampson inlier threshold (px; default: the one recorded)")
+    rinl.add_argument("--vertex-noise", type=_positive_float, default=None,
+                      help="assumed vertex noise (px); sets the inlier threshold")
+    rp.add_argument("--out", help="per-pair results CSV (default DIR/replay.csv)")
+    rp.set_defaults(func=cmd_replay)
     return parser
 
 
@@ -298,23 +319,69 @@ def cmd_run(args: argparse.Namespace) -> int:
     from groundstation.config import VisionParams
     from groundstation.run_loop import run_station
     from protocol.config import ConfigError, apply_overrides, build, load_toml
+    from protocol.plausibility import PlausibilityLimits
+    from protocol.signing import SigningKeyError, load_key_file
 
     try:
         table = load_toml(args.config) if args.config else {}
-        table = apply_overrides(table, [o for o in args.overrides if o.startswith("vision.")])
+        table = apply_overrides(table, [o for o in args.overrides
+                                        if o.startswith(("vision.", "plausibility."))])
         params = build(VisionParams, table.get("vision", {}), "vision")
+        limits = build(PlausibilityLimits, table.get("plausibility", {}), "plausibility")
     except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        key = load_key_file(args.signing_key) if args.signing_key else None
+    except SigningKeyError as exc:
         raise UsageError(str(exc)) from None
     try:
         calib = load_calibration(args.calibration)
     except CalibrationError as exc:
         raise UsageError(str(exc)) from None
     host, _, port = args.video.rpartition(":")
-    if not host or not port.isdigit():
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise UsageError(f"--video must be HOST:PORT, not {args.video!r}")
+    if not (math.isfinite(args.host_delay_ms) and args.host_delay_ms >= 0):
+        raise UsageError(f"--host-delay-ms must be a finite number ≥ 0, not {args.host_delay_ms}")
+    # Refuse a bad port before starting anything (malformed, in use, unknown host).
+    from protocol.transports import probe_transport
+
+    for flag, conn in (("--downlink", args.downlink), ("--uplink", args.uplink),
+                       ("--gcs", args.gcs)):
+        if conn:
+            try:
+                probe_transport(conn, flag)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
     out = Path(args.out) if args.out else None
+    if out is not None:
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out: {out} exists and is not a directory")
+        out.mkdir(parents=True, exist_ok=True)
     run_station(calib, params, (host, int(port)), args.downlink, args.uplink, args.lockstep, out,
-                gcs=args.gcs, host_delay_ms=args.host_delay_ms)
+                gcs=args.gcs, host_delay_ms=args.host_delay_ms,
+                record_frames=Path(args.record_frames) if args.record_frames else None,
+                limits=limits, signing_key=key)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Replay a recording (groundstation/replay.py); print the table, write replay.csv."""
+    from groundstation.frame_record import RecordingError
+    from groundstation.replay import format_report, replay_session, write_replay_csv
+
+    try:
+        report = replay_session(args.dir, args.calibration, args.inlier_threshold,
+                                args.vertex_noise)
+    except RecordingError as exc:
+        raise UsageError(str(exc)) from None
+    out = Path(args.out) if args.out else report.session_dir / "replay.csv"
+    try:
+        write_replay_csv(report, out)
+    except OSError as exc:
+        raise UsageError(f"cannot write {out}: {exc}") from None
+    print(format_report(report))
+    print(f"wrote {out}")
     return 0
 
 

@@ -20,8 +20,10 @@ class VisionParams:
     # kept); an explicit inlier_threshold_px replaces that rule.
     vertex_noise_px: float = 0.6
     inlier_threshold_px: float | None = None
-    # Fit only the translation, with the attitude from the vehicle's ATTITUDE telemetry.
+    # Fit the pose with the attitude from the vehicle's ATTITUDE telemetry as a prior of σ
+    # attitude_prior_std_deg (0: taken as exact, only the translation fitted).
     use_attitude_prior: bool = False
+    attitude_prior_std_deg: float = 2.0
 
     def __post_init__(self) -> None:
         if self.processing_ms < 0:
@@ -30,6 +32,8 @@ class VisionParams:
             raise ValueError("vertex_noise_px must be > 0")
         if self.inlier_threshold_px is not None and not self.inlier_threshold_px > 0:
             raise ValueError("inlier_threshold_px must be > 0")
+        if not 0.0 <= self.attitude_prior_std_deg < 90.0:
+            raise ValueError("attitude_prior_std_deg must be in [0, 90)")
 
     def inlier_threshold(self) -> float:
         """The Sampson threshold (px) in use: the explicit one, else 3.29 × vertex_noise_px."""

@@ -19,11 +19,21 @@ from pathlib import Path
 import numpy as np
 
 from groundstation.config import VisionParams
+from groundstation.frame_record import FrameRecorder
 from groundstation.station import GroundStation
+from protocol.plausibility import PlausibilityLimits
 from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
 from protocol.transports import open_transport
-from protocol.video_link import VideoFrame, VideoLinkError, encode_done, read_record
+from protocol.video_link import (
+    VideoFrame,
+    VideoStreamDecoder,
+    encode_done,
+    read_record_resync,
+)
+
+SIGNING_OFF_WARNING = ("MAVLink signing is OFF: the vehicle acts on uplink commands from "
+                       "anyone who can reach its modem (start both sides with --signing-key)")
 
 
 def connect_video(host: str, port: int, timeout_s: float = 30.0) -> socket.socket:
@@ -55,6 +65,8 @@ def _write_status(path: Path, station: GroundStation, t0: float, gcs_in: int,
         "downlink_lost": station.downlink.lost,
         "uplink_datagrams": uplink, "gcs_in": gcs_in, "gcs_out": gcs_out,
         "processing_ms": station.results[-1].cpu_ms if station.results else None,
+        "signing": station.ingress.signing,
+        "rejected": sum(station.ingress.report()["rejected"].values()),
     }
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(snap))
@@ -74,7 +86,9 @@ def _timesync_report(samples: list[tuple[int, int]]) -> dict:
 def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str, int],
                 downlink: str, uplink: str, lockstep: bool, out: Path | None,
                 target: TargetGeometry | None = None, gcs: str = "",
-                host_delay_ms: float = 0.0) -> dict:
+                host_delay_ms: float = 0.0, record_frames: Path | None = None,
+                limits: PlausibilityLimits | None = None,
+                signing_key: bytes | None = None) -> dict:
     """Serve one session; returns (and writes) the station's report.
 
     `gcs` (e.g. "udpout:127.0.0.1:14550") is a MAVLink router port for QGroundControl or
@@ -82,9 +96,22 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
     goes up the modem (in lockstep, with the next frame's datagrams, so simulated time still
     decides when it arrives). `host_delay_ms` makes the station artificially slow (a sleep
     per frame) — for the speed-invariance test: in lockstep the flight must not change.
+    `record_frames`: a directory to keep every pair received in, with the station's fixes
+    (`groundstation.frame_record`; written on a thread, so answers are not delayed).
+    `limits`, `signing_key`: see `GroundStation`; what the GCS sends is framed and checked
+    first and only valid frames go up (`groundstation.ingress`). Without a key, a warning
+    goes to the log and the status view.
     """
     clock = None if lockstep else (lambda: time.monotonic_ns() // 1000)
-    station = GroundStation(calib, target or TargetGeometry(), params, clock)
+    station = GroundStation(calib, target or TargetGeometry(), params, clock, limits,
+                            signing_key)
+    if signing_key is None:
+        print(f"groundstation: WARNING: {SIGNING_OFF_WARNING}", file=sys.stderr, flush=True)
+    decoder = VideoStreamDecoder(station.ingress.video, calib.image_size)
+    pending_video: list = []
+    if record_frames is not None:
+        station.recorder = FrameRecorder(record_frames, station.vision.inlier_threshold_px,
+                                         calib.image_size)
     rx = open_transport(downlink)
     tx = open_transport(uplink)
     gcs_t = open_transport(gcs) if gcs else None
@@ -110,18 +137,20 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
             if gcs_t is not None and gcs_t in ready:
                 while (d := gcs_t.read_datagram()) is not None:  # type: ignore[attr-defined]
                     gcs_in += 1
-                    if lockstep:
-                        pending_gcs.append(d)
-                    else:
-                        tx.write(d)
-                        uplink_datagrams += 1
-            if sock not in ready:
+                    for f in station.ingress.gcs_frames(d):  # valid frames only, as sent
+                        if lockstep:
+                            pending_gcs.append(f)
+                        else:
+                            tx.write(f)
+                            uplink_datagrams += 1
+            if sock not in ready and not pending_video:
                 continue
-            rec = read_record(sock)
+            rec = read_record_resync(sock, decoder, pending_video)
             if rec is None:
                 break
-            if not isinstance(rec, VideoFrame):
-                raise VideoLinkError(f"unexpected record {rec!r} from the vehicle")
+            if not isinstance(rec, VideoFrame):  # a DONE from the vehicle: not ours to take
+                station.ingress.video.reject("unsupported")
+                continue
             if host_delay_ms > 0:
                 time.sleep(host_delay_ms / 1000.0)
             datagrams = station.on_frame(rec.exposure_us, rec.left, rec.right) + pending_gcs
@@ -137,13 +166,15 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
         tx.close()
         if gcs_t is not None:
             gcs_t.close()
-    cpu = np.array([r.cpu_ms for r in station.results]) if station.results else np.array([0.0])
+        if station.recorder is not None:
+            station.recorder.close()
+    cpu = station.cpu_ms.figures() if station.cpu_ms.count else {"p50": 0.0, "p99": 0.0}
     v = station.vision
     report = {
         "frames": v.frames,
         "located": v.located,
         "not_found": dict(v.not_found),
-        "processing_ms": {"median": float(np.median(cpu)), "p99": float(np.percentile(cpu, 99))},
+        "processing_ms": {"median": cpu["p50"], "p99": cpu["p99"]},
         "uplink_datagrams": uplink_datagrams,
         "downlink_messages": dict(station.status.downlink_messages),
         "vehicle_heartbeats": station.status.vehicle_heartbeats,
@@ -151,6 +182,7 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
         "gcs_in": gcs_in,
         "gcs_out": gcs_out,
         "wall_time_s": time.perf_counter() - t0,
+        **station.ingress.report(),
     }
     if out is not None:
         with open(out / "groundstation.json", "w", encoding="utf-8") as f:

@@ -11,6 +11,8 @@ frames and MAVLink: it never reads the simulator's truth.
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -18,10 +20,15 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from groundstation.config import VisionParams
+from groundstation.frame_record import FrameRecorder
+from groundstation.ingress import StationIngress
 from groundstation.vision_processor import VisionProcessor, VisionResult
 from protocol import mavlink_mapping as mm
+from protocol import signing as mavsign
 from protocol.frames import euler_zyx_to_R
 from protocol.mavlink_endpoint import MavlinkEndpoint
+from protocol.plausibility import PlausibilityLimits
+from protocol.stats import FoldingFloats
 from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
 from protocol.telemetry_records import Heartbeat
@@ -30,6 +37,7 @@ from protocol.transports import InMemoryPair
 GCS_SYSID = 255
 GCS_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
 HEARTBEAT_EVERY_FRAMES = 18
+RESULTS_KEPT = 1000  # recent VisionResults a station keeps (status, debugging)
 
 
 @dataclass
@@ -49,21 +57,39 @@ class GroundStation:
     """Vision + MAVLink on the ground side of the modem."""
 
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
-                 params: VisionParams, clock_us: Callable[[], int] | None = None) -> None:
+                 params: VisionParams, clock_us: Callable[[], int] | None = None,
+                 limits: PlausibilityLimits | None = None,
+                 signing_key: bytes | None = None) -> None:
         """`clock_us` (realtime only): the ground PC's own clock; with it the station
         measures its offset to the vehicle by TIMESYNC (a request with every HEARTBEAT).
         Lockstep and in-process stations have no clock of their own: everything they send
-        depends on frames only."""
+        depends on frames only. `limits`: what telemetry it believes
+        (`protocol.plausibility`); `signing_key` (32 bytes): sign every uplink frame and
+        verify the GCS's (`groundstation.ingress`)."""
         self.params = params
-        self.vision = VisionProcessor(calib, target, params.inlier_threshold())
+        self.vision = VisionProcessor(calib, target, params.inlier_threshold(),
+                                      attitude_prior_std_rad=math.radians(
+                                          params.attitude_prior_std_deg))
         self.mav = mavlink2.MAVLink(None, GCS_SYSID, GCS_COMPID)
+        # Signing timestamps: fixed start without a clock (bit-identical lockstep logs),
+        # the wall clock in realtime (frames of an earlier session are then stale).
+        sign_ts = mavsign.LOCKSTEP_TIMESTAMP if clock_us is None else \
+            mavsign.wallclock_timestamp()
+        if signing_key is not None:
+            mavsign.enable(self.mav, signing_key, timestamp=sign_ts)
+        self.ingress = StationIngress(GCS_SYSID, GCS_COMPID, limits, signing_key, sign_ts)
         rx, _ = InMemoryPair("gs-downlink")
         self.downlink = MavlinkEndpoint(rx, GCS_SYSID, GCS_COMPID)
         self.status = StationStatus()
         self.frames = 0
-        self.results: list[VisionResult] = []
+        # Bounded memory in long sessions: the last RESULTS_KEPT results, and every frame's
+        # host processing time (folded into 0.1 % bins beyond 2 × 4 096 frames).
+        self.results: deque[VisionResult] = deque(maxlen=RESULTS_KEPT)
+        self.cpu_ms = FoldingFloats()
         self.clock_us = clock_us
         self.timesync: list[tuple[int, int]] = []  # (offset µs vehicle − ground, rtt µs)
+        # `sitl run --record-frames`: every pair received, with its fix (frame_record.py).
+        self.recorder: FrameRecorder | None = None
 
     def on_frame(self, exposure_us: int, left: np.ndarray, right: np.ndarray) -> list[bytes]:
         """Process one stereo pair; return the uplink datagrams it causes (in send order)."""
@@ -73,6 +99,14 @@ class GroundStation:
             prior = euler_zyx_to_R(*self.status.attitude)
         res = self.vision.process(exposure_us, left, right, prior)
         self.results.append(res)
+        self.cpu_ms.append(res.cpu_ms)
+        if self.recorder is not None:
+            m = res.measurement
+            # What a replay needs to weigh the recorded priors as the station did.
+            self.recorder.meta["attitude_prior_std_deg"] = self.params.attitude_prior_std_deg
+            self.recorder.record(exposure_us, left, right, m.position_m if m else None,
+                                 m.yaw_rad if m else None, res.reason,
+                                 self.status.attitude if prior is not None else None)
         out: list[bytes] = []
         if res.measurement is not None:
             self.status.last_fix = res.measurement.position_m
@@ -88,7 +122,7 @@ class GroundStation:
     def on_downlink(self, frame: bytes) -> None:
         """Telemetry datagram from the vehicle."""
         st = self.status
-        for msg in self.downlink.feed(frame, end_of_datagram=True):
+        for msg in self.ingress.downlink_messages(self.downlink, frame):
             kind = msg.get_type()
             st.downlink_messages[kind] = st.downlink_messages.get(kind, 0) + 1
             if kind == "ATTITUDE":

@@ -23,6 +23,7 @@ from groundstation.vision.detection import (
     track_target_vertices_many,
 )
 from groundstation.vision.stereo_pipeline import (
+    DEFAULT_ATTITUDE_PRIOR_STD_DEG,
     StereoFix,
     locate_from_points,
     resolve_inlier_threshold,
@@ -54,14 +55,19 @@ class VisionProcessor:
 
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
                  inlier_threshold_px: float | None = None, *,
-                 vertex_noise_px: float | None = None) -> None:
+                 vertex_noise_px: float | None = None,
+                 attitude_prior_std_rad: float = math.radians(DEFAULT_ATTITUDE_PRIOR_STD_DEG)
+                 ) -> None:
         """`inlier_threshold_px`: Sampson-distance threshold (px) of the epipolar inlier test,
         as given; or, by default, τ = 3.29 σ for the vertex noise σ = `vertex_noise_px`
         (default 0.6 px, τ = 1.97 px) — the chi-square rule of `stereo_pipeline`. Give σ for
-        the cameras' real pixel noise, not both."""
+        the cameras' real pixel noise, not both. `attitude_prior_std_rad`: the σ given to an
+        attitude prior passed to `process` (0: taken as exact; see
+        `stereo_pipeline.locate_from_points`)."""
         self.calib = calib
         self.target = target
         self.inlier_threshold_px = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
+        self.attitude_prior_std_rad = float(attitude_prior_std_rad)
         self.frames = 0
         self.located = 0
         self.not_found: dict[str, int] = {}
@@ -132,7 +138,8 @@ class VisionProcessor:
             reason = f"right image: {dr.reason if dr else 'not processed'}"
         else:
             fix = locate_from_points(dl.vertices_px, dr.vertices_px, self.calib, self.target,
-                                     self.inlier_threshold_px, attitude_prior=attitude_prior)
+                                     self.inlier_threshold_px, attitude_prior=attitude_prior,
+                                     attitude_prior_std_rad=self.attitude_prior_std_rad)
             reason = "ok" if fix is not None else "not found: too few epipolar inliers"
         t2 = time.perf_counter()
         cpu_ms = (t2 - t0) * 1e3

@@ -9,6 +9,7 @@ section.key=value` overrides are parsed as TOML values and merged before buildin
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -19,8 +20,8 @@ from typing import Any
 class ConfigError(ValueError):
     """A bad configuration: unknown key, wrong type or out-of-range value (names the key)."""
 
-    def __init__(self, key: str, message: str) -> None:
-        super().__init__(f"config key '{key}': {message}")
+    def __init__(self, key: str, message: str, what: str = "config key") -> None:
+        super().__init__(f"{what} '{key}': {message}")
         self.key = key
 
 
@@ -68,6 +69,8 @@ def _coerce(value: Any, tp: Any, key: str, base: Any = None) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(key, f"expected a number, got {type(value).__name__} {value!r}")
+        if not math.isfinite(value):  # TOML has nan and inf: no setting means either
+            raise ConfigError(key, f"expected a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -158,6 +161,12 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except FileNotFoundError:
-        raise ConfigError(str(path), "file not found") from None
+        raise ConfigError(str(path), "file not found", "config file") from None
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(str(path), f"not valid TOML: {e}") from None
+        raise ConfigError(str(path), f"not valid TOML: {e}", "config file") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(str(path), f"not valid TOML (not UTF-8: {e})",
+                          "config file") from None
+    except OSError as e:  # a directory, no permission, an I/O error
+        raise ConfigError(str(path), f"cannot read it: {e.strerror or e}",
+                          "config file") from None

@@ -15,9 +15,18 @@ from __future__ import annotations
 
 import math
 import zlib
+from bisect import bisect_left
 from dataclasses import dataclass
 
 import numpy as np
+
+from protocol.stats import IntHistogram
+
+#: Delivery records a link keeps raw: those of the last RECORDS_KEEP_US of send time, at most
+#: 2 × RECORDS_KEEP; checked every FOLD_CHECK_EVERY new records.
+RECORDS_KEEP = 16_384
+RECORDS_KEEP_US = 120_000_000
+FOLD_CHECK_EVERY = 1024
 
 
 @dataclass(frozen=True)
@@ -41,6 +50,9 @@ class LinkConfig:
     duplicate_probability: float = 0.0
     reorder_probability: float = 0.0  # a reordered message may overtake earlier ones
     in_order: bool = True  # jitter never reorders unless reorder_probability > 0
+    # Scheduled outages, [[t0_s, t1_s], ...] of session time: everything sent in [t0, t1) is
+    # lost (deterministic, no RNG draw) — a radio out of range, a cable pulled.
+    outages_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.baud < 0:
@@ -61,6 +73,10 @@ class LinkConfig:
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be within [0, 1]")
+        for t0, t1 in self.outages_s:
+            if not 0.0 <= t0 < t1:
+                raise ValueError(f"outages_s windows must be [t0_s, t1_s] with 0 ≤ t0 < t1, "
+                                 f"not [{t0}, {t1}]")
 
     def serialisation_us(self, nbytes: int) -> int:
         """Time the bytes of one message occupy the wire, rounded up to whole µs."""
@@ -97,6 +113,7 @@ class LinkStats:
     lost: int = 0
     duplicated: int = 0
     bytes: int = 0
+    outage_lost: int = 0  # of `lost`, those sent during a scheduled outage
 
 
 def _stable_seed(seed: int, name: str) -> int:
@@ -115,8 +132,18 @@ class Link:
         self.stats = LinkStats()
         self.records: list[Delivery] = []
         self.keep_records = keep_records
+        # Bounded memory: `records` keeps the deliveries of the last RECORDS_KEEP_US of send
+        # time (at most 2 × RECORDS_KEEP); older ones are folded into an exact latency
+        # histogram (`latencies_us`, `latency_histogram` still cover every message).
+        self.records_keep = RECORDS_KEEP
+        self.records_keep_us = RECORDS_KEEP_US
+        self._fold_check_at = FOLD_CHECK_EVERY
+        self.folded_latency_us: IntHistogram | None = None
+        self.folded_records = 0
         self._last_deliver_us = 0
         self._ge_bad = False
+        self._outages_us = tuple((int(round(t0 * 1e6)), int(round(t1 * 1e6)))
+                                 for t0, t1 in config.outages_s)
         if config.jitter == "lognormal" and config.jitter_mean_us > 0:
             m, s = config.jitter_mean_us, max(config.jitter_std_us, 1e-9)
             self._ln_sigma = math.sqrt(math.log(1.0 + (s * s) / (m * m)))
@@ -153,6 +180,9 @@ class Link:
         p = c.ge_loss_bad if self._ge_bad else c.ge_loss_good
         return bool(self.rng.random() < p)
 
+    def _in_outage(self, t_us: int) -> bool:
+        return any(t0 <= t_us < t1 for t0, t1 in self._outages_us)
+
     def send(self, now_us: int, nbytes: int) -> list[int]:
         """Model one message of `nbytes` sent at `now_us`; return its delivery time(s).
 
@@ -161,11 +191,19 @@ class Link:
         """
         c = self.config
         ch = self.channel
+        if len(self.records) >= self._fold_check_at:
+            self._fold_records(now_us)
         tx_start = now_us if now_us > ch.busy_until_us else ch.busy_until_us
         tx_end = tx_start + c.serialisation_us(nbytes)
         ch.busy_until_us = tx_end
         self.stats.sent += 1
         self.stats.bytes += nbytes
+        if self._outages_us and self._in_outage(now_us):
+            self.stats.outage_lost += 1
+            self.stats.lost += 1
+            if self.keep_records:
+                self.records.append(Delivery(now_us, tx_start, tx_end, None, nbytes))
+            return []
         if self._lost():
             self.stats.lost += 1
             if self.keep_records:
@@ -189,13 +227,44 @@ class Link:
                 self.records.append(Delivery(now_us, tx_start, tx_end, dup, nbytes, True))
         return times
 
+    def _fold_records(self, now_us: int) -> None:
+        """Fold records sent before now − `records_keep_us` (and beyond 2 × `records_keep`)
+        into `folded_latency_us`."""
+        recs = self.records
+        count = bisect_left(recs, now_us - self.records_keep_us, key=lambda r: r.send_us)
+        if len(recs) >= 2 * self.records_keep:
+            count = max(count, len(recs) - self.records_keep)
+        self._fold_check_at = len(recs) - count + FOLD_CHECK_EVERY
+        if count <= 0:
+            return
+        if self.folded_latency_us is None:
+            self.folded_latency_us = IntHistogram()
+        self.folded_latency_us.add(self._raw_latencies(self.records[:count]))
+        del self.records[:count]
+        self.folded_records += count
+
+    @staticmethod
+    def _raw_latencies(records: list[Delivery]) -> np.ndarray:
+        return np.array([r.deliver_us - r.send_us for r in records
+                         if r.deliver_us is not None and not r.duplicate], dtype=np.int64)
+
+    def latency_histogram(self) -> IntHistogram:
+        """Exact histogram of every send → delivery latency (folded and raw)."""
+        h = self.folded_latency_us.copy() if self.folded_latency_us is not None \
+            else IntHistogram()
+        h.add(self._raw_latencies(self.records))
+        return h
+
     def latencies_us(self) -> np.ndarray:
-        """Send → delivery latency of every delivered, non-duplicate message."""
-        return np.array(
-            [r.deliver_us - r.send_us for r in self.records
-             if r.deliver_us is not None and not r.duplicate],
-            dtype=np.int64,
-        )
+        """Send → delivery latency of every delivered, non-duplicate message.
+
+        In send order while nothing has been folded (sessions of up to ~2 × 65 536 messages
+        on this link); afterwards the folded ones come first, in increasing order.
+        """
+        raw = self._raw_latencies(self.records)
+        if self.folded_latency_us is None:
+            return raw
+        return np.concatenate([self.folded_latency_us.samples(), raw])
 
 
 PRESETS: dict[str, LinkConfig] = {

@@ -32,6 +32,7 @@ from typing import Self
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from protocol import signing as mavsign
 from protocol.transports import Transport
 
 MAVLINK_EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01T00:00:00Z, the signing timestamp origin
@@ -174,7 +175,13 @@ class MavlinkEndpoint:
         self.junk_bytes = 0
         self.unknown_messages = 0
         self.internal_errors = 0
+        # Why signed frames were refused: unsigned, bad_signature, replay, stale_signature.
+        self.signature_causes: dict[str, int] = {}
         self.sources: dict[tuple[int, int], SourceStats] = {}
+        # Per-datagram verdict (datagram framing): the cause of the first failure in the
+        # last datagram fed, or None if it yielded a message (`protocol.rejections`).
+        self.last_datagram_cause: str | None = None
+        self._first_cause: str | None = None
 
     # -- sending -------------------------------------------------------------------------
 
@@ -225,9 +232,14 @@ class MavlinkEndpoint:
         """
         if out is None:
             out = []
+        before = len(out)
+        self._first_cause = None
         self.bytes_rx += len(data)
         self._rx += data
         self._scan(out, flush=end_of_datagram)
+        if end_of_datagram:
+            self.last_datagram_cause = None if len(out) > before else \
+                (self._first_cause or "junk")
         return out
 
     def _scan(self, out: list[mavlink2.MAVLink_message], flush: bool) -> None:
@@ -262,12 +274,15 @@ class MavlinkEndpoint:
                 self._bad(i, n - i, "truncated")
                 i += 1
                 continue
+            frame = bytearray(buf[i : i + length])
+            sig_cause = mavsign.precheck(self.mav.signing, frame) \
+                if self.mav.signing.secret_key is not None else ""
             try:
-                m = self.mav.decode(bytearray(buf[i : i + length]))
+                m = mavsign.guarded_decode(self.mav, frame)
             except mavlink2.MAVError as err:
                 text = str(err.message)
                 kind = "crc" if "CRC" in text else "sig" if "signature" in text else "parse"
-                self._bad(i, length, kind)
+                self._bad(i, length, kind, sig_cause)
                 i += 1
                 continue
             except Exception:  # pymavlink should only raise MAVError; never let it escape
@@ -284,16 +299,23 @@ class MavlinkEndpoint:
             i += length
         del buf[:i]
         self._base += i
+        if flush:  # a datagram's end ends every frame: no bad region spills into the next
+            self._bad_end = min(self._bad_end, self._base)
 
-    def _bad(self, i: int, length: int, kind: str) -> None:
+    def _bad(self, i: int, length: int, kind: str, sig_cause: str = "") -> None:
         start = self._base + i
         if start < self._bad_end:
             return  # inside a frame already counted as bad
         self._bad_end = start + length
+        if self._first_cause is None:
+            self._first_cause = _CAUSES.get(kind, "bad_frame") if kind != "sig" else \
+                (sig_cause or "bad_signature")
         if kind == "crc":
             self.crc_errors += 1
         elif kind == "sig":
             self.signature_errors += 1
+            c = sig_cause or "bad_signature"
+            self.signature_causes[c] = self.signature_causes.get(c, 0) + 1
         elif kind == "truncated":
             self.truncated_frames += 1
         elif kind == "unknown":
@@ -303,7 +325,10 @@ class MavlinkEndpoint:
 
     def _discard(self, i: int, j: int) -> None:
         start, end = self._base + i, self._base + j
-        self.junk_bytes += max(0, end - max(start, self._bad_end))
+        n = max(0, end - max(start, self._bad_end))
+        self.junk_bytes += n
+        if n and self._first_cause is None:
+            self._first_cause = "junk"
 
     def _accept(self, m: mavlink2.MAVLink_message, out: list) -> None:
         self.messages_rx += 1
@@ -348,6 +373,7 @@ class MavlinkEndpoint:
             "bad_frames": self.bad_frames,
             "crc_errors": self.crc_errors,
             "signature_errors": self.signature_errors,
+            "signature_causes": dict(sorted(self.signature_causes.items())),
             "parse_errors": self.parse_errors,
             "truncated_frames": self.truncated_frames,
             "junk_bytes": self.junk_bytes,
@@ -382,3 +408,7 @@ class MavlinkEndpoint:
 
 def _accept_any(mav: object, msg_id: int) -> bool:
     return True
+
+
+# `_bad` kinds → `protocol.rejections` causes.
+_CAUSES = {"crc": "crc", "truncated": "truncated", "unknown": "unknown_id", "parse": "bad_frame"}

@@ -56,3 +56,12 @@ class AltitudeEstimate:
     t_us: int
     z_m: float
     vz_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class FailsafeCommand:
+    """One MCU telling the other what a failsafe needs: MCU2 → MCU1 "land" (vision lost too
+    long), MCU1 → MCU2 "disarm" (on the ground after a landing)."""
+
+    t_us: int
+    action: str  # "land" | "disarm"

@@ -18,31 +18,111 @@ from __future__ import annotations
 import heapq
 import time
 from array import array
+from bisect import bisect_left
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from protocol.clock import Clock, ClockView
+from protocol.stats import IntHistogram, LineFit, encode_log_bins
 
 # Priorities for events at the same instant (lower runs first).
 PRIO_PHYSICS = 0
 PRIO_DELIVERY = 10
 PRIO_SENSOR = 20
 PRIO_CONTROL = 30
+# The camera exposure snapshots the plant (already integrated to its instant whatever the
+# priority) and costs the emulator more than an MCU task; on the aircraft it is separate
+# hardware, so at a shared instant it goes after the sensors and loops it would hold up.
+PRIO_CAMERA = 35
 PRIO_LOG = 40
+
+
+#: Release records kept raw per task: at most 2 × this many, and beyond the last
+#: RECORDS_KEEP_US of session time the oldest are folded into statistics.
+RECORDS_KEEP = 32_768
+RECORDS_KEEP_US = 120_000_000
+#: How many new releases between two checks of whether to fold.
+FOLD_CHECK_EVERY = 1024
+
+
+@dataclass
+class FoldedReleases:
+    """Statistics of the releases folded out of a task's raw records (see `protocol.stats`)."""
+
+    starts: LineFit = field(default_factory=LineFit)  # start µs against release index
+    error_us: IntHistogram = field(default_factory=IntHistogram)  # |start − planned|
+    cpu_bins: IntHistogram = field(default_factory=IntHistogram)  # encode_log_bins(cpu ns)
+    cpu_ns_total: int = 0
+    cpu_ns_max: int = 0
+    first_start: int = 0
 
 
 @dataclass
 class ReleaseRecords:
-    """Per-release timing of one task: planned, start and end (session µs), host CPU µs."""
+    """Per-release timing of one task: planned, start and end (session µs), host CPU ns.
+
+    The arrays hold every release of the last `keep_us` of session time (and at most
+    2 × `keep` releases); older ones are folded into `folded` — exact release-error histogram,
+    exact least-squares rate, CPU time in 0.1 % bins (mean and max exact) — so a long
+    session's memory stays bounded. Sessions of up to 2 minutes (and 2 × `keep` releases per
+    task) keep everything raw. `len()` counts every release.
+    """
 
     planned: array = field(default_factory=lambda: array("q"))
     start: array = field(default_factory=lambda: array("q"))
     end: array = field(default_factory=lambda: array("q"))
     cpu_ns: array = field(default_factory=lambda: array("q"))
+    keep: int = RECORDS_KEEP
+    keep_us: int = RECORDS_KEEP_US
+    check_at: int = FOLD_CHECK_EVERY  # raw length at which `maybe_fold` looks next
+    folded: FoldedReleases | None = None
+    folded_n: int = 0
 
     def __len__(self) -> int:
-        return len(self.planned)
+        return self.folded_n + len(self.planned)
+
+    def maybe_fold(self) -> None:
+        """Fold what is older than `keep_us` before the newest release, or beyond 2 × `keep`.
+
+        Called by the scheduler when the raw arrays reach `check_at` entries (so it costs one
+        comparison per release), and whenever they reach 2 × `keep`.
+        """
+        n = len(self.start)
+        if n:
+            newest = self.start[-1]
+            cut = bisect_left(self.start, newest - self.keep_us)
+            if n >= 2 * self.keep:
+                cut = max(cut, n - self.keep)
+            if cut:
+                self.fold(cut)
+        self.check_at = len(self.start) + FOLD_CHECK_EVERY
+
+    def fold(self, count: int) -> None:
+        """Fold the oldest `count` raw releases into `folded`."""
+        import numpy as np
+
+        planned = np.frombuffer(self.planned, dtype=np.int64)[:count]
+        start = np.frombuffer(self.start, dtype=np.int64)[:count]
+        cpu = np.frombuffer(self.cpu_ns, dtype=np.int64)[:count]
+        f = self.folded
+        if f is None:
+            f = self.folded = FoldedReleases(first_start=int(start[0]))
+        f.starts.add(start)
+        f.error_us.add(np.abs(start - planned))
+        f.cpu_bins.add(encode_log_bins(cpu))
+        f.cpu_ns_total += int(cpu.sum())
+        f.cpu_ns_max = max(f.cpu_ns_max, int(cpu.max()))
+        del planned, start, cpu
+        for a in (self.planned, self.start, self.end, self.cpu_ns):
+            del a[:count]
+        self.folded_n += count
+
+    def first_start(self) -> int | None:
+        """Start of the very first release (folded or raw)."""
+        if self.folded is not None:
+            return self.folded.first_start
+        return self.start[0] if self.start else None
 
 
 class Task:
@@ -81,6 +161,11 @@ class Scheduler:
         self._seq = 0
         self.simulated = bool(getattr(clock, "is_simulated", False))
         self.stopped = False
+        # On a wall clock: io_wait(timeout_s) blocks up to timeout_s for input (e.g. the
+        # radio's socket) and handles what arrives — so input is taken the moment it comes
+        # instead of by a polling task, and waiting costs no CPU (see _run_until_wall).
+        self.io_wait: Callable[[float], None] | None = None
+        self._io_polled_us = 0
 
     # -- building the table ----------------------------------------------------------------
     def add_periodic(self, name: str, period_us: int, fn: Callable[[int], Any], *,
@@ -138,6 +223,9 @@ class Scheduler:
 
     def run_until(self, t_end_us: int) -> None:
         """Run every event with time ≤ t_end_us (exclusive of later ones), then set the clock."""
+        if not self.simulated:
+            self._run_until_wall(t_end_us)
+            return
         heap = self._heap
         clock = self.clock
         pop = heapq.heappop
@@ -184,6 +272,8 @@ class Scheduler:
                 rec.start.append(now)
                 rec.end.append(end)
                 rec.cpu_ns.append(c1 - c0)
+                if len(rec.planned) >= rec.check_at:
+                    rec.maybe_fold()
         if not self.stopped:
             clock.sleep_until(t_end_us)
 
@@ -236,7 +326,166 @@ class Scheduler:
                 if nxt > h[0] or (nxt == h[0] and prio >= h[1]):
                     break
             t = nxt
+        if rec is not None and len(rec.planned) >= rec.check_at:
+            rec.maybe_fold()
         self._push(nxt, prio, task, None)
+
+    # -- running on a wall clock -------------------------------------------------------------
+    def _run_until_wall(self, t_end_us: int) -> None:
+        """`run_until` on a wall clock: each event waits for its deadline, except the
+        *on-demand* tasks (`batch`, i.e. the physics step).
+
+        The plant is the simulated world, not a computer: nothing observes it between
+        events, so its fixed steps need no wall-clock deadlines of their own. They are run
+        just before each event, every step planned before it (or at the same instant with
+        a lower priority number), so every observation finds the plant integrated exactly to
+        its time, in the same order as on SimClock — and the 1 kHz step costs no waiting or
+        spinning. Their records' start is when they really ran (the world's catch-up lag),
+        and they count no missed deadlines.
+
+        Waiting: until `spin_us` before a deadline in `io_wait` (or `time.sleep`), then a
+        spin; input handled in `io_wait` may queue earlier events, so the queue is looked at
+        again after every wait.
+        """
+        heap = self._heap
+        clock = self.clock
+        lazy = self._take_on_demand()
+        try:
+            while not self.stopped:
+                t_next = heap[0][0] if heap else None
+                if t_next is None or t_next > t_end_us:
+                    if self._wait_wall(t_end_us, lazy, PRIO_LOG + 1):
+                        break
+                    continue
+                if not self._wait_wall(t_next, lazy, heap[0][1]):
+                    continue
+                t, prio, _, item, payload = heapq.heappop(heap)
+                if lazy:
+                    self._catch_up(lazy, t, prio)  # an event queued during the spin
+                self._execute_wall(t, prio, item, payload)
+                if self.io_wait is not None and heap:
+                    # Input normally waits for the next coarse wait; only a long run of
+                    # events closer than the spin apart polls it here — and never just
+                    # before a deadline, which the handling would delay.
+                    now = clock.now_us()
+                    if (now - self._io_polled_us >= self.MAX_COARSE_WAIT_US
+                            and heap[0][0] - now > getattr(clock, "spin_us", 0) // 2):
+                        self._io_polled_us = now
+                        self.io_wait(0.0)
+            if lazy and not self.stopped:
+                self._catch_up(lazy, t_end_us, PRIO_LOG + 1)
+        finally:
+            for entry in lazy:
+                self._push(entry[0], entry[2].priority, entry[2], None)
+
+    def _take_on_demand(self) -> list[list[Any]]:
+        """Remove the on-demand (`batch`) tasks' releases from the queue:
+        [[next session µs, local deadline index, task], …]."""
+        keep, lazy = [], []
+        for entry in self._heap:
+            item = entry[3]
+            if isinstance(item, Task) and item.batch and item.period_us is not None:
+                lazy.append([entry[0], item.k, item])
+            else:
+                keep.append(entry)
+        if lazy:
+            self._heap[:] = keep
+            heapq.heapify(self._heap)
+        return lazy
+
+    #: Longest single coarse wait (µs): on-demand tasks catch up to the present between
+    #: waits, so the backlog left to run just before a deadline stays a step or two.
+    MAX_COARSE_WAIT_US = 2000
+
+    def _wait_wall(self, t_us: int, lazy: list[list[Any]], prio: int) -> bool:
+        """Wait towards session time `t_us` (an event of priority `prio`): True once it is
+        reached (after the final spin); False after a coarse wait (in `io_wait` or a sleep),
+        so that the caller looks at the queue again.
+
+        On-demand releases run up to the present before each coarse wait (input taken
+        during the wait only queues events after the present) and up to the event itself
+        just before the spin (no input is taken during the spin), so the event starts on
+        time with the plant already integrated to it."""
+        clock = self.clock
+        now = clock.now_us()
+        gap = t_us - now
+        spin = getattr(clock, "spin_us", 0)
+        if gap > spin:
+            if lazy:
+                self._catch_up(lazy, now, PRIO_PHYSICS)
+                now = clock.now_us()
+                gap = t_us - now
+                if gap <= spin:
+                    return False
+            timeout = min(gap - spin, self.MAX_COARSE_WAIT_US) / 1e6
+            if self.io_wait is not None:
+                self._io_polled_us = now
+                self.io_wait(timeout)
+            else:
+                time.sleep(timeout)
+            return False
+        if lazy:
+            self._catch_up(lazy, t_us, prio)
+        if gap > 0:
+            clock.sleep_until(t_us)  # the spin
+        return True
+
+    def _catch_up(self, lazy: list[list[Any]], t_us: int, prio: int) -> None:
+        """Run every on-demand release planned before (t_us, prio)."""
+        clock = self.clock
+        perf = time.perf_counter_ns
+        for entry in lazy:
+            nxt, _, task = entry
+            while nxt < t_us or (nxt == t_us and task.priority <= prio):
+                c0 = perf()
+                task.fn(nxt)
+                c1 = perf()
+                now = clock.now_us()
+                task.k += 1
+                rec = task.records
+                if rec is not None:
+                    rec.planned.append(nxt)
+                    rec.start.append(now)
+                    rec.end.append(now)
+                    rec.cpu_ns.append(c1 - c0)
+                    if len(rec.planned) >= rec.check_at:
+                        rec.maybe_fold()
+                nxt = task.view.session_us(task.local_deadline(task.k))
+            entry[0] = nxt
+
+    def _execute_wall(self, t: int, prio: int, item: Any, payload: Any) -> None:
+        """One queued event on a wall clock, with its release record."""
+        clock = self.clock
+        now = clock.now_us()
+        if not isinstance(item, Task):
+            item(*payload)
+            return
+        task = item
+        c0 = time.perf_counter_ns()
+        if task.period_us is None:
+            task.fn(now, payload)
+        else:
+            task.fn(now)
+        c1 = time.perf_counter_ns()
+        end = clock.now_us()
+        if task.period_us is not None:
+            task.k += 1
+            nxt = task.view.session_us(task.local_deadline(task.k))
+            if end > nxt:
+                task.overruns += 1
+            if now >= nxt:
+                task.missed += 1
+            self._push(nxt, prio, task, None)
+        if task.budget_us is not None and (c1 - c0) // 1000 > task.budget_us:
+            task.overruns += 1
+        rec = task.records
+        if rec is not None:
+            rec.planned.append(t)
+            rec.start.append(now)
+            rec.end.append(end)
+            rec.cpu_ns.append(c1 - c0)
+            if len(rec.planned) >= rec.check_at:
+                rec.maybe_fold()
 
     def stop(self) -> None:
         """Stop `run_until` after the current event (e.g. a failsafe ends the session)."""
@@ -247,5 +496,5 @@ class Scheduler:
         rec = self.tasks[name].records
         if rec is None or len(rec) < 2:
             return 0.0
-        span = rec.start[-1] - rec.start[0]
+        span = rec.start[-1] - rec.first_start()  # type: ignore[operator]
         return (len(rec) - 1) * 1e6 / span if span > 0 else 0.0

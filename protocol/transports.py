@@ -764,3 +764,20 @@ def open_transport(conn_str: str) -> Transport:
         "expected udpin:/udpout:/udp:/tcp:/tcpin:HOST:PORT, can:INTERFACE:CHANNEL, "
         "a serial device (/dev/ttyX[,BAUD], COMn[,BAUD]) or a pyserial URL (loop://, socket://)",
     )
+
+
+def probe_transport(conn_str: str, flag: str) -> None:
+    """Open and close the transport `conn_str` names, so that a command line can refuse a bad
+    one before it starts anything (creates a directory, a child process or binds a port).
+
+    Raises ValueError naming `flag` (e.g. "--gcs") for a malformed string and for what the OS
+    refuses: an address already in use, an unknown host, a missing serial device.
+    """
+    try:
+        transport = open_transport(conn_str)
+    except ValueError as e:
+        raise ValueError(f"{flag}: {e}") from None
+    except OSError as e:
+        why = e.strerror or str(e) or type(e).__name__
+        raise ValueError(f"{flag}: cannot open {conn_str!r}: {why}") from None
+    transport.close()

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from protocol.rejections import IngressLedger
+
 FRAME = b"SVF1"
 DONE = b"SVA1"
 END = b"SVE1"
@@ -95,3 +97,94 @@ def read_record(sock: socket.socket) -> VideoFrame | tuple[int, int] | None:
         _recv_exact(sock, _END.size - 4)
         return None
     raise VideoLinkError(f"unknown video-link record {magic!r}")
+
+
+class VideoStreamDecoder:
+    """Bytes of the video stream in, records out — resynchronising, never raising.
+
+    `read_record` trusts the stream; this decoder is for a receiver that must survive a
+    corrupted or hostile one (the ground station): an unknown record, a header whose size is
+    not `image_size` (w, h) (when given) or out of range, or a frame stamped before the
+    previous one is counted in `ledger` (``video.bad_frame``, ``video.out_of_range``,
+    ``video.stale_timestamp``) and skipped; after a bad record the decoder scans forward
+    byte by byte for the next record marker. A frame is one input; so is each bad record.
+    """
+
+    def __init__(self, ledger: IngressLedger | None = None,
+                 image_size: tuple[int, int] | None = None) -> None:
+        self.ledger = ledger if ledger is not None else IngressLedger("video")
+        self.image_size = image_size
+        self._buf = bytearray()
+        self._resyncing = False
+        self._last_exposure: int | None = None
+
+    def _bad(self, cause: str) -> None:
+        if not self._resyncing:
+            self.ledger.reject(cause)
+        self._resyncing = True
+        i = self._buf.find(b"SV", 1)  # every record marker starts "SV"
+        del self._buf[:i if i > 0 else max(1, len(self._buf) - 1)]
+
+    def feed(self, data: bytes) -> list[VideoFrame | tuple[int, int] | None]:
+        """Append stream bytes; return the complete records (None = END) in order."""
+        buf = self._buf
+        buf += data
+        out: list[VideoFrame | tuple[int, int] | None] = []
+        while len(buf) >= 4:
+            magic = bytes(buf[:4])
+            if magic == FRAME:
+                if len(buf) < _FRAME_HDR.size:
+                    break
+                _, seq, exp, arr, w, h, c = _FRAME_HDR.unpack_from(buf)
+                size_ok = self.image_size is None or (w, h) == tuple(self.image_size)
+                if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE and c in (1, 3) and size_ok):
+                    self._bad("bad_frame")
+                    continue
+                n = w * h * c
+                if len(buf) < _FRAME_HDR.size + 2 * n:
+                    break
+                body = bytes(buf[_FRAME_HDR.size:_FRAME_HDR.size + 2 * n])
+                del buf[:_FRAME_HDR.size + 2 * n]
+                self._resyncing = False
+                if exp < 0 or arr < exp:
+                    self.ledger.reject("out_of_range")
+                    continue
+                if self._last_exposure is not None and exp <= self._last_exposure:
+                    self.ledger.reject("stale_timestamp")
+                    continue
+                self._last_exposure = exp
+                shape = (h, w) if c == 1 else (h, w, c)
+                left = np.frombuffer(body[:n], np.uint8).reshape(shape)
+                right = np.frombuffer(body[n:], np.uint8).reshape(shape)
+                self.ledger.accept()
+                out.append(VideoFrame(seq, exp, arr, left, right))
+            elif magic == DONE:
+                if len(buf) < _DONE.size:
+                    break
+                _, seq, n_dg = _DONE.unpack_from(buf)
+                del buf[:_DONE.size]
+                self._resyncing = False
+                self.ledger.accept()
+                out.append((seq, n_dg))
+            elif magic == END:
+                if len(buf) < _END.size:
+                    break
+                del buf[:_END.size]
+                self._resyncing = False
+                self.ledger.accept()
+                out.append(None)
+            else:
+                self._bad("bad_frame")
+        return out
+
+
+def read_record_resync(sock: socket.socket, decoder: VideoStreamDecoder,
+                       pending: list) -> VideoFrame | tuple[int, int] | None:
+    """Like `read_record`, through `decoder` (bad records counted and skipped); `pending`
+    holds records decoded but not yet returned (keep one list per stream)."""
+    while not pending:
+        chunk = sock.recv(1 << 16)
+        if not chunk:
+            raise VideoLinkError("video link closed by the peer")
+        pending.extend(decoder.feed(chunk))
+    return pending.pop(0)

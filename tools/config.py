@@ -16,15 +16,19 @@ from typing import Any
 from firmware_sim.config import (
     CameraParams,
     ControlGains,
+    FailsafeParams,
     IdealSensorParams,
     Mcu1Params,
     Mcu2Params,
 )
+from firmware_sim.faults import FaultParams
 from firmware_sim.vehicle.imu import ImuParams
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
 from groundstation.config import VisionParams
 from protocol.config import ConfigError, apply_overrides, build, load_toml
 from protocol.link import LinkConfig
+from protocol.plausibility import PlausibilityLimits
+from tools.config_aliases import expand_aliases
 
 POSITION_SOURCES = ("stereo", "ideal")
 
@@ -46,6 +50,8 @@ class SessionParams:
     def __post_init__(self) -> None:
         if self.duration_s <= 0:
             raise ValueError("duration_s must be > 0")
+        if self.seed < 0:
+            raise ValueError("seed must be ≥ 0 (it seeds numpy's generators)")
         if self.physics_rate_hz <= 0:
             raise ValueError("physics_rate_hz must be > 0")
         if 1e6 % self.physics_rate_hz:
@@ -108,15 +114,23 @@ class SessionConfig:
     video_link: LinkConfig = field(default_factory=_video_link)
     vision: VisionParams = field(default_factory=VisionParams)
     modem: LinkConfig = field(default_factory=_modem_link)
+    # The vehicle's failsafes and the faults a test injects (docs/failsafes.md).
+    failsafe: FailsafeParams = field(default_factory=FailsafeParams)
+    faults: FaultParams = field(default_factory=FaultParams)
+    # What an ingress may act on (protocol/plausibility.py).
+    plausibility: PlausibilityLimits = field(default_factory=PlausibilityLimits)
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
                 table: dict[str, Any] | None = None) -> SessionConfig:
-    """Embedded defaults ← TOML file ← `--set` overrides; raises ConfigError naming the key."""
+    """Embedded defaults ← TOML file ← `--set` overrides; raises ConfigError naming the key.
+
+    Overrides may use the convenience keys of `tools/config_aliases.py`.
+    """
     data: dict[str, Any] = dict(table or {})
     if path is not None:
         data = load_toml(path)
-    data = apply_overrides(data, overrides or [])
+    data = apply_overrides(data, expand_aliases(overrides or []))  # modem.latency_ms, …
     cfg = build(SessionConfig, data)
     if not isinstance(cfg, SessionConfig):  # pragma: no cover - build always returns cls
         raise ConfigError("config", "not a session configuration")

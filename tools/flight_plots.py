@@ -12,13 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
+from tools.logs import load_csv
+
 
 def _load(dir_: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    truth = np.genfromtxt(dir_ / "truth.csv", delimiter=",", names=True)
+    truth = load_csv(dir_ / "truth.csv")  # a killed session's cut last line is dropped
     fixes_path = dir_ / "fixes.csv"
     fixes = None
     if fixes_path.exists() and fixes_path.stat().st_size > 0:
-        f = np.genfromtxt(fixes_path, delimiter=",", names=True, dtype=None, encoding="ascii")
+        f = load_csv(fixes_path, dtype=None, encoding="ascii")
         if f.size > 1:
             fixes = f
     return truth, fixes
@@ -52,15 +54,16 @@ def flight_plots(dir_: Path, setpoint: tuple[float, float, float]) -> list[Path]
     axes[0].set_title("Attitude (cf. paper Fig. 7)")
     save(fig, "flight_attitude.png")
 
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(9.5, 5), sharex=True)
     for ax, key, i, label in ((axes[0], "x_m", 0, "x"), (axes[1], "y_m", 1, "y")):
-        ax.plot(t, d[key], label="truth")
-        if fixes is not None:
-            ax.plot(fixes["exposure_s"], fixes[key], ".", ms=2, label="vision fix (at exposure)")
+        if fixes is not None:  # under the truth line, so both stay visible
+            ax.plot(fixes["exposure_s"], fixes[key], ".", ms=2.5, color="tab:orange",
+                    label="vision fix\n(at exposure)")
+        ax.plot(t, d[key], color="tab:blue", lw=1.0, label="truth")
         ax.axhline(setpoint[i], color="k", lw=0.8, ls="--", label="setpoint")
         ax.set_ylabel(f"{label} (m)")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title("Position in the x–y plane (cf. paper Fig. 8)")
     save(fig, "flight_position.png")
@@ -86,29 +89,32 @@ def flight_plots(dir_: Path, setpoint: tuple[float, float, float]) -> list[Path]
     fig.suptitle("Control signals of the lateral motors (cf. paper Fig. 10)")
     save(fig, "flight_lateral_control.png")
 
-    fig, ax = plt.subplots(figsize=(8, 3))
-    ax.plot(t, d["z_m"], label="truth")
+    fig, ax = plt.subplots(figsize=(9.5, 3.2))
     if fixes is not None:
-        ax.plot(fixes["exposure_s"], fixes["z_m"], ".", ms=2, label="vision fix")
+        ax.plot(fixes["exposure_s"], fixes["z_m"], ".", ms=2.5, color="tab:orange",
+                label="vision fix\n(at exposure)")
+    ax.plot(t, d["z_m"], color="tab:blue", lw=1.0, label="truth")
     ax.axhline(setpoint[2], color="k", lw=0.8, ls="--", label="setpoint")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("altitude z (m)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("Altitude")
     save(fig, "flight_altitude.png")
 
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for i in range(1, 5):
-        axes[0].plot(t, d[f"pwm{i}_us"], label=f"M{i}")
-    for i in range(5, 9):
-        axes[1].plot(t, d[f"pwm{i}_us"], label=f"M{i}")
+    fig, axes = plt.subplots(2, 1, figsize=(9.5, 5.5), sharex=True)
+    colours = plt.get_cmap("tab10").colors
+    for i, where in enumerate(("front", "right", "rear", "left"), start=1):
+        axes[0].plot(t, d[f"pwm{i}_us"], lw=0.9, color=colours[i - 1], label=f"M{i} {where}")
+        axes[1].plot(t, d[f"pwm{i + 4}_us"], lw=0.9, color=colours[i + 3],
+                     label=f"M{i + 4} {where}")
     axes[0].set_title("main rotors M1–M4", fontsize=9)
     axes[1].set_title("lateral rotors M5–M8", fontsize=9)
     for ax in axes:
         ax.set_ylabel("PWM (µs)")
-        ax.legend(fontsize=8, ncol=4)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time (s)")
+    fig.suptitle("Motor commands, all 8 rotors")
     save(fig, "flight_pwm.png")
     return out

@@ -177,6 +177,8 @@ def open_datagram_transport(conn_str: str, flag: str) -> Transport:
         transport = open_transport(conn_str)
     except ValueError as e:
         raise ValueError(f"{flag}: {e}") from None
+    except OSError as e:  # address in use, unknown host: a bad argument too (exit 2)
+        raise ValueError(f"{flag}: cannot open {conn_str!r}: {e.strerror or e}") from None
     if not getattr(transport, "is_datagram", False) or not hasattr(transport, "read_datagram"):
         transport.close()
         raise ValueError(f"{flag}: {conn_str!r} is not a datagram transport; "
@@ -606,7 +608,8 @@ def build_emulator(argv: list[str] | None = None, out: TextIO | None = None
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point: 0 after a clean stop, 2 on bad arguments/config, 1 on OS errors."""
+    """Console entry point: 0 after a clean stop, 2 on bad arguments/config (a port in use or
+    an unknown host included), 1 on other OS errors."""
     try:
         emu, args = build_emulator(argv, out=sys.stdout)
     except ConfigError as e:

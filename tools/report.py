@@ -136,21 +136,77 @@ def plots(dir_: Path) -> list[Path]:
         a1.set_yticks([])
         a1.set_xlabel("mean latency (ms)")
         a1.set_title("exposure → PWM, mean per stage")
-        a1.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
+        a1.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
         a2.hist(s["end_to_end_us/total"] / 1000.0, bins=50)
         a2.set_xlabel("exposure → PWM on M5–M8 (ms)")
         a2.set_ylabel("fixes")
         a2.set_title("end-to-end latency")
         fig.tight_layout()
         written.append(dir_ / "latency_decomposition.png")
-        fig.savefig(written[-1], dpi=100)
+        fig.savefig(written[-1], dpi=100, bbox_inches="tight")  # keep the legend below
         plt.close(fig)
     return written
 
 
+def partial_tables(info: dict) -> list[Table]:
+    """What an unfinished (killed) session left, as rich tables (see tools/logs.py)."""
+    t0 = Table(title="INCOMPLETE session: no summary.json (it did not end cleanly)",
+               caption=f"{info['dir']}: what its logs hold")
+    for c in ("log", "records", "covers", "note"):
+        t0.add_column(c)
+    tr = info.get("truth")
+    if tr:
+        t0.add_row("truth.csv", str(tr["rows"]),
+                   f"{_f(tr['first_s'], '.2f')} – {_f(tr['last_s'], '.2f')} s",
+                   f"{tr['cut_lines']} cut line(s) dropped" if tr["cut_lines"] else "")
+    fx = info.get("fixes")
+    if fx:
+        t0.add_row("fixes.csv", str(fx["rows"]), f"to {_f(fx['last_received_s'], '.2f')} s", "")
+    tl = info.get("modem_tlog")
+    if tl:
+        t0.add_row("modem.tlog", str(tl["records"]), f"to {_f(tl['last_stamp_s'], '.2f')} s",
+                   f"{tl['bad_frames']} bad frame(s), {tl['unread_bytes']} byte(s) of a cut "
+                   "last record" if tl["bad_frames"] or tl["unread_bytes"] else "")
+    out = [t0]
+    h = info.get("hover")
+    if h:
+        t1 = Table(title="hover so far (on truth)")
+        for c in ("rms_xy mm", "rms_z mm", "max tilt °", "settle s"):
+            t1.add_column(c, justify="right")
+        t1.add_row(_f(h["rms_xy_m"] * 1e3, ".1f"), _f(h["rms_z_m"] * 1e3, ".1f"),
+                   _f(h["max_tilt_deg"], ".2f"), _f(h["settle_time_s"], ".2f"))
+        out.append(t1)
+    if tl and tl["messages"]:
+        t2 = Table(title="modem.tlog messages")
+        t2.add_column("message")
+        t2.add_column("count", justify="right")
+        for k, v in tl["messages"].items():
+            t2.add_row(k, str(v))
+        out.append(t2)
+    return out
+
+
 def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list[Path]:
-    summary, timing = load(dir_)
     con = console or Console()
+    if not (dir_ / "summary.json").exists() and (dir_ / "truth.csv").exists():
+        # A killed session: report what its (durable) logs hold instead of failing.
+        from tools.config import load_config
+        from tools.logs import partial_report
+
+        sc = load_config()
+        for t in partial_tables(partial_report(dir_, sc.scenario.setpoint_m,
+                                               sc.session.settle_window_s,
+                                               sc.session.settle_tolerance_m)):
+            con.print(t)
+        if with_plots:
+            from tools.flight_plots import flight_plots
+
+            paths = flight_plots(dir_, sc.scenario.setpoint_m)
+            for p in paths:
+                con.print(f"wrote {p}")
+            return paths
+        return []
+    summary, timing = load(dir_)
     for t in tables(summary, timing):
         con.print(t)
     if with_plots:

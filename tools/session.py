@@ -17,14 +17,16 @@ from pathlib import Path
 
 import numpy as np
 
+from firmware_sim.ingress_report import ingress_block, vehicle_ledgers
 from firmware_sim.vehicle_sim import TRUTH_COLUMNS, VehicleSim, child_rng
+from groundstation.frame_record import FrameRecorder
 from groundstation.station import GroundStation
+from groundstation.vision.calibration import save_calibration
 from protocol.clock import SimClock, s_to_us
 from protocol.scheduler import Scheduler
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
-from tools.hover_figures import hover_figures
-from tools.timing_report import build_timing, mean_rate_hz, timing_samples
+from tools.timing_report import build_timing, records_rate_hz, timing_samples
 
 __all__ = ["InProcessSession", "TRUTH_COLUMNS", "build_summary", "child_rng", "write_timing"]
 
@@ -43,7 +45,11 @@ class InProcessSession:
 
     mode = "inprocess"
 
-    def __init__(self, cfg: SessionConfig, out_dir: str | Path | None = None) -> None:
+    def __init__(self, cfg: SessionConfig, out_dir: str | Path | None = None,
+                 record_frames: bool = False, signing_key: bytes | None = None) -> None:
+        """`record_frames`: keep every pair the station receives in DIR/frames/
+        (`groundstation.frame_record`; needs `out_dir` and the stereo position source).
+        `signing_key` (32 bytes): MAVLink 2 signing on the uplink (protocol/signing.py)."""
         self.cfg = cfg
         self.out = Path(out_dir) if out_dir is not None else None
         if self.out:
@@ -52,11 +58,22 @@ class InProcessSession:
         self.sched = Scheduler(self.clock)
         self.station: GroundStation | None = None
         self.vehicle = VehicleSim(cfg, self.sched, self.out, frame_sink=self._frame_to_station,
-                                  downlink_sink=self._downlink_to_station)
+                                  downlink_sink=self._downlink_to_station,
+                                  signing_key=signing_key)
         if self.vehicle.position_source == "stereo":
             self.station = GroundStation(self.vehicle.rig.calibration(), TargetGeometry(),
-                                         cfg.vision)
+                                         cfg.vision, limits=cfg.plausibility,
+                                         signing_key=signing_key)
             self.vision_task = self.sched.add_triggered("vision", self._vision)
+            if self.out:  # what the station used, for `groundstation replay`
+                save_calibration(self.out / "calibration.yaml", self.vehicle.rig.calibration())
+        if record_frames:
+            if self.station is None or self.out is None:
+                raise ValueError("recording frames needs a session directory and "
+                                 "session.position_source = \"stereo\"")
+            self.station.recorder = FrameRecorder(self.out / "frames",
+                                                  self.station.vision.inlier_threshold_px,
+                                                  threaded=False)
 
     # Kept for callers that reach into the parts directly.
     @property
@@ -101,6 +118,8 @@ class InProcessSession:
             self.sched.run_until(s_to_us(self.cfg.session.duration_s))
         finally:
             self.vehicle.close()
+            if self.station is not None and self.station.recorder is not None:
+                self.station.recorder.close()
         summary = self.summary(time.perf_counter() - wall0)
         if self.out:
             with open(self.out / "summary.json", "w", encoding="utf-8") as f:
@@ -128,24 +147,43 @@ def write_timing(out: Path, mode: str, cfg: SessionConfig, vehicle: VehicleSim,
 def station_report(station: GroundStation) -> dict:
     """The ground station's own figures (what `groundstation run` writes to a file)."""
     v = station.vision
-    cpu = np.array([r.cpu_ms for r in station.results]) if station.results else \
-        np.array([np.nan])
+    cpu = station.cpu_ms.figures()  # every frame's processing time (nan when none)
     return {"frames": v.frames, "located": v.located, "not_found": dict(v.not_found),
-            "processing_ms": {"median": float(np.median(cpu)),
-                              "p99": float(np.percentile(cpu, 99))}}
+            "processing_ms": {"median": cpu["p50"], "p99": cpu["p99"]},
+            **station.ingress.report()}
+
+
+def rejection_blocks(vehicle: VehicleSim, station: dict | None = None) -> dict:
+    """summary.json's ``rejected{"<ingress>.<cause>": n}`` (protocol/rejections.py),
+    ``ingress{name: {inputs, accepted, rejected}}`` and whether uplink signing was on.
+
+    ``mcu2_filter.too_old`` is not an ingress: a fix that passed the checks but is older than
+    the position filter's time (out of order) and was not folded in.
+    """
+    from protocol.rejections import merged
+
+    ledgers = vehicle_ledgers(vehicle)
+    rejected = merged(ledgers)
+    if vehicle.mcu2.filter.rejected_old:
+        rejected["mcu2_filter.too_old"] = vehicle.mcu2.filter.rejected_old
+    ingress = ingress_block(ledgers)
+    if station is not None:
+        rejected.update(station.get("rejected", {}))
+        ingress.update(station.get("ingress", {}))
+    return {"rejected": dict(sorted(rejected.items())), "ingress": ingress,
+            "signing": vehicle.signing}
 
 
 def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Scheduler,
                   wall_s: float, station: dict | None = None) -> dict:
     """summary.json for any mode, from the vehicle's records and the station's report."""
-    sim = sched.clock.now_us() / 1e6
-    tr = vehicle.truth
-    hover = hover_figures(np.array(tr.t), np.array(tr.pos), np.array(tr.euler),
-                          cfg.scenario.setpoint_m, cfg.session.settle_window_s,
-                          cfg.session.settle_tolerance_m)
+    # Session time flown = the plant's own time: on a wall clock the clock reads a little
+    # more by the time the summary is built.
+    sim = vehicle.plant.t_us / 1e6
+    hover = vehicle.truth.hover.figures()  # accumulated row by row (bounded memory)
     def rate(name: str) -> float:
         rec = sched.tasks[name].records
-        return mean_rate_hz(np.frombuffer(rec.start, dtype=np.int64)) if rec is not None else 0.0
+        return records_rate_hz(rec) if rec is not None else 0.0
 
     m1, m2 = vehicle.mcu1, vehicle.mcu2
     out: dict = {
@@ -171,7 +209,14 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
             "position_fixes_used": m2.used_fixes,
             "position_fixes_too_old": m2.filter.rejected_old,
             "uplink_messages": dict(vehicle.uplink_counts),
+            "uplink_internal_errors": vehicle.uplink_internal_errors,
+            "imu_implausible": m1.imu_fs.implausible,
         },
+        # Failsafe transitions in order: {time_s, source, cause, action[, detection_latency_s]}
+        # (docs/failsafes.md); empty when nothing failed.
+        "events": vehicle.events.to_json(),
+        "armed_at_end": m1.armed,
+        **rejection_blocks(vehicle, station),
         "links": {name: {"sent": lk.stats.sent, "delivered": lk.stats.delivered,
                          "lost": lk.stats.lost, "duplicated": lk.stats.duplicated,
                          "bytes": lk.stats.bytes}
@@ -187,13 +232,13 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
     rates["camera"] = rate("camera")
     if "vision" in sched.tasks:
         rates["vision"] = rate("vision")
-    err = np.array(vehicle.vision_errors) if vehicle.vision_errors else np.array([np.nan])
+    err = vehicle.vision_errors.figures()  # every fix's error, folded or raw
     vis = {"frames": None, "located": None, "not_found": {}, "processing_ms": None}
     if station is not None:
         vis.update({k: station[k] for k in ("frames", "located", "not_found",
                                              "processing_ms")})
-    vis.update({"rms_error_m": float(np.sqrt(np.mean(err**2))),
-                "p99_error_m": float(np.percentile(err, 99)),
+    vis.update({"rms_error_m": err["rms"],
+                "p99_error_m": err["p99"],
                 "modelled_processing_ms": cfg.vision.processing_ms})
     out["vision"] = vis
     return out

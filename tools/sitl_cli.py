@@ -1,6 +1,8 @@
 """`sitl` — the emulator's command line.
 
     sitl run --mode inprocess --duration S --seed N --out DIR [--config FILE] [--set k=v]...
+    sitl sweep --grid KEY=V1,V2,... --seeds N --duration S --out DIR   (tools/sweep.py)
+    sitl margin --param KEY --range LO,HI [--bounds FIG=LIMIT,...]     (tools/margin.py)
 
 A bad configuration (unknown key, wrong type, out-of-range value) or a bad flag exits with
 status 2 and a message naming the key, and starts nothing.
@@ -13,6 +15,10 @@ import sys
 from pathlib import Path
 
 from protocol.config import ConfigError
+
+
+class ArgumentError(ValueError):
+    """A bad command-line value (names the flag): exit status 2, nothing started."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -32,9 +38,21 @@ def _parser() -> argparse.ArgumentParser:
                      help="live status view (default: when stdout is a terminal)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="SECTION.KEY=VALUE", help="override one config value")
+    run.add_argument("--record-frames", action="store_true",
+                     help="keep the stereo pairs the ground station received in DIR/frames/ "
+                          "(replay: groundstation replay DIR)")
+    run.add_argument("--signing-key", metavar="FILE",
+                     help="MAVLink 2 signing on the uplink, for both sides: a passphrase "
+                          "file (SHA-256, as MAVProxy) or 'hex:' + 64 digits")
+    sub.add_parser("fuzz", add_help=False,
+                   help="hostile input at a realtime session (tools/fuzz.py; sitl fuzz -h)")
     rep = sub.add_parser("report", help="print a session's figures; --plots writes PNGs")
     rep.add_argument("dir", help="session directory")
     rep.add_argument("--plots", action="store_true", help="write timing histograms (PNG)")
+    from tools import margin, sweep
+
+    sweep.add_parser(sub)  # sitl sweep: grid × seeds on dask (tools/sweep.py)
+    margin.add_parser(sub)  # sitl margin: bisect a stability margin (tools/margin.py)
     return p
 
 
@@ -65,8 +83,36 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"session.seed={args.seed}")
     cfg = load_config(args.config, overrides)  # validate here: exit 2 before starting anything
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ArgumentError(f"--out: {out} exists and is not a directory")
+    if args.mode != "inprocess":  # the children open these: refuse a bad one first
+        from protocol.transports import probe_transport
+
+        for flag, conn in (("--gcs", args.gcs), ("--truth", args.truth)):
+            if conn:
+                try:
+                    probe_transport(conn, flag)
+                except ValueError as e:
+                    raise ArgumentError(str(e)) from None
+    if args.record_frames and cfg.session.position_source != "stereo":
+        raise ConfigError("session.position_source",
+                          "--record-frames needs the stereo ground station")
+    key = None
+    if args.signing_key:
+        from protocol.signing import SigningKeyError, load_key_file
+
+        try:
+            key = load_key_file(args.signing_key)  # check it here: exit 2, start nothing
+        except SigningKeyError as e:
+            print(f"sitl: {e}", file=sys.stderr)
+            return 2
+    else:
+        print("sitl: warning: MAVLink signing is OFF (--signing-key FILE to turn it on)",
+              file=sys.stderr)
     if args.mode == "inprocess":
-        summary = InProcessSession(cfg, args.out).run()
+        summary = InProcessSession(cfg, args.out, record_frames=args.record_frames,
+                                   signing_key=key).run()
     else:
         from tools.two_process import SessionFailed, run_two_process
 
@@ -77,7 +123,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             show = args.status if args.status is not None else sys.stdout.isatty()
             summary = run_two_process(args.mode, Path(args.out), args.config, overrides,
                                       gcs=args.gcs, show_status=show, truth=args.truth,
-                                      duration_s=cfg.session.duration_s)
+                                      duration_s=cfg.session.duration_s,
+                                      station_args=["--record-frames",
+                                                    str(Path(args.out) / "frames")]
+                                      if args.record_frames else None,
+                                      signing_key=args.signing_key or "")
         except SessionFailed as e:
             print(f"sitl: session failed: {e}", file=sys.stderr)
             return 1
@@ -86,10 +136,23 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    raw = sys.argv[1:] if argv is None else list(argv)
+    if raw[:1] == ["fuzz"]:  # its own flags, see tools/fuzz.py
+        from tools.fuzz import main as fuzz_main
+
+        return fuzz_main(raw[1:])
     args = _parser().parse_args(argv)
     try:
         if args.command == "run":
             return cmd_run(args)
+        if args.command == "sweep":
+            from tools.sweep import cmd_sweep
+
+            return cmd_sweep(args)
+        if args.command == "margin":
+            from tools.margin import cmd_margin
+
+            return cmd_margin(args)
         if args.command == "report":
             from tools.report import ReportError, report
 
@@ -99,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"sitl report: {e}", file=sys.stderr)
                 return 2
             return 0
-    except ConfigError as e:
+    except (ConfigError, ArgumentError) as e:
         print(f"sitl: {e}", file=sys.stderr)
         return 2
     return 2

@@ -54,6 +54,10 @@ def render(status: dict | None, mode: str, duration_s: float, signing: bool = Fa
     t.add_row("GCS port", f"{status.get('gcs_out', 0)} out, {status.get('gcs_in', 0)} in")
     pwm = status.get("servo_pwm") or []
     t.add_row("PWM M1..M8", " ".join(str(p) for p in pwm) if pwm else "—")
-    if not signing:
+    t.add_row("rejected", f"{status.get('rejected', 0)} hostile/bad inputs "
+              "(by cause in summary.json rejected{})")
+    if not (signing or status.get("signing")):
+        # Documented in README "MAVLink signing": without a key anyone who reaches the
+        # modem can command the vehicle.
         t.add_row("signing", "[yellow]OFF: uplink commands are not authenticated[/yellow]")
     return t

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from protocol.scheduler import Scheduler
+from protocol.scheduler import ReleaseRecords, Scheduler
+from protocol.stats import IntHistogram, decode_log_bins, dist_from_hist, encode_log_bins
 
 SCHEMA = 1
 
@@ -56,6 +57,47 @@ def mean_rate_hz(start_us: np.ndarray) -> float:
     return 1e6 / slope if slope > 0 else 0.0
 
 
+def records_rate_hz(rec: ReleaseRecords) -> float:
+    """`mean_rate_hz` over every release of a task, folded (exact sums) or raw."""
+    start = np.frombuffer(rec.start, dtype=np.int64)
+    if rec.folded is None:
+        return mean_rate_hz(start)
+    slope = rec.folded.starts.merged(start).slope()
+    return 1e6 / slope if slope else 0.0
+
+
+def release_error_histogram(rec: ReleaseRecords) -> IntHistogram:
+    """Exact histogram of |start − planned| over every release."""
+    h = rec.folded.error_us.copy() if rec.folded is not None else IntHistogram()
+    h.add(np.abs(np.frombuffer(rec.start, dtype=np.int64)
+                 - np.frombuffer(rec.planned, dtype=np.int64)))
+    return h
+
+
+def release_figures(rec: ReleaseRecords) -> tuple[int, float, dict, dict]:
+    """(releases, achieved rate Hz, release error µs dist, execution µs dist) of one task.
+
+    From the raw arrays exactly as ever while nothing is folded; for a long session from the
+    folded statistics plus the raw tail (release error exact, execution time to
+    0.1 % (log-spaced bins), its mean and max exact).
+    """
+    planned = np.frombuffer(rec.planned, dtype=np.int64)
+    start = np.frombuffer(rec.start, dtype=np.int64)
+    cpu_ns = np.frombuffer(rec.cpu_ns, dtype=np.int64)
+    if rec.folded is None:
+        return (len(start), mean_rate_hz(start), dist(np.abs(start - planned)),
+                dist(cpu_ns / 1000.0))
+    f = rec.folded
+    n = len(rec)
+    bins = f.cpu_bins.copy()
+    bins.add(encode_log_bins(cpu_ns))
+    cpu = {"n": n, "mean": (f.cpu_ns_total + int(cpu_ns.sum())) / n / 1000.0,
+           "p50": float(bins.percentile(50, decode_log_bins)) / 1000.0,  # type: ignore
+           "p99": float(bins.percentile(99, decode_log_bins)) / 1000.0,  # type: ignore
+           "max": max(f.cpu_ns_max, int(cpu_ns.max()) if cpu_ns.size else 0) / 1000.0}
+    return n, records_rate_hz(rec), dist_from_hist(release_error_histogram(rec)), cpu
+
+
 def task_timing(sched: Scheduler, nominal_triggered_us: int) -> dict[str, Any]:
     """Per-task figures from the release records."""
     out: dict[str, Any] = {}
@@ -63,24 +105,25 @@ def task_timing(sched: Scheduler, nominal_triggered_us: int) -> dict[str, Any]:
         rec = task.records
         if rec is None:
             continue
-        planned = np.frombuffer(rec.planned, dtype=np.int64)
-        start = np.frombuffer(rec.start, dtype=np.int64)
-        cpu = np.frombuffer(rec.cpu_ns, dtype=np.int64) / 1000.0
         periodic = task.period_us is not None
         nominal = task.period_us if periodic else nominal_triggered_us
-        n = len(start)
-        rate = mean_rate_hz(start)
-        err = np.abs(start - planned)
-        e = dist(err)
+        n, rate, e, cpu = release_figures(rec)
+        # On a wall clock the physics step runs on demand (Scheduler._run_until_wall): every
+        # step, none skipped, just before the event that observes it — so its rate in
+        # session time is the nominal one by construction, and its "release error" is the
+        # world model's catch-up lag behind the wall clock.
+        on_demand = periodic and task.batch and not sched.simulated
+        if on_demand and n > 1:
+            rate = 1e6 / task.period_us
         out[name] = {
-            "kind": "periodic" if periodic else "triggered",
+            "kind": "on_demand" if on_demand else "periodic" if periodic else "triggered",
             "computer": COMPUTER.get(name, "?"),
             "nominal_period_us": nominal,
             "releases": n,
             "achieved_rate_hz": rate,
             "rate_error_ppm": (rate * nominal / 1e6 - 1.0) * 1e6 if rate and nominal else None,
             "release_error_us": {k: e[k] for k in ("mean", "p50", "p99", "max")},
-            "execution_us": {k: dist(cpu)[k] for k in ("mean", "p99", "max")},
+            "execution_us": {k: cpu[k] for k in ("mean", "p99", "max")},
             "overruns": task.overruns,
             "missed": task.missed,
         }
@@ -91,8 +134,8 @@ def link_timing(links: dict[str, Any]) -> dict[str, Any]:
     """Per-link figures from the delivery records."""
     out = {}
     for name, lk in links.items():
-        lat = lk.latencies_us() / 1000.0
-        d = dist(lat)
+        d = dist_from_hist(lk.latency_histogram(), 1e-3) if lk.folded_latency_us is not None \
+            else dist(lk.latencies_us() / 1000.0)
         out[name] = {"messages": lk.stats.sent, "bytes": lk.stats.bytes,
                      "delivered": lk.stats.delivered, "lost": lk.stats.lost,
                      "duplicates": lk.stats.duplicated,
@@ -101,7 +144,16 @@ def link_timing(links: dict[str, Any]) -> dict[str, Any]:
 
 
 def end_to_end_timing(paths: list[tuple[int, int, int, int, int, int]]) -> dict[str, Any]:
-    """Exposure → PWM change on M5–M8, decomposed per stage (ms)."""
+    """Exposure → PWM change on M5–M8, decomposed per stage (ms).
+
+    `paths` may be a `protocol.stats.FoldingRows` (the vehicle's bounded log) whose oldest
+    rows were folded into per-stage histograms: then the figures come from those.
+    """
+    if getattr(paths, "folded", None) is not None:
+        hs = paths.histograms()  # type: ignore[attr-defined]
+        return {"total": dist_from_hist(hs[5], 1e-3),
+                "stages": {name: dist_from_hist(h, 1e-3)
+                           for name, h in zip(STAGES, hs[:5], strict=True)}}
     if not paths:
         return {"total": dist([]), "stages": {}}
     a = np.asarray(paths, dtype=np.int64)
@@ -127,7 +179,8 @@ def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
         if rec is not None and len(rec):
             out[f"release_error_us/{name}"] = np.abs(
                 np.frombuffer(rec.start, dtype=np.int64) - np.frombuffer(rec.planned,
-                                                                         dtype=np.int64))
+                                                                         dtype=np.int64)) \
+                if rec.folded is None else release_error_histogram(rec).samples()
     for name, lk in vehicle.links.items():
         out[f"latency_us/{name}"] = lk.latencies_us()
     if vehicle.end_to_end:
@@ -157,7 +210,7 @@ def build_timing(mode: str, cfg: Any, vehicle: Any, sched: Scheduler) -> dict[st
         "schema": SCHEMA,
         "mode": mode,
         "clock": "sim" if getattr(sched.clock, "is_simulated", False) else "wall",
-        "sim_time_s": sched.clock.now_us() / 1e6,
+        "sim_time_s": vehicle.plant.t_us / 1e6,  # the plant's time: the session flown
         "tasks": tasks,
         "links": link_timing(vehicle.links),
         "end_to_end_ms": end_to_end_timing(vehicle.end_to_end),

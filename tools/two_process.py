@@ -11,6 +11,7 @@ into the summary's `vision` block.
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -35,13 +36,23 @@ def free_port(kind: int) -> int:
 def run_two_process(mode: str, out: Path, config: str | None, overrides: list[str],
                     timeout_s: float = 3600.0, gcs: str = "udpout:127.0.0.1:14550",
                     show_status: bool = False, duration_s: float = 0.0,
-                    station_args: list[str] | None = None, truth: str = "") -> dict:
-    """Run one session; returns the merged summary; raises SessionFailed naming the child."""
+                    station_args: list[str] | None = None, truth: str = "",
+                    signing_key: str = "", ports: dict[str, int] | None = None) -> dict:
+    """Run one session; returns the merged summary; raises SessionFailed naming the child.
+
+    `signing_key`: a key file (protocol/signing.py) given to both processes: the station
+    signs its uplink, the vehicle refuses what is not signed with it. The summary's
+    ``rejected``/``ingress`` blocks merge both sides' ledgers (protocol/rejections.py).
+    `ports`, if given, is filled with the loopback ports chosen ("radio": the vehicle's
+    modem uplink, "ground": the station's downlink, "video") — for `tools/fuzz.py`.
+    """
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "groundstation.json"):
         (out / stale).unlink(missing_ok=True)
     p_radio = free_port(socket.SOCK_DGRAM)
     p_ground = free_port(socket.SOCK_DGRAM)
+    if ports is not None:
+        ports.update(radio=p_radio, ground=p_ground)
     p_video = free_port(socket.SOCK_STREAM)
     calib = out / "calibration.yaml"
     save_calibration(calib, StereoRig.paper_default().calibration())
@@ -56,6 +67,9 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
                "--radio", f"udpin:127.0.0.1:{p_radio}",
                "--ground", f"udpout:127.0.0.1:{p_ground}", "--video-port", str(p_video),
                "--out", str(out), "--truth", truth] + common
+    if signing_key:
+        gs_cmd += ["--signing-key", str(signing_key)]
+        veh_cmd += ["--signing-key", str(signing_key)]
     logs = {name: open(out / f"{name}.log", "w", encoding="utf-8")
             for name in ("vehicle", "groundstation")}
     procs: dict[str, subprocess.Popen] = {}
@@ -68,10 +82,12 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
         live = Live(render(None, mode, duration_s), refresh_per_second=4)
         live.start()
     try:
+        # Unbuffered child output: DIR/<name>.log holds every line at once, also after a kill.
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         procs["vehicle"] = subprocess.Popen(veh_cmd, stdout=logs["vehicle"],
-                                            stderr=subprocess.STDOUT)
+                                            stderr=subprocess.STDOUT, env=env)
         procs["groundstation"] = subprocess.Popen(gs_cmd, stdout=logs["groundstation"],
-                                                  stderr=subprocess.STDOUT)
+                                                  stderr=subprocess.STDOUT, env=env)
         deadline = time.monotonic() + timeout_s
         while True:
             codes = {n: p.poll() for n, p in procs.items()}
@@ -114,6 +130,10 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
         for k in ("frames", "located", "not_found", "processing_ms"):
             v[k] = gs.get(k)
         summary["groundstation"] = gs
+        rejected = dict(summary.get("rejected", {}))
+        rejected.update(gs.get("rejected", {}))
+        summary["rejected"] = dict(sorted(rejected.items()))
+        summary.setdefault("ingress", {}).update(gs.get("ingress", {}))
         ts = gs.get("timesync", {})
         timing_file = out / "timing.json"
         if timing_file.exists():

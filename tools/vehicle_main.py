@@ -27,10 +27,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--truth", default="",
                     help="simulator-truth port (HIL_STATE_QUATERNION, 50 Hz), e.g. udpout:H:P")
+    ap.add_argument("--signing-key", metavar="FILE",
+                    help="MAVLink 2 signing: refuse unsigned, wrongly signed and replayed "
+                         "uplink frames (key file format: protocol/signing.py)")
     ap.add_argument("--config")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
     from firmware_sim.process import run_vehicle
+    from protocol.signing import SigningKeyError, load_key_file
     from tools.config import load_config
     from tools.session import build_summary, write_timing
 
@@ -39,12 +43,37 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"firmware-sim: {e}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    listener = socket.create_server((args.video_host, args.video_port))
     try:
+        key = load_key_file(args.signing_key) if args.signing_key else None
+    except SigningKeyError as e:
+        print(f"firmware-sim: {e}", file=sys.stderr)
+        return 2
+    # Everything the command line names is checked before anything starts: no directory is
+    # created and no port stays bound when one of them is bad (exit 2, naming the flag).
+    from protocol.transports import probe_transport
+
+    out = Path(args.out)
+    try:
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out: {out} exists and is not a directory")
+        for flag, conn in (("--radio", args.radio), ("--ground", args.ground),
+                           ("--truth", args.truth)):
+            if conn:
+                probe_transport(conn, flag)
+        if not 0 < args.video_port < 65536:
+            raise ValueError(f"--video-port: {args.video_port} is not a TCP port (1..65535)")
+        try:
+            listener = socket.create_server((args.video_host, args.video_port))
+        except OSError as e:
+            raise ValueError(f"--video-port: cannot listen on {args.video_host}:"
+                             f"{args.video_port}: {e.strerror or e}") from None
+    except ValueError as e:
+        print(f"firmware-sim: {e}", file=sys.stderr)
+        return 2
+    try:
+        out.mkdir(parents=True, exist_ok=True)
         run_vehicle(cfg, args.mode, out, args.radio, args.ground, listener, build_summary,
-                    write_timing, args.truth)
+                    write_timing, args.truth, key)
     finally:
         listener.close()
     return 0

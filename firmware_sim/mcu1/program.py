@@ -13,6 +13,9 @@ With `remix_on_lateral` (default) MCU1's CAN receive interrupt re-runs the mixer
 the last wanted wrench, so the lateral rotors' extra lift is compensated within the CAN latency
 instead of up to one 20 ms period later — with Table I's slow attitude gains (a4 = 0.3 s⁻²)
 that delay alone tilts the aircraft by degrees.
+Failsafes: implausible IMU frames are refused and a stale IMU makes MCU1 land without attitude
+feedback (`imu_failsafe.py`); MCU2's landing request (vision lost) and MAV_CMD_NAV_LAND land
+on MCU2's altitude, or blind on the accelerometer (`blind_descent.py`) when it is stale.
 """
 
 from __future__ import annotations
@@ -23,14 +26,17 @@ from collections.abc import Callable
 import can
 
 from firmware_sim import can_frames
-from firmware_sim.config import ControlGains, Mcu1Params
+from firmware_sim.config import ControlGains, FailsafeParams, Mcu1Params
+from firmware_sim.events import EventSink
 from firmware_sim.imu_frame import ImuFrameDecoder, ImuScales
 from firmware_sim.mcu1.altitude_loop import altitude_thrust
 from firmware_sim.mcu1.attitude_estimator import AttitudeEstimator
 from firmware_sim.mcu1.attitude_loop import attitude_spd, linearising_torque
+from firmware_sim.mcu1.blind_descent import BlindDescent
+from firmware_sim.mcu1.imu_failsafe import ImuFailsafe
 from firmware_sim.mcu1.mixer import MainRotorMixer, lateral_thrusts
 from firmware_sim.vehicle.params import VehicleParams
-from protocol.records import AltitudeEstimate, ImuSample, LateralCommand
+from protocol.records import AltitudeEstimate, FailsafeCommand, ImuSample, LateralCommand
 
 
 class Mcu1:
@@ -41,7 +47,9 @@ class Mcu1:
                  set_pwm: Callable[[int, int], None],
                  send_can: Callable[[int, can.Message], None],
                  setpoint: tuple[float, float, float], setpoint_yaw: float,
-                 field_yaw_rad: float = 0.0) -> None:
+                 field_yaw_rad: float = 0.0, failsafe: FailsafeParams | None = None,
+                 on_event: EventSink | None = None) -> None:
+        fs = failsafe or FailsafeParams()
         self.p = params
         self.gains = gains
         self.mass = vehicle.mass_kg
@@ -62,31 +70,41 @@ class Mcu1:
         self.altitude: AltitudeEstimate | None = None
         self.stale_imu = 0
         self.can_rejected = 0
+        self.can_causes: dict[str, int] = {}  # rejections by cause (summary rejected{})
         self.seq = 0
         self.last_pwm: list[int] = []
         self.last_tilt_comp = 1.0
         self._last_wrench: tuple[float, tuple[float, float, float]] | None = None
         self.armed = True  # the paper's hover starts in the air
         self.landing = False
-        self.descent_rate_m_s = 0.3
+        self.descent_rate_m_s = fs.descent_rate_m_s
         self.land_timeout_s = 3.0
         self.altitude_stale_s = 0.3  # older MCU2 altitude is not extrapolated further
         self.blind_descent_thrust = 0.9  # × weight, while landing without fresh altitude
+        self.airborne_m = 0.05  # a fresh altitude above this vetoes the land timeout
+        self.touchdown_push_m = 0.2
         self._ground_since_us: int | None = None
         self._last_loop_us: int | None = None
+        self.imu_fs = ImuFailsafe(int(round(fs.imu_stale_s * params.loop_rate_hz)),
+                                  fs.gyro_limit_dps, fs.accel_limit_g, fs.enabled)
+        self.blind = BlindDescent(self.mass, self.g)
+        self.on_event: EventSink = on_event or (lambda cause, action, latency=None: None)
 
     # -- inputs ----------------------------------------------------------------------------
     def on_imu_bytes(self, now_us: int, data: bytes) -> None:
         """Serial-port receive: parse frames, keep the newest sample."""
         for s in self.decoder.feed(data):
-            self.latest_imu = s
+            if self.imu_fs.accept(now_us, s):
+                self.latest_imu = s
 
     def on_can(self, now_us: int, msg: can.Message) -> None:
         """CAN receive from MCU2: lateral forces and altitude estimate."""
         try:
             rec = can_frames.decode(msg, now_us)
-        except ValueError:
+        except ValueError as err:
             self.can_rejected += 1
+            cause = getattr(err, "cause", "bad_frame")
+            self.can_causes[cause] = self.can_causes.get(cause, 0) + 1
             return
         if isinstance(rec, LateralCommand):
             self.lateral = rec
@@ -94,8 +112,12 @@ class Mcu1:
                 self._mix(*self._last_wrench)
         elif isinstance(rec, AltitudeEstimate):
             self.altitude = rec
+        elif isinstance(rec, FailsafeCommand) and rec.action == "land":
+            if self.armed and not self.landing:
+                self.land()  # MCU2's vision failsafe: no fixes for too long
         else:
-            self.can_rejected += 1
+            self.can_rejected += 1  # a frame meant for the other MCU
+            self.can_causes["wrong_target"] = self.can_causes.get("wrong_target", 0) + 1
 
     def apply_params(self, table: object) -> None:
         """A MAVLink PARAM_SET changed MCU1's table: take the new gains and setpoint at once
@@ -127,28 +149,46 @@ class Mcu1:
         self.last_pwm = pwm
 
     # -- the 50 Hz loop --------------------------------------------------------------------
-    def attitude_loop(self, now_us: int) -> None:
-        """One release of the attitude/altitude loop (`now_us` is session time)."""
+    def attitude_loop(self, now_us: int, on_time: bool = True) -> None:
+        """One release of the attitude/altitude loop (`now_us` is session time).
+
+        `on_time` False: a release run late by a stalled host (WallClock), which the IMU
+        watchdog does not count."""
+        failed = self.imu_fs.check(now_us) if on_time else None
+        if failed is not None and self.armed:
+            self.on_event(failed, "descend without attitude feedback",
+                          self.imu_fs.age_s(now_us))
+            self.land()
         s = self.latest_imu
         if s is None or not self.armed:
             return
         if self.landing and self._last_loop_us is not None:
-            self.z_d = max(0.0, self.z_d - self.descent_rate_m_s
+            # z_d ramps on below the ground (to −touchdown_push_m) so the aircraft really sets
+            # down instead of creeping towards z = 0 on the altitude law's tail.
+            self.z_d = max(-self.touchdown_push_m, self.z_d - self.descent_rate_m_s
                            * (now_us - self._last_loop_us) * 1e-6)
-            if self.z_d == 0.0 and self._ground_since_us is None:
+            if self.z_d <= 0.0 and self._ground_since_us is None:
                 self._ground_since_us = now_us
             alt = self.altitude
             # Land detector: the altitude estimate says ground, or the setpoint has been on
             # the ground for `land_timeout_s` (near the ground the target can leave the
             # cameras' view and the vision altitude go stale).
+            # The timeout never disarms while a fresh altitude still says "in the air" (a
+            # landing without attitude feedback lags its setpoint).
+            fresh = alt is not None and now_us - alt.t_us <= self.altitude_stale_s * 1e6
             if self._ground_since_us is not None and (
-                    (alt is not None and alt.z_m < 0.03
-                     and now_us - alt.t_us <= self.altitude_stale_s * 1e6)
-                    or now_us - self._ground_since_us >= self.land_timeout_s * 1e6):
+                    (fresh and alt.z_m < 0.03)
+                    or (now_us - self._ground_since_us >= self.land_timeout_s * 1e6
+                        and not (fresh and alt.z_m > self.airborne_m))):
                 self.set_armed(False)
+                self.send_can(now_us, can_frames.failsafe_frame("disarm"))
+                self.on_event("landed", "disarm", None)
                 return
         self._last_loop_us = now_us
-        if s.t_us == self._used_imu_t:
+        imu_ok = not self.imu_fs.failed
+        if not imu_ok:
+            pass
+        elif s.t_us == self._used_imu_t:
             self.stale_imu += 1
         else:
             self.estimator.update(s)
@@ -156,9 +196,12 @@ class Mcu1:
         euler = self.estimator.euler
         _, theta, phi = euler
         g = self.gains
-        t_tilde = attitude_spd(euler, self.estimator.euler_rates, self.psi_d,
-                               (g.a1, g.a2, g.a3, g.a4, g.a5, g.a6), g.sigma_a)
-        tau = linearising_torque(t_tilde, euler, self.estimator.rates, self.J, self.kf)
+        if imu_ok:
+            t_tilde = attitude_spd(euler, self.estimator.euler_rates, self.psi_d,
+                                   (g.a1, g.a2, g.a3, g.a4, g.a5, g.a6), g.sigma_a)
+            tau = linearising_torque(t_tilde, euler, self.estimator.rates, self.J, self.kf)
+        else:  # no attitude feedback: no torque (rotor friction damps the rates)
+            tau = (0.0, 0.0, 0.0)
         # Altitude (69) on MCU2's estimate, extrapolated to now; hover thrust until it exists.
         u = self.mass * self.g
         alt = self.altitude
@@ -166,9 +209,20 @@ class Mcu1:
         if alt is not None and age <= self.altitude_stale_s:
             u = altitude_thrust(alt.z_m + alt.vz_m_s * age, alt.vz_m_s, self.z_d, g.b5, g.b6,
                                 g.sigma_b, self.mass, self.g, self.kdz)
+            if self.blind.running:
+                self.blind.stop()
+            if imu_ok:
+                self.blind.learn(now_us, euler, s.accel_m_s2)
+        elif imu_ok and (alt is not None or self.landing):
+            # The altitude went stale (the fixes stopped; near the ground the target leaves
+            # the cameras' view): hold the vertical speed at zero — or at the descent rate
+            # while landing, until the land detector fires — on the accelerometer.
+            if not self.blind.running:
+                self.blind.start(now_us, alt.vz_m_s if alt is not None else 0.0)
+            u = self.blind.update(now_us, euler, s.accel_m_s2,
+                                  self.descent_rate_m_s if self.landing else 0.0)
         elif self.landing:
-            # No fresh altitude while landing (near the ground the target leaves the
-            # cameras' view): sink gently on open-loop thrust until the land detector fires.
+            # Neither altitude nor IMU: sink on open-loop thrust.
             u = self.mass * self.g * self.blind_descent_thrust
         tilt = max(math.cos(theta) * math.cos(phi), 0.5)
         self.last_tilt_comp = tilt

@@ -6,6 +6,8 @@ the latency-aware Kalman filter estimates position and velocity *now*; the posit
 term compensated; they are rotated into the body frame by MCU1's yaw (received over CAN) and
 realised by the lateral rotors, each pair pushing one way (u_x = f5 − f7, u_y = f8 − f6).
 MCU2 then tells MCU1 the forces it applied (for (58)–(59), (69)) and the filtered altitude.
+A watchdog task (`watchdog`) runs the vision failsafe (`vision_failsafe.py`): no fresh fix →
+zero lateral thrust, then a landing request to MCU1.
 """
 
 from __future__ import annotations
@@ -16,14 +18,16 @@ from collections.abc import Callable
 import can
 
 from firmware_sim import can_frames
-from firmware_sim.config import ControlGains, Mcu2Params
+from firmware_sim.config import ControlGains, FailsafeParams, Mcu2Params
+from firmware_sim.events import EventSink
 from firmware_sim.mcu1.mixer import lateral_thrusts
 from firmware_sim.mcu2.lateral_loop import position_spd
 from firmware_sim.mcu2.position_estimator import LatencyAwarePositionFilter, PositionEstimate
+from firmware_sim.mcu2.vision_failsafe import VisionFailsafe
 from firmware_sim.vehicle.params import VehicleParams
 from firmware_sim.vehicle.rotors import LATERAL, MotorMap
 from protocol.frames import euler_zyx_to_R
-from protocol.records import AttitudeEstimate, PositionMeasurement
+from protocol.records import AttitudeEstimate, FailsafeCommand, PositionMeasurement
 
 
 class Mcu2:
@@ -32,7 +36,9 @@ class Mcu2:
     def __init__(self, params: Mcu2Params, gains: ControlGains, vehicle: VehicleParams,
                  maps: list[MotorMap], set_pwm: Callable[[int, int], None],
                  send_can: Callable[[int, can.Message], None],
-                 setpoint: tuple[float, float, float]) -> None:
+                 setpoint: tuple[float, float, float],
+                 failsafe: FailsafeParams | None = None,
+                 on_event: EventSink | None = None) -> None:
         self.p = params
         self.gains = gains
         self.mass = vehicle.mass_kg
@@ -50,20 +56,30 @@ class Mcu2:
         self.last_estimate: PositionEstimate | None = None
         self.last_pwm: list[int] = []
         self.can_rejected = 0
+        self.can_causes: dict[str, int] = {}  # rejections by cause (summary rejected{})
         self.armed = True
         self.used_fixes = 0
+        fs = failsafe or FailsafeParams()
+        self.vision_fs = VisionFailsafe(int(round(fs.vision_stale_s * 1e6)),
+                                        int(round(fs.vision_descend_s * 1e6)), fs.enabled)
+        self.on_event: EventSink = on_event or (lambda cause, action, latency=None: None)
 
     def on_can(self, now_us: int, msg: can.Message) -> None:
         """CAN receive from MCU1: its attitude (for the yaw rotation)."""
         try:
             rec = can_frames.decode(msg, now_us)
-        except ValueError:
+        except ValueError as err:
             self.can_rejected += 1
+            cause = getattr(err, "cause", "bad_frame")
+            self.can_causes[cause] = self.can_causes.get(cause, 0) + 1
             return
         if isinstance(rec, AttitudeEstimate):
             self.euler = rec.euler_rad
+        elif isinstance(rec, FailsafeCommand) and rec.action == "disarm":
+            self.set_armed(False)  # MCU1 landed: all motors off
         else:
-            self.can_rejected += 1
+            self.can_rejected += 1  # a frame meant for the other MCU
+            self.can_causes["wrong_target"] = self.can_causes.get("wrong_target", 0) + 1
 
     def body_forces(self, fx: float, fy: float) -> tuple[float, float]:
         """Body-frame (u_x, u_y) whose inertial horizontal force, together with the main
@@ -106,6 +122,10 @@ class Mcu2:
         if not self.filter.update(meas.exposure_us, meas.position_m, self.accel_cmd):
             return
         self.used_fixes += 1
+        change = self.vision_fs.on_fix(now_us)
+        if change is not None:
+            self.on_event("vision_recovered", "servo" if change == "recovered"
+                          else "servo, landing continues", None)
         est = self.filter.estimate_at(now_us, self.accel_cmd)
         self.last_estimate = est
         g = self.gains
@@ -130,3 +150,28 @@ class Mcu2:
         self.u = (fa[0] - fa[2], fa[3] - fa[1])
         self.send_can(now_us, can_frames.lateral_frame(*self.u))
         self.send_can(now_us, can_frames.altitude_frame(z, vz))
+
+    def watchdog(self, now_us: int) -> None:
+        """Periodic failsafe check (MCU2's timer): vision stale → hold, then → descend."""
+        change = self.vision_fs.check(now_us)
+        if change is None:
+            return
+        age = self.vision_fs.age_s(now_us)
+        if change == "stale":
+            self.zero_lateral(now_us)
+            self.on_event("vision_stale", "hold: zero lateral thrust, attitude and hover "
+                          "thrust held", age)
+        else:
+            self.send_can(now_us, can_frames.failsafe_frame("land"))
+            self.on_event("vision_lost", "descend", age)
+
+    def zero_lateral(self, now_us: int) -> None:
+        """Lateral rotors off, and MCU1 told so (it re-mixes without their lift)."""
+        self.accel_cmd = (0.0, 0.0, 0.0)
+        self.u = (0.0, 0.0)
+        if not self.armed:
+            return
+        for i in LATERAL:
+            self.set_pwm(i, self.maps[i].pwm_min)
+        self.last_pwm = [self.maps[i].pwm_min for i in LATERAL]
+        self.send_can(now_us, can_frames.lateral_frame(0.0, 0.0))

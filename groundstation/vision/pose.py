@@ -147,6 +147,96 @@ def position_with_known_attitude(
     return C_L - R_wB @ np.asarray(T_BL, dtype=float).reshape(3), C_L, R_wL
 
 
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _so3_exp(w: np.ndarray) -> np.ndarray:
+    """Rotation exp([w]×) (Rodrigues)."""
+    th = float(np.sqrt(w @ w))
+    K = _skew(w)
+    if th < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / (th * th)) * (K @ K)
+
+
+def _so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector w with exp([w]×) = R (angles below π)."""
+    c = max(-1.0, min(1.0, 0.5 * (float(np.trace(R)) - 1.0)))
+    th = float(np.arccos(c))
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return v if th < 1e-9 else v * (th / np.sin(th))
+
+
+def pose_with_attitude_prior(
+    points_left_cam: np.ndarray,
+    target: TargetGeometry,
+    R_world_body_prior: np.ndarray,
+    R_BL: np.ndarray,
+    T_BL: np.ndarray,
+    mask: np.ndarray,
+    point_information: np.ndarray,
+    prior_std_rad: float,
+    iterations: int = 4,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body position with the attitude taken as a *prior* of finite confidence.
+
+    `position_with_known_attitude` trusts the prior exactly. MCU1's attitude is not that good:
+    its accelerometer feels the lateral rotors' thrust and any acceleration as tilt (1–2° in a
+    transient), and its tilt-compensated magnetometer turns a tilt error into a larger yaw error
+    (×1.6 at the scenario's 58° field inclination); at 1.4 m each degree of yaw or roll is a
+    2.4 cm error in x or z, and in closed loop the error grows. Here the rotation R_ct and
+    translation t_ct of p_L = R_ct v + t_ct minimise (Gauss–Newton, from the prior)
+
+        Σ_i (p_i − R_ct v_i − t_ct)ᵀ W_i (p_i − R_ct v_i − t_ct) + |log(R_ct R_priorᵀ)|² / σ_R²,
+
+    W_i the information (3×3) of reconstructed vertex i (from the stereo geometry and the
+    vertex noise), σ_R = `prior_std_rad`: where the vertices pin the rotation down (the roll
+    about the line of sight, any axis at low pixel noise) vision wins; where they do not (the
+    tilt ↔ sideways-slide ambiguity at high noise) the prior does.
+
+    Returns (position_world, C_L, R_world_L), as position_with_known_attitude.
+    """
+    if not prior_std_rad > 0:
+        raise ValueError(f"prior_std_rad must be > 0, got {prior_std_rad!r}")
+    P = np.asarray(points_left_cam, dtype=float).reshape(-1, 3)
+    V, R_wt, c_t = _target_constants(target)
+    sel = np.asarray(mask, dtype=bool)
+    Pv, Vv = P[sel], V[sel]
+    W = np.asarray(point_information, dtype=float).reshape(-1, 3, 3)
+    if len(W) == len(P):
+        W = W[sel]
+    if len(Pv) < 3 or len(W) != len(Pv):
+        raise ValueError("pose_with_attitude_prior needs ≥ 3 selected vertices and one "
+                         "information matrix per vertex")
+    R_BL = np.asarray(R_BL, dtype=float)
+    R_prior = (np.asarray(R_world_body_prior, dtype=float) @ R_BL).T @ R_wt  # R_ct of the prior
+    R_ct = R_prior
+    t_ct = (Pv - Vv @ R_ct.T).mean(axis=0)
+    W_prior = np.eye(3) / (prior_std_rad * prior_std_rad)
+    for _ in range(iterations):
+        # r_i(δ) ≈ r_i + J_i δ with J_i = [[R v_i]×, −I] for R ← exp([δω]×) R, t ← t + δt.
+        RV = Vv @ R_ct.T
+        r = Pv - RV - t_ct
+        H = np.zeros((6, 6))
+        g = np.zeros(6)
+        for rv, ri, Wi in zip(RV, r, W, strict=True):
+            J = np.hstack([_skew(rv), -np.eye(3)])
+            JW = J.T @ Wi
+            H += JW @ J
+            g -= JW @ ri
+        w0 = _so3_log(R_ct @ R_prior.T)
+        H[:3, :3] += W_prior
+        g[:3] -= W_prior @ w0
+        d = np.linalg.solve(H, g)
+        R_ct = _so3_exp(d[:3]) @ R_ct
+        t_ct = t_ct + d[3:]
+    R_wL = R_wt @ R_ct.T
+    C_L = c_t - R_wL @ t_ct
+    R_wB = R_wL @ R_BL.T
+    return C_L - R_wB @ np.asarray(T_BL, dtype=float).reshape(3), C_L, R_wL
+
+
 def body_pose_from_camera_pose(
     C_L: np.ndarray, R_wL: np.ndarray, R_BL: np.ndarray | None, T_BL: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray, float]:

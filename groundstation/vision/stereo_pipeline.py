@@ -68,6 +68,7 @@ from groundstation.vision.optimal_triangulation import CorrectionFrame
 from groundstation.vision.pose import (
     body_pose_from_camera_pose,
     camera_pose_from_points,
+    pose_with_attitude_prior,
     position_with_known_attitude,
 )
 from groundstation.vision.triangulation import triangulate_consistent
@@ -76,6 +77,9 @@ from protocol.target import TargetGeometry
 MIN_INLIERS = 6
 INLIER_CONFIDENCE = 0.999  # probability that the inlier test keeps a correct correspondence
 DEFAULT_VERTEX_NOISE_PX = 0.6  # assumed σ per vertex coordinate: τ = 1.97 px (module notes)
+# σ of MCU1's attitude as a pose prior: its tilt is 1–2° off while the aircraft accelerates
+# (pose.pose_with_attitude_prior); measured best of 0.5°…3° in the 30 s hover at 0–0.5 px.
+DEFAULT_ATTITUDE_PRIOR_STD_DEG = 2.0
 
 
 def inlier_threshold_for_noise(vertex_noise_px: float,
@@ -197,6 +201,7 @@ def _locate(
     threshold_px: float,
     attitude_prior: np.ndarray | None = None,
     fixed_mask: np.ndarray | None = None,
+    prior_std_rad: float = 0.0,
 ) -> StereoFix | None:
     """The pipeline body; `fixed_mask` bypasses inlier selection (for differentiation)."""
     if rig.distorted:
@@ -252,7 +257,16 @@ def _locate(
 
     C_L, R_wL, fit_rms = camera_pose_from_points(pts_L, target, mask)
     position, R_wB, yaw = body_pose_from_camera_pose(C_L, R_wL, rig.R_BL, rig.T_BL)
-    if attitude_prior is not None:
+    if attitude_prior is not None and prior_std_rad > 0:
+        # σ of the vertex noise the threshold stands for (τ = 3.29 σ, module notes).
+        sigma_px = threshold_px / NormalDist().inv_cdf(0.5 * (1.0 + INLIER_CONFIDENCE))
+        mounted = rig.R_BL is not None and rig.T_BL is not None
+        position, C_L, R_wL = pose_with_attitude_prior(
+            pts_L, target, attitude_prior, rig.R_BL if mounted else np.eye(3),
+            rig.T_BL if mounted else np.zeros(3), mask,
+            _point_information(rig, X_L, sigma_px), prior_std_rad,
+        )
+    elif attitude_prior is not None:
         position, C_L, R_wL = position_with_known_attitude(
             pts_L, target, attitude_prior, rig.R_BL, rig.T_BL, mask
         )
@@ -270,6 +284,22 @@ def _locate(
     )
 
 
+def _point_information(rig: _Rig, X_L: np.ndarray, sigma_px: float) -> np.ndarray:
+    """First-order information (N, 3, 3) of triangulated points X_L (left frame) under i.i.d.
+    N(0, σ²) noise on the pixel coordinates in both images: (A1ᵀA1 + A2ᵀA2)/σ², A_k the
+    Jacobian of camera k's projection at the point (depth is the weak direction)."""
+    out = np.empty((len(X_L), 3, 3))
+    for n, X in enumerate(np.asarray(X_L, dtype=float)):
+        info = np.zeros((3, 3))
+        for K, M, q in ((rig.K1, np.eye(3), X), (rig.K2, rig.R, rig.R @ X + rig.T)):
+            h = K @ q
+            A = np.array([[1.0 / h[2], 0.0, -h[0] / (h[2] * h[2])],
+                          [0.0, 1.0 / h[2], -h[1] / (h[2] * h[2])]]) @ K @ M
+            info += A.T @ A
+        out[n] = info / (sigma_px * sigma_px)
+    return out
+
+
 def locate_from_points(
     uv_left: np.ndarray,
     uv_right: np.ndarray,
@@ -279,6 +309,7 @@ def locate_from_points(
     attitude_prior: np.ndarray | None = None,
     *,
     vertex_noise_px: float | None = None,
+    attitude_prior_std_rad: float = 0.0,
 ) -> StereoFix | None:
     """The aircraft's pose from the 8 target vertices seen in both images (sections II–III).
 
@@ -295,6 +326,11 @@ def locate_from_points(
             only the translation comes from vision (pose.position_with_known_attitude) — far
             better conditioned laterally than the 6-DoF fit; R_world_body and yaw_rad of the
             fix remain the vision's own 6-DoF estimate.
+        attitude_prior_std_rad: 0 (default): the prior is taken as exact
+            (pose.position_with_known_attitude). > 0: its σ (rad, per axis); the rotation is
+            then fitted too, weighted against the prior (pose.pose_with_attitude_prior) —
+            what an in-flight IMU attitude, wrong by degrees while the aircraft accelerates,
+            needs (the station's `vision.attitude_prior_std_deg`).
         vertex_noise_px: σ (px) of the noise on each detected vertex coordinate, for the inlier
             threshold τ = 3.29 σ (`inlier_threshold_for_noise`); default
             DEFAULT_VERTEX_NOISE_PX. Not together with `inlier_threshold_px`.
@@ -305,7 +341,8 @@ def locate_from_points(
     threshold = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
     uv_left = _check_points(uv_left, "uv_left")
     uv_right = _check_points(uv_right, "uv_right")
-    return _locate(uv_left, uv_right, _rig_for(calib), target, threshold, attitude_prior)
+    return _locate(uv_left, uv_right, _rig_for(calib), target, threshold, attitude_prior,
+                   prior_std_rad=attitude_prior_std_rad)
 
 
 def position_std_first_order(

@@ -152,8 +152,14 @@ def test_periodic_releases_at_exact_absolute_deadlines_over_600_s() -> None:
         planned = np.frombuffer(rec.planned, dtype=np.int64)
         start = np.frombuffer(rec.start, dtype=np.int64)
         assert len(rec) == n
-        np.testing.assert_array_equal(planned, expected)
+        # A long run keeps the newest records raw and folds the rest into exact statistics
+        # (bounded memory, protocol.stats): the raw tail is the end of the grid, the folded
+        # releases all started on their planned time, and `seen` has every release.
+        np.testing.assert_array_equal(planned, expected[n - len(planned):])
         np.testing.assert_array_equal(start, planned)  # SimClock: start == planned
+        if rec.folded is not None:
+            assert rec.folded.error_us.values.tolist() == [0]
+            assert rec.folded_n + len(planned) == n
         np.testing.assert_array_equal(np.asarray(seen[name]), expected)
         assert sched.tasks[name].missed == 0
         assert sched.tasks[name].overruns == 0
@@ -185,7 +191,8 @@ def test_drifting_view_task_rate_is_100_ppm_fast() -> None:
     # Every release happens when the MCU's own clock reaches phase + k·period (its deadline),
     # not a µs later; a fast crystal may skip the exact reading, never the deadline.
     rec = sched.tasks["mcu"].records
-    deadlines = 3_000 + 20_000 * np.arange(len(rec))
+    # (Releases older than 2 minutes are folded into statistics: check the raw tail.)
+    deadlines = 3_000 + 20_000 * np.arange(rec.folded_n, len(rec))
     for t, deadline in zip(rec.start, deadlines, strict=True):
         assert view.local_us(t) >= deadline
         assert view.local_us(t - 1) < deadline
@@ -353,3 +360,39 @@ def test_batched_task_stops_with_the_scheduler() -> None:
     sched.add_periodic("physics", 1_000, fn, phase_us=1_000, batch=True)
     sched.run_until(1_000_000)
     assert ran == [1_000 * k for k in range(1, 8)]
+
+
+def test_wallclock_physics_runs_on_demand_exactly_up_to_each_observation() -> None:
+    """On WallClock the physics step (a `batch` task) runs on demand: every step, none
+    skipped, and every event finds exactly the steps planned before it already run — the
+    SimClock order — while input handled in `io_wait` may queue an event at any time."""
+    clock = WallClock(spin_us=300, autostart=False)
+    sched = Scheduler(clock)
+    steps: list[int] = []
+    seen: list[tuple[str, int, int]] = []  # (event, its planned time, physics steps run)
+    sched.add_periodic("physics", 1_000, steps.append, phase_us=1_000, priority=PRIO_PHYSICS,
+                       batch=True)
+    sched.add_periodic("imu", 20_000, lambda t: seen.append(("imu", t, len(steps))),
+                       phase_us=5_000, priority=PRIO_SENSOR)
+    timeouts: list[float] = []
+
+    def io_wait(timeout_s: float) -> None:
+        timeouts.append(timeout_s)
+        if len(timeouts) == 3:  # "a datagram arrived": its delivery 3.5 ms from now
+            t = clock.now_us() + 3_500
+            sched.at(t, lambda: seen.append(("delivery", t, len(steps))))
+
+    sched.io_wait = io_wait
+    clock.restart()
+    sched.run_until(60_000)
+    sched.run_until(100_000)  # a second call carries on where the first stopped
+    assert steps == [1_000 * k for k in range(1, 101)]
+    rec = sched.tasks["imu"].records
+    assert list(rec.planned) == list(range(5_000, 100_001, 20_000))
+    assert [e[2] for e in seen if e[0] == "imu"] == [t // 1_000 for t in rec.planned]
+    (delivery,) = [e for e in seen if e[0] == "delivery"]
+    assert delivery[2] == delivery[1] // 1_000  # physics caught up to it, not beyond
+    assert sched.tasks["physics"].missed == 0
+    assert all(s >= p for s, p in zip(rec.start, rec.planned, strict=True))
+    # Waiting happens in io_wait (no polling task), in bounded slices.
+    assert timeouts and max(timeouts) <= Scheduler.MAX_COARSE_WAIT_US / 1e6

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import pytest
 
 from tools.config import load_config
@@ -40,6 +41,11 @@ def test_plots_are_written_and_non_empty(session_dir):
         p = session_dir / name
         assert p.exists() and p.stat().st_size > 5000, name
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        img = cv2.imread(str(p))  # a PNG that decodes, of a size readable at a glance
+        assert img is not None, name
+        h, w = img.shape[:2]
+        assert 600 <= w <= 2000 and 250 <= h <= 1600, (name, w, h)
+        assert float(img.std()) > 5.0, name  # not blank
 
 
 def test_report_on_a_non_session_directory_exits_2(tmp_path):

@@ -48,3 +48,17 @@ def test_camera_and_vision_rates_are_the_papers_18_fps(stereo_run):
     assert r["camera"] == pytest.approx(nominal, rel=1e-3)
     assert r["vision"] == pytest.approx(nominal, rel=1e-3)
     assert r["lateral_loop"] == pytest.approx(nominal, rel=1e-3)
+
+
+def test_attitude_prior_session_keeps_the_target_in_view():
+    """With `vision.use_attitude_prior` the pose fit leans on MCU1's attitude, which is off by
+    1–2° (tilt) and more (yaw, through the magnetometer's tilt compensation) while the aircraft
+    accelerates. Taken as exact it put the fixes 3–8 cm off, the aircraft flew the target out
+    of view and `vision_stale` fired at 3.7 s; weighed as a prior of σ = 2° it flies."""
+    cfg = load_config(overrides=["session.duration_s=6", "session.seed=7",
+                                 "camera.pixel_noise_px=0.0", "vision.use_attitude_prior=true"])
+    s = InProcessSession(cfg, None).run()
+    v = s["vision"]
+    assert [e["cause"] for e in s["events"]] == []
+    assert v["located"] == v["frames"]
+    assert v["rms_error_m"] < 0.03  # 0.054 m (over 30 s) with the exact prior

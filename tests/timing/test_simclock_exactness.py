@@ -48,18 +48,28 @@ def local_us(view: ClockView, s: np.ndarray) -> np.ndarray:
     return view.offset_us + s + (s * int(view.drift_ppm)) // 1_000_000
 
 
-def assert_releases_exact(task) -> int:
+def assert_releases_exact(task, planned_all: np.ndarray | None = None) -> int:
     """Every release of a periodic task at the first session µs its clock reaches
-    phase + k·period (k = 0, 1, 2, … without a gap); start == end == planned. Returns n."""
+    phase + k·period (k = 0, 1, 2, … without a gap); start == end == planned. Returns n.
+
+    A long run folds its oldest records into statistics (bounded memory): the raw tail is
+    checked as above, the folded releases by their exact release-error histogram (all 0), and
+    `planned_all` (every release time, seen by the task itself) against the deadlines."""
     rec = task.records
     planned = np.frombuffer(rec.planned, dtype=np.int64)
     start = np.frombuffer(rec.start, dtype=np.int64)
     end = np.frombuffer(rec.end, dtype=np.int64)
-    n = len(planned)
+    n = len(rec)
     assert n > 0
     np.testing.assert_array_equal(start, planned, err_msg=task.name)
     np.testing.assert_array_equal(end, planned, err_msg=task.name)
-    k = np.arange(n, dtype=np.int64)
+    if rec.folded is not None:
+        assert rec.folded.error_us.values.tolist() == [0], task.name
+    if planned_all is not None:
+        assert len(planned_all) == n, task.name
+        np.testing.assert_array_equal(planned_all[n - len(planned):], planned, task.name)
+        planned = planned_all
+    k = np.arange(n - len(planned), n, dtype=np.int64)
     deadline = task.phase_us + k * task.period_us
     view = task.view
     if view.drift_ppm == 0.0:
@@ -147,10 +157,10 @@ def test_scheduler_alone_for_one_hour_releases_at_exact_deadlines() -> None:
                  priority=PRIO_DELIVERY)
     sched.run_until(HOUR_US)
     assert sched.clock.now_us() == HOUR_US
-    n = {name: assert_releases_exact(t) for name, t in sched.tasks.items()}
-    for name, seen in hits.items():  # the callable got the release time
-        np.testing.assert_array_equal(
-            np.array(seen), np.frombuffer(sched.tasks[name].records.planned, dtype=np.int64))
+    # The callable got the release time (assert_releases_exact checks it against the tail
+    # of the records and every one against its deadline).
+    n = {name: assert_releases_exact(t, np.array(hits[name], dtype=np.int64))
+         for name, t in sched.tasks.items()}
     assert all(t == now for t, now in shots) and len(shots) == 500
     # Each task ran to the end of the hour at its own computer's rate: its release count is
     # the number of its local deadlines in the hour (a drifting clock has more or fewer).

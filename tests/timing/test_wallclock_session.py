@@ -4,8 +4,9 @@ timing.json.
 The realtime two-process session (vehicle + ground station over UDP/TCP, 20 s) must run the
 physics, the IMU, MCU1's attitude loop and the cameras at their nominal rates (within 0.1 %,
 as timing.json reports them) with bounded release errors. The bounds are those a loaded 2-core
-CI machine keeps: the vehicle runs in one thread, so every 55 ms the stereo render (several ms
-of host time) holds up whatever is due behind it. The measured figures are printed
+CI machine keeps (the figures on a quiet one are benchmarks/bench_timing.py's). The stereo
+render runs in the camera process (firmware_sim/render_worker.py), the physics step on demand,
+so the vehicle's thread holds only the MCU tasks. The measured figures are printed
 (`pytest -s`).
 """
 
@@ -77,6 +78,14 @@ def test_realtime_rates_are_nominal_within_0_1_percent(realtime) -> None:
               f"  ({t['rate_error_ppm']:+7.1f} ppm); first release {err[0] / 1e3:.1f} ms late, "
               f"after it {steady:.5f} Hz ({(steady / nominal - 1) * 1e6:+.1f} ppm)")
         assert t["nominal_period_us"] == period
+        if t["kind"] == "on_demand":
+            # The physics step on a wall clock: every step, run just before the event that
+            # observes it; its release error is the catch-up lag, bounded by the gaps
+            # between events (≤ 20 ms) plus the host's delays.
+            assert name == "physics" and t["rate_error_ppm"] == 0.0
+            assert abs(t["releases"] - REALTIME_S * 1e6 / period) <= 2
+            assert np.percentile(err, 50) < 20_000
+            continue
         assert i0 < 0.05 * len(err), name  # the catch-up is over within the first 5 %
         assert steady == pytest.approx(nominal, rel=1e-3), name
         # The report's figure is the one the release records give.
@@ -92,9 +101,9 @@ def test_realtime_release_errors_are_bounded(realtime) -> None:
     _, timing, out = realtime
     samples = np.load(out / "timing_samples.npz")
     cam_exec = timing["tasks"]["camera"]["execution_us"]
-    print(f"\nrelease error on WallClock after the start (camera render: mean "
-          f"{cam_exec['mean'] / 1e3:.1f} ms, p99 {cam_exec['p99'] / 1e3:.1f} ms, max "
-          f"{cam_exec['max'] / 1e3:.1f} ms of host time in the vehicle's one thread):")
+    print(f"\nrelease error on WallClock after the start (camera task, the exposure "
+          f"snapshot: mean {cam_exec['mean'] / 1e3:.3f} ms, max {cam_exec['max'] / 1e3:.3f} ms "
+          f"of host time in the vehicle's thread; the render is in the camera process):")
     for name in TASKS:
         t = timing["tasks"][name]
         err = samples[f"release_error_us/{name}"]
@@ -106,11 +115,10 @@ def test_realtime_release_errors_are_bounded(realtime) -> None:
               f"missed {t['missed']}  overruns {t['overruns']} (whole session: p99 "
               f"{t['release_error_us']['p99'] / 1e3:.3f} ms, max "
               f"{t['release_error_us']['max'] / 1e3:.3f} ms)")
-        # Bounds a 2-core CI host loaded 2–3× over still keeps (there the physics p50 reaches
-        # ~4 ms and the render ~13 ms mean); idle, p50 is < 0.1 ms and p99 ≈ one render.
+        # Bounds a 2-core CI host loaded 2–3× over still keeps; idle, the MCU tasks' p50 is
+        # a few µs (the physics catch-up lag a few ms: it runs just before each event).
         assert p50 < 20_000, name
-        # Nothing waits much longer than one stereo render: the lateness comes from the one
-        # long task in the thread, not from the scheduler.
+        # Nothing waits for long: the vehicle's thread holds no long task.
         assert p99 < cam_exec["max"] + 50_000, name
         assert e.max() < 1_000_000, name  # no stall of a second
         # Deadlines are absolute: a late release is followed by on-time ones, the lateness
@@ -221,18 +229,15 @@ def check_complete(timing: dict, mode: str, clock: str, duration_s: float,
                    extra_tasks: set[str]) -> None:
     assert set(timing) >= TOP_KEYS
     assert timing["schema"] == 1 and timing["mode"] == mode and timing["clock"] == clock
-    if clock == "sim":
-        assert timing["sim_time_s"] == duration_s
-    else:
-        # On WallClock the figure is the clock when the report is built, a little after the
-        # session's end (0.15 s on a loaded host; summary.json's sim_time_s is earlier).
-        assert duration_s <= timing["sim_time_s"] < duration_s + 1.0
+    # The plant's time: the session flown (on WallClock too, not the clock when the report is
+    # built, a little after the end).
+    assert timing["sim_time_s"] == duration_s
     assert set(timing["tasks"]) >= ALL_TASKS | extra_tasks
     for name, t in timing["tasks"].items():
         assert set(t) >= TASK_KEYS, name
         assert set(t["release_error_us"]) == {"mean", "p50", "p99", "max"}, name
         assert set(t["execution_us"]) == {"mean", "p99", "max"}, name
-        assert t["kind"] in ("periodic", "triggered") and t["computer"] != "?", name
+        assert t["kind"] in ("periodic", "triggered", "on_demand") and t["computer"] != "?", name
         assert t["releases"] > 0 and t["achieved_rate_hz"] > 0, name
         assert t["rate_error_ppm"] is not None, name
         assert all(v is not None for v in t["release_error_us"].values()), name

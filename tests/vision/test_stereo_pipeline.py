@@ -151,7 +151,8 @@ def test_noisy_fix_quality_fields(scenario, synth):
     assert np.mean(fres2) == pytest.approx(sigma**2, rel=0.15)
 
 
-def _monte_carlo_rms(scenario, uv_l, uv_r, position, sigma, prior, seed, draws=300):
+def _monte_carlo_rms(scenario, uv_l, uv_r, position, sigma, prior, seed, draws=300,
+                     prior_std_rad=0.0):
     rng = np.random.default_rng(seed)
     errs = []
     for _ in range(draws):
@@ -162,6 +163,7 @@ def _monte_carlo_rms(scenario, uv_l, uv_r, position, sigma, prior, seed, draws=3
             TARGET,
             inlier_threshold_px=8.0,
             attitude_prior=prior,
+            attitude_prior_std_rad=prior_std_rad,
         )
         assert fix is not None and fix.inliers == 8
         errs.append(fix.position_m - position)
@@ -206,6 +208,46 @@ def test_attitude_prior_conditions_the_lateral_position(scenario, synth):
     b = locate_from_points(uv_l, uv_r, scenario.calib, TARGET, attitude_prior=np.eye(3))
     np.testing.assert_allclose(a.position_m, b.position_m, atol=1e-9)
     np.testing.assert_allclose(b.points_m, TARGET.vertices_world(), atol=1e-9)
+
+
+def test_a_wrong_attitude_prior_is_outweighed_by_the_vertices(scenario, synth):
+    """MCU1's attitude, the prior in a session, is off by degrees while the aircraft
+    accelerates (accelerometer tilt, and ×1.6 of it in the magnetometer's yaw). Taken as exact,
+    1.5° of yaw and roll error are ~30 mm of x and z error at 1.3 m — in closed loop the
+    aircraft was lost. As a prior of σ = 2° the rotation is fitted too, weighted by the
+    declared vertex noise: with little pixel noise the vertices win; at 0.5 px the prior still
+    conditions the lateral position."""
+    position = np.array([0.12, 1.27, 0.57])
+    R_wB = synth.attitude(0.06, -0.03, 0.025)  # yawed and tilted
+    wrong = synth.attitude(0.06 + np.radians(1.5), -0.03 - np.radians(1.0),
+                           0.025 - np.radians(1.5))
+    uv_l, uv_r = scenario.views(TARGET.vertices_world(), position, R_wB)
+    rng = np.random.default_rng(45)
+    hard, soft = [], []
+    for _ in range(20):
+        nl = uv_l + rng.normal(0, 0.05, uv_l.shape)
+        nr = uv_r + rng.normal(0, 0.05, uv_r.shape)
+        hard.append(locate_from_points(nl, nr, scenario.calib, TARGET, vertex_noise_px=0.1,
+                                       attitude_prior=wrong).position_m - position)
+        soft.append(locate_from_points(nl, nr, scenario.calib, TARGET, vertex_noise_px=0.1,
+                                       attitude_prior=wrong,
+                                       attitude_prior_std_rad=np.radians(2.0)).position_m
+                    - position)
+    hard_rms = np.sqrt(np.mean(np.square(hard), axis=0))
+    soft_rms = np.sqrt(np.mean(np.square(soft), axis=0))
+    assert hard_rms[0] > 0.025 and hard_rms[2] > 0.025
+    assert soft_rms[0] < 0.006 and soft_rms[2] < 0.006
+
+    # A right prior at 0.5 px: far better than the 6-DoF fit, close to the exact prior.
+    free = position_std_first_order(uv_l, uv_r, scenario.calib, TARGET, 0.5)
+    rms = _monte_carlo_rms(scenario, uv_l, uv_r, position, 0.5, R_wB, seed=46, draws=100,
+                           prior_std_rad=np.radians(2.0))
+    assert rms[0] < free[0] / 4 and rms[2] < free[2] / 4
+    # Noise-free and right: exactly the truth.
+    fix = locate_from_points(uv_l, uv_r, scenario.calib, TARGET, attitude_prior=R_wB,
+                             attitude_prior_std_rad=np.radians(2.0))
+    np.testing.assert_allclose(fix.position_m, position, atol=1e-9)
+    np.testing.assert_allclose(fix.points_m, TARGET.vertices_world(), atol=1e-9)
 
 
 def test_locate_is_fast(scenario, synth):
