@@ -82,6 +82,15 @@ class ReleaseRecords:
     def __len__(self) -> int:
         return self.folded_n + len(self.planned)
 
+    def add(self, planned: int, start: int, end: int, cpu_ns: int) -> None:
+        """Record one release (folding the oldest when due)."""
+        self.planned.append(planned)
+        self.start.append(start)
+        self.end.append(end)
+        self.cpu_ns.append(cpu_ns)
+        if len(self.planned) >= self.check_at:
+            self.maybe_fold()
+
     def maybe_fold(self) -> None:
         """Fold what is older than `keep_us` before the newest release, or beyond 2 × `keep`.
 
@@ -268,12 +277,7 @@ class Scheduler:
                 task.overruns += 1
             rec = task.records
             if rec is not None:
-                rec.planned.append(t)
-                rec.start.append(now)
-                rec.end.append(end)
-                rec.cpu_ns.append(c1 - c0)
-                if len(rec.planned) >= rec.check_at:
-                    rec.maybe_fold()
+                rec.add(t, now, end, c1 - c0)
         if not self.stopped:
             clock.sleep_until(t_end_us)
 
@@ -444,12 +448,7 @@ class Scheduler:
                 task.k += 1
                 rec = task.records
                 if rec is not None:
-                    rec.planned.append(nxt)
-                    rec.start.append(now)
-                    rec.end.append(now)
-                    rec.cpu_ns.append(c1 - c0)
-                    if len(rec.planned) >= rec.check_at:
-                        rec.maybe_fold()
+                    rec.add(nxt, now, now, c1 - c0)
                 nxt = task.view.session_us(task.local_deadline(task.k))
             entry[0] = nxt
 
@@ -480,12 +479,7 @@ class Scheduler:
             task.overruns += 1
         rec = task.records
         if rec is not None:
-            rec.planned.append(t)
-            rec.start.append(now)
-            rec.end.append(end)
-            rec.cpu_ns.append(c1 - c0)
-            if len(rec.planned) >= rec.check_at:
-                rec.maybe_fold()
+            rec.add(t, now, end, c1 - c0)
 
     def stop(self) -> None:
         """Stop `run_until` after the current event (e.g. a failsafe ends the session)."""
