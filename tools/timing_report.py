@@ -29,7 +29,7 @@ SCHEMA = 1
 # Which computer's clock each task runs on, for the report.
 COMPUTER = {"physics": "simulator", "imu": "imu", "attitude_loop": "mcu1",
             "camera": "cameras", "position_source": "ideal_sensor", "lateral_loop": "mcu2",
-            "telemetry": "mcu2", "vision": "ground_pc", "radio_poll": "mcu2"}
+            "telemetry": "mcu2", "vision": "ground_pc"}
 
 
 def dist(values: np.ndarray | list[float]) -> dict[str, float | int | None]:
