@@ -20,6 +20,7 @@ anyway, and the flight must not depend on the host.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import socket
 import time
 from typing import Any
@@ -28,6 +29,9 @@ import numpy as np
 
 #: Spin (µs) before a frame's arrival time after the coarse sleep.
 SPIN_US = 300
+#: Niceness added to the camera process: on a host short of cores the vehicle's MCU tasks,
+#: not the render, get the CPU first (a render is due only ~15 ms after its exposure).
+NICE = 5
 
 
 def _accept(listener: socket.socket) -> socket.socket | None:
@@ -52,6 +56,10 @@ def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
     from firmware_sim.vehicle_sim import child_rng
     from protocol.video_link import encode_end, encode_frame
 
+    try:  # the cameras yield the CPU to the MCU programs when the host is short of cores
+        os.nice(NICE)
+    except OSError:
+        pass
     rig = StereoRig.paper_default(options=options)
     rng = child_rng(seed, "camera")
     seq = sent = late = dropped = reconnects = 0

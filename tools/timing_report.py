@@ -181,6 +181,11 @@ def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
                 np.frombuffer(rec.start, dtype=np.int64) - np.frombuffer(rec.planned,
                                                                          dtype=np.int64)) \
                 if rec.folded is None else release_error_histogram(rec).samples()
+            # The raw window's timeline (planned, start, end; session µs): what ran when —
+            # e.g. which task was still running when a late release was due.
+            out[f"releases_us/{name}"] = np.stack(
+                [np.frombuffer(a, dtype=np.int64) for a in (rec.planned, rec.start, rec.end)],
+                axis=1)
     for name, lk in vehicle.links.items():
         out[f"latency_us/{name}"] = lk.latencies_us()
     if vehicle.end_to_end:
