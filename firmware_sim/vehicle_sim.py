@@ -358,27 +358,24 @@ class VehicleSim:
         """Camera exposure: render the pair the aircraft's cameras see now (or, with an
         `exposure_sink`, hand the pose to whatever renders and delivers it elsewhere)."""
         p = self.plant
-        if self.exposure_sink is not None:
-            blank = bool(self._camera_blackout and in_windows(t_us, self._camera_blackout))
-            self.truth_at_exposure[t_us] = tuple(p.pos)
-            if len(self.truth_at_exposure) > 1000:
-                del self.truth_at_exposure[min(self.truth_at_exposure)]
-            arrivals = self.video_link.send(t_us, self.frame_bytes)
-            self.exposure_sink(t_us, p.rotation(), tuple(p.pos), blank, arrivals)
-            for t in arrivals:  # bookkeeping only: the images travel on their own
-                self.sched.at(t, self._frame_arrives, t_us, None, None, priority=PRIO_DELIVERY)
-            return
-        left, right = self.rig.render_pair(np.array(p.rotation()), np.array(p.pos),
-                                           self.render_rng)
-        if self._camera_blackout and in_windows(t_us, self._camera_blackout):
-            left, right = np.zeros_like(left), np.zeros_like(right)  # injected: lens covered
+        blank = bool(self._camera_blackout and in_windows(t_us, self._camera_blackout))
         self.truth_at_exposure[t_us] = tuple(p.pos)
         if len(self.truth_at_exposure) > 1000:  # fixes that never came back
             del self.truth_at_exposure[min(self.truth_at_exposure)]
-        for t in self.video_link.send(t_us, self.frame_bytes):
+        arrivals = self.video_link.send(t_us, self.frame_bytes)
+        if self.exposure_sink is not None:
+            self.exposure_sink(t_us, p.rotation(), tuple(p.pos), blank, arrivals)
+            left = right = None  # bookkeeping only below: the images travel on their own
+        else:
+            left, right = self.rig.render_pair(np.array(p.rotation()), np.array(p.pos),
+                                               self.render_rng)
+            if blank:  # injected: lens covered
+                left, right = np.zeros_like(left), np.zeros_like(right)
+        for t in arrivals:
             self.sched.at(t, self._frame_arrives, t_us, left, right, priority=PRIO_DELIVERY)
 
-    def _frame_arrives(self, exposure_us: int, left: np.ndarray, right: np.ndarray) -> None:
+    def _frame_arrives(self, exposure_us: int, left: np.ndarray | None,
+                       right: np.ndarray | None) -> None:
         self.frame_arrival_us[exposure_us] = self.clock.now_us()
         if len(self.frame_arrival_us) > 1000:
             del self.frame_arrival_us[min(self.frame_arrival_us)]

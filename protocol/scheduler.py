@@ -240,7 +240,7 @@ class Scheduler:
         pop = heapq.heappop
         push = heapq.heappush
         perf = time.perf_counter_ns
-        simulated = self.simulated
+        # SimClock from here on (wall clocks run in _run_until_wall): start == end == planned.
         while heap and heap[0][0] <= t_end_us and not self.stopped:
             t, prio, _, item, payload = pop(heap)
             now = clock.sleep_until(t)
@@ -253,15 +253,15 @@ class Scheduler:
                 c0 = perf()
                 task.fn(now, payload)
                 c1 = perf()
-                end = now if simulated else clock.now_us()
-            elif task.batch and simulated:
+                end = now
+            elif task.batch:
                 self._run_batch(task, t, prio, t_end_us)
                 continue
             else:
                 c0 = perf()
                 task.fn(now)
                 c1 = perf()
-                end = now if simulated else clock.now_us()
+                end = now
                 task.k += 1
                 view = task.view
                 local = task.phase_us + task.k * period  # task.local_deadline(task.k)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.timing.child_procs import child_proc
 from tools.two_process import run_two_process
 
 ARGS = ["session.seed=7", "session.duration_s=6"]
@@ -55,17 +56,8 @@ def vehicle_pid(out: Path, timeout_s: float = 30.0) -> int:
     """The pid of *our* vehicle process for `out` (a child of this test process)."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        for entry in Path("/proc").iterdir():
-            if not entry.name.isdigit():
-                continue
-            try:
-                cmd = (entry / "cmdline").read_bytes().split(b"\0")
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, ValueError, IndexError):
-                continue
-            if (ppid == os.getpid() and b"tools.vehicle_main" in cmd
-                    and str(out).encode() in cmd):
-                return int(entry.name)
+        if (entry := child_proc("tools.vehicle_main", out)) is not None:
+            return int(entry.name)
         time.sleep(0.02)
     raise AssertionError("the vehicle process did not show up")
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.timing.child_procs import child_proc
 from tools.config import load_config
 from tools.session import InProcessSession
 from tools.two_process import run_two_process
@@ -126,21 +127,6 @@ def test_realtime_release_errors_are_bounded(realtime) -> None:
         assert np.median(e[-len(e) // 10:]) < 20_000, name
 
 
-def _child(name: str, out: Path) -> Path | None:
-    """/proc entry of our child process running `name` for session `out`, if any."""
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmd = (entry / "cmdline").read_bytes().split(b"\0")
-            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid == os.getpid() and name.encode() in cmd and str(out).encode() in cmd:
-            return entry
-    return None
-
-
 def _udp_bound(port: int) -> bool:
     rows = Path("/proc/net/udp").read_text().splitlines()[1:]
     return any(r.split()[1].endswith(f":{port:04X}") for r in rows)
@@ -165,12 +151,12 @@ def test_a_late_ground_station_does_not_delay_the_first_releases(tmp_path) -> No
     def hold_station() -> None:
         end = time.monotonic() + 60
         try:
-            while (gs := _child("groundstation.cli", out)) is None:
+            while (gs := child_proc("groundstation.cli", out)) is None:
                 assert time.monotonic() < end
                 time.sleep(0.002)
             os.kill(int(gs.name), signal.SIGSTOP)
             try:
-                while (veh := _child("tools.vehicle_main", out)) is None:
+                while (veh := child_proc("tools.vehicle_main", out)) is None:
                     assert time.monotonic() < end
                     time.sleep(0.01)
                 cmd = (veh / "cmdline").read_bytes().split(b"\0")
