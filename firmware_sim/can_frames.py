@@ -3,13 +3,17 @@
     id     from → to    DLC  payload
     0x110  MCU2 → MCU1  8    float32 u_x [N], float32 u_y [N]   lateral forces (67)–(68), body
     0x111  MCU2 → MCU1  8    float32 z [m], float32 ż [m/s]      filtered altitude for law (69)
-    0x120  MCU1 → MCU2  8    int16 ψ, θ, φ [1e-4 rad], uint16 seq  attitude (MCU2 rotates u by ψ)
+    0x113  MCU2 → MCU1  8    int16 a_x, a_y, a_z, uint16 σ_a [1e-3 m/s²]  acceleration estimate
+    0x120  MCU1 → MCU2  8    int16 ψ, θ, φ [1e-4 rad], uint16 seq  attitude (MCU2 rotates u by ψ
+                                                                   and turns sightings into ξ)
     0x112  MCU2 → MCU1  8    uint8 action (1 = land), 7 zero bytes  failsafe request
     0x121  MCU1 → MCU2  8    uint8 action (2 = disarm), 7 zero bytes failsafe notice
 
 MCU1 needs u_x, u_y for the −b·u_x, −b·u_y terms of (58)–(59) and the extra lift b·ū of (69);
-MCU2 needs ψ to express its inertial-frame law in the body frame. A frame with an unknown id,
-a wrong DLC or a non-finite value is counted and dropped by the receiver.
+MCU2 needs ψ to express its inertial-frame law in the body frame, and MCU1's attitude at each
+exposure to turn the camera's view of the target into a position; MCU1's accelerometer needs
+MCU2's vision-only acceleration estimate (0x113) to tell gravity from manoeuvres. A frame with
+an unknown id, a wrong DLC or a non-finite value is counted and dropped by the receiver.
 """
 
 from __future__ import annotations
@@ -20,11 +24,18 @@ import struct
 import can
 
 from protocol.plausibility import PlausibilityLimits
-from protocol.records import AltitudeEstimate, AttitudeEstimate, FailsafeCommand, LateralCommand
+from protocol.records import (
+    AccelerationEstimate,
+    AltitudeEstimate,
+    AttitudeEstimate,
+    FailsafeCommand,
+    LateralCommand,
+)
 from protocol.rejections import Rejected
 
 ID_LATERAL = 0x110
 ID_ALTITUDE = 0x111
+ID_ACCELERATION = 0x113
 ID_ATTITUDE = 0x120
 ID_FAILSAFE_2TO1 = 0x112
 ID_FAILSAFE_1TO2 = 0x121
@@ -33,11 +44,12 @@ _FS = struct.Struct("<B7x")
 _FF = struct.Struct("<ff")
 _ATT = struct.Struct("<hhhH")
 ATT_LSB = 1e-4
+ACC_LSB = 1e-3
 _LIMITS = PlausibilityLimits()  # |u| ≤ max_force_n, |z| ≤ max_position_m, |ż| ≤ max_speed_m_s
 
 
-def _i16(x: float) -> int:
-    c = int(round(x / ATT_LSB))
+def _i16(x: float, lsb: float = ATT_LSB) -> int:
+    c = int(round(x / lsb))
     return 32767 if c > 32767 else -32768 if c < -32768 else c
 
 
@@ -54,6 +66,14 @@ def attitude_frame(psi: float, theta: float, phi: float, seq: int) -> can.Messag
     return can.Message(arbitration_id=ID_ATTITUDE, data=data, is_extended_id=False)
 
 
+def acceleration_frame(ax: float, ay: float, az: float, std: float) -> can.Message:
+    """MCU2's acceleration estimate and its σ, saturated to ±32.767 m/s² (and σ to
+    65.535 m/s²: far beyond this airframe)."""
+    s = min(65535, max(0, int(round(std / ACC_LSB))))
+    data = _ATT.pack(_i16(ax, ACC_LSB), _i16(ay, ACC_LSB), _i16(az, ACC_LSB), s)
+    return can.Message(arbitration_id=ID_ACCELERATION, data=data, is_extended_id=False)
+
+
 def failsafe_frame(action: str) -> can.Message:
     """A failsafe request/notice: "land" goes MCU2 → MCU1, "disarm" MCU1 → MCU2."""
     code = {v: k for k, v in FAILSAFE_ACTIONS.items()}[action]
@@ -62,7 +82,8 @@ def failsafe_frame(action: str) -> can.Message:
 
 
 def decode(msg: can.Message, t_us: int
-           ) -> LateralCommand | AltitudeEstimate | AttitudeEstimate | FailsafeCommand:
+           ) -> (LateralCommand | AltitudeEstimate | AttitudeEstimate | AccelerationEstimate
+                 | FailsafeCommand):
     """Frame → record; raises `Rejected` (a ValueError) with the cause: ``bad_frame`` (bad
     DLC, a malformed failsafe frame, an extended id), ``unknown_id``, ``nan`` or
     ``out_of_range`` (a force beyond `max_force_n`, an altitude or climb rate beyond the
@@ -81,6 +102,10 @@ def decode(msg: can.Message, t_us: int
         if abs(a) > _LIMITS.max_position_m or abs(b) > _LIMITS.max_speed_m_s:
             raise Rejected("out_of_range", f"altitude {a:g} m, {b:g} m/s")
         return AltitudeEstimate(t_us, a, b)
+    if msg.arbitration_id == ID_ACCELERATION:
+        ax, ay, az, std = _ATT.unpack(data)
+        return AccelerationEstimate(t_us, (ax * ACC_LSB, ay * ACC_LSB, az * ACC_LSB),
+                                    std * ACC_LSB)
     if msg.arbitration_id == ID_ATTITUDE:
         psi, th, ph, _ = _ATT.unpack(data)
         return AttitudeEstimate(t_us, (psi * ATT_LSB, th * ATT_LSB, ph * ATT_LSB), (0.0, 0.0, 0.0))

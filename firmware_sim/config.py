@@ -45,6 +45,9 @@ class Mcu1Params:
     clock_offset_us: int = 0
     clock_drift_ppm: float = 0.0
     remix_on_lateral: bool = True  # re-mix M1..M4 when MCU2's u_x, u_y arrive (see Mcu1)
+    # Ground alignment before the flight: the aircraft at rest at its start attitude for this
+    # long (0: none, the filter starts from the first in-flight sample and learns the bias).
+    alignment_s: float = 10.0
     estimator: AttitudeEstimatorParams = field(default_factory=AttitudeEstimatorParams)
 
     def __post_init__(self) -> None:
@@ -52,6 +55,8 @@ class Mcu1Params:
             raise ValueError("loop_rate_hz must be > 0 and give a period of at least 1 µs")
         if self.loop_phase_us < 0:
             raise ValueError("loop_phase_us must be ≥ 0")
+        if not 0.0 <= self.alignment_s <= 600.0:
+            raise ValueError("alignment_s must be in [0, 600]")
 
 
 @dataclass(frozen=True)
@@ -62,14 +67,21 @@ class Mcu2Params:
     clock_drift_ppm: float = 0.0
     accel_noise_m_s2: float = 0.3
     measurement_noise_m: float = 0.005
+    # The vision-only acceleration observer's white-jerk σ (m/s³), for MCU1's accelerometer.
+    jerk_noise_m_s3: float = 2.0
+    # How long before its arrival an attitude frame's estimate was taken: MCU1's loop runs
+    # 3 ms after the IMU sample and the 8-byte CAN frame takes ~0.2 ms (target_fix.py).
+    attitude_age_us: int = 3200
     rotate_by_yaw: bool = True
     # Cancel the main thrust's horizontal part with MCU1's attitude (see Mcu2.body_forces).
     compensate_tilt: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("accel_noise_m_s2", "measurement_noise_m"):
+        for name in ("accel_noise_m_s2", "measurement_noise_m", "jerk_noise_m_s3"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0")
+        if not 0 <= self.attitude_age_us <= 100_000:
+            raise ValueError("attitude_age_us must be in [0, 100000]")
 
 
 @dataclass(frozen=True)

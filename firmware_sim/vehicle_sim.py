@@ -17,6 +17,7 @@ firmware_sim does not import tools.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zlib
 from collections.abc import Callable
@@ -28,7 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_sim.events import EventLog, FailsafeEvent
 from firmware_sim.faults import in_windows, windows_us
-from firmware_sim.imu_frame import ImuScales, encode
+from firmware_sim.imu_frame import ImuFrameDecoder, ImuScales, encode
 from firmware_sim.mavlink_commands import CommandHandler
 from firmware_sim.mavlink_params import ParamServer, ParamTable
 from firmware_sim.mcu1.mixer import MainRotorMixer
@@ -46,7 +47,7 @@ from protocol.clock import ClockView, SimClock
 from protocol.link import Channel, Link, LinkConfig
 from protocol.mavlink_endpoint import MavlinkEndpoint
 from protocol.plausibility import check_uplink
-from protocol.records import AttitudeEstimate, PositionMeasurement
+from protocol.records import AttitudeEstimate, PositionMeasurement, TargetSighting
 from protocol.rejections import IngressLedger, Rejected
 from protocol.scheduler import (
     PRIO_CAMERA,
@@ -58,6 +59,7 @@ from protocol.scheduler import (
     Scheduler,
 )
 from protocol.stats import FoldingFloats, FoldingRows, HoverAccumulator
+from protocol.target import TargetGeometry
 from protocol.telemetry_records import (
     Heartbeat,
     LocalPosition,
@@ -194,9 +196,13 @@ class VehicleSim:
                          self.can_1to2.send, sc.setpoint_m, math.radians(sc.setpoint_yaw_deg),
                          math.atan2(field[1], field[0]), failsafe=fs,
                          on_event=self.events.sink("mcu1"))
+        # Where the target's gravity centre stands in the scenario (both sides know the
+        # target, as the paper's team did): MCU2 turns sightings into positions with it.
+        self.target_centre = np.asarray(TargetGeometry().centre_m, dtype=float)
         self.mcu2 = Mcu2(cfg.mcu2, cfg.control, cfg.vehicle, maps, self.plant.set_pwm,
                          self.can_2to1.send, sc.setpoint_m, failsafe=fs,
-                         on_event=self.events.sink("mcu2"))
+                         on_event=self.events.sink("mcu2"),
+                         target_centre_m=tuple(self.target_centre.tolist()))
         self.link_monitor = LinkMonitor(int(round(fs.link_lost_s * 1e6)), fs.enabled)
         self._radio_event = self.events.sink("radio")
         # Injected faults ([faults]), as µs windows of session time.
@@ -206,6 +212,8 @@ class VehicleSim:
         self._imu_implausible = windows_us(fl.imu_implausible_s)
         self.imu = Imu(cfg.imu, child_rng(seed, "imu"))
         self.imu_scales = scales
+        if cfg.mcu1.alignment_s > 0:
+            self.mcu1.align(self._alignment_samples(cfg.mcu1.alignment_s))
         self.imu_wire = SerialWire(self._link("imu_serial", cfg.imu_link), s,
                                    lambda t, b: self.mcu1.on_imu_bytes(
                                        self.mcu1_clock.local_us(t), b),
@@ -250,6 +258,7 @@ class VehicleSim:
                                        armed=True)
         # Bounded: the oldest entries fold into statistics (protocol.stats) in long sessions.
         self.vision_errors = FoldingFloats()  # m; percentiles to 0.1 % once folded
+        self.sighting_errors = FoldingFloats()  # m, body frame (LANDING_TARGET fixes)
         self._fixes_flushed_us = 0
         # End-to-end timing of each fix (timing.json): see `_lateral`.
         self.frame_arrival_us: dict[int, int] = {}
@@ -277,7 +286,8 @@ class VehicleSim:
             self.video_link = self._link("video", cfg.video_link)
             w, h = self.rig.left.width, self.rig.left.height
             self.frame_bytes = 2 * w * h * cam.bytes_per_pixel
-            self.truth_at_exposure: dict[int, tuple[float, float, float]] = {}
+            self.truth_at_exposure: dict[int, tuple[tuple[float, float, float],
+                                                    np.ndarray]] = {}
 
         # The task table.
         self.truth = TruthLog(self.out / "truth.csv" if self.out else None,
@@ -335,6 +345,22 @@ class VehicleSim:
     def _to_mcu2_can(self, t_us: int, msg: Any) -> None:
         self.mcu2.on_can(self.mcu2_clock.local_us(t_us), msg)
 
+    def _alignment_samples(self, seconds: float) -> list:
+        """The IMU's frames while the aircraft stands still at its start pose before the
+        flight (session times < 0), as MCU1 decodes them: the ground alignment's input."""
+        p = self.plant
+        R = p.rotation()
+        g = p.g
+        at_rest = [R[2][0] * g, R[2][1] * g, R[2][2] * g]  # Rᵀ (0, 0, g)
+        period = self.cfg.imu.period_us
+        n = max(2, int(round(seconds * 1e6 / period)))
+        decoder = ImuFrameDecoder(self.imu_scales)
+        out = []
+        for k in range(n):
+            s = self.imu.sample(-(n - k) * period, [0.0, 0.0, 0.0], at_rest, R)
+            out += decoder.feed(encode(s, self.imu_scales))
+        return out
+
     def _imu_sample(self, t_us: int) -> None:
         p = self.plant
         sample = self.imu.sample(t_us, p.rates, p.specific_force, p.rotation())
@@ -359,7 +385,7 @@ class VehicleSim:
         `exposure_sink`, hand the pose to whatever renders and delivers it elsewhere)."""
         p = self.plant
         blank = bool(self._camera_blackout and in_windows(t_us, self._camera_blackout))
-        self.truth_at_exposure[t_us] = tuple(p.pos)
+        self.truth_at_exposure[t_us] = (tuple(p.pos), np.array(p.rotation()))
         if len(self.truth_at_exposure) > 1000:  # fixes that never came back
             del self.truth_at_exposure[min(self.truth_at_exposure)]
         arrivals = self.video_link.send(t_us, self.frame_bytes)
@@ -391,16 +417,33 @@ class VehicleSim:
                 self.fixes_csv.flush()
                 self._fixes_flushed_us = now_us
 
-    def _lateral(self, t_us: int, meas: PositionMeasurement) -> None:
-        self._log_fix(t_us, meas)
+    def _lateral(self, t_us: int, meas: PositionMeasurement | TargetSighting) -> None:
         local = self.mcu2_clock.local_us
-        stamped = PositionMeasurement(local(meas.exposure_us), meas.position_m, meas.yaw_rad,
-                                      meas.source)
-        self.mcu2.lateral_loop(local(t_us), stamped)
+        stamped = dataclasses.replace(meas, exposure_us=local(meas.exposure_us))
+        used = self.mcu2.lateral_loop(local(t_us), stamped)
+        if used is not None:
+            self._log_fix(t_us, dataclasses.replace(used, exposure_us=meas.exposure_us))
+            self._score_fix(meas, used)
         path = self._fix_path.pop(meas.exposure_us, None)
         if path is not None:
             # exposure, frame at the ground PC, fix sent, fix delivered, loop start, PWM written
             self.end_to_end.append((*path, t_us, self.clock.now_us()))
+
+    def _score_fix(self, rec: PositionMeasurement | TargetSighting,
+                   used: PositionMeasurement) -> None:
+        """Vision's error against truth at the exposure — for the summary only (the MCUs
+        never see truth): of the position MCU2 flew on and, for a sighting, of the body-frame
+        measurement itself (vision alone, without the attitude's share)."""
+        truth = self.truth_at_exposure.pop(rec.exposure_us, None) \
+            if self.position_source == "stereo" else None
+        if truth is None:
+            return
+        pos, R = truth
+        self.vision_errors.append(math.dist(used.position_m, pos))
+        if isinstance(rec, TargetSighting):
+            rel = self.target_centre - np.asarray(pos)
+            body = R.T @ rel  # the centre in the true body frame
+            self.sighting_errors.append(math.dist(rec.position_body_m, body.tolist()))
 
     def _truth_out(self, t_us: int) -> None:
         p = self.plant
@@ -449,16 +492,13 @@ class VehicleSim:
                 self._radio_event("modem_restored", "resume", silence)
             kind = msg.get_type()
             self.uplink_counts[kind] = self.uplink_counts.get(kind, 0) + 1
-            if kind == "VISION_POSITION_ESTIMATE":
+            if kind in ("VISION_POSITION_ESTIMATE", "LANDING_TARGET"):
                 try:
-                    meas = mm.msg_to_vision_position(msg)
+                    meas = (mm.msg_to_vision_position(msg) if kind == "VISION_POSITION_ESTIMATE"
+                            else mm.msg_to_target_sighting(msg))
                 except ValueError:  # unreachable after the checks; kept as a guard
                     self.uplink_internal_errors += 1
                     continue
-                truth = self.truth_at_exposure.pop(meas.exposure_us, None) \
-                    if self.position_source == "stereo" else None
-                if truth is not None:  # for the summary only: the MCUs never see truth
-                    self.vision_errors.append(math.dist(meas.position_m, truth))
                 arrival = self.frame_arrival_us.pop(meas.exposure_us, None)
                 if arrival is not None:
                     self._fix_path[meas.exposure_us] = (meas.exposure_us, arrival, send_us, now)

@@ -4,6 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# What the station sends for each located pair (docs/architecture.md, "The position fix"):
+# "centroid" — the paper's measurement: the target's gravity centre relative to the aircraft
+#   (body frame, LANDING_TARGET); MCU2 turns it into a position with MCU1's attitude at the
+#   exposure;
+# "6dof" — the aircraft's position from a 6-DoF fit of the target to the vertices, in the
+#   scenario frame (VISION_POSITION_ESTIMATE): ≈ 0.2–0.3 m of error per px of vertex noise;
+# "attitude_prior" — the 6-DoF fit with the ATTITUDE telemetry as a 2° prior.
+POSE_METHODS = ("centroid", "6dof", "attitude_prior")
+
 
 @dataclass(frozen=True)
 class VisionParams:
@@ -20,8 +29,10 @@ class VisionParams:
     # kept); an explicit inlier_threshold_px replaces that rule.
     vertex_noise_px: float = 0.6
     inlier_threshold_px: float | None = None
-    # Fit the pose with the attitude from the vehicle's ATTITUDE telemetry as a prior of σ
-    # attitude_prior_std_deg (0: taken as exact, only the translation fitted).
+    pose: str = "centroid"
+    # With pose = "attitude_prior": the σ of the ATTITUDE telemetry as a prior (0: taken as
+    # exact, only the translation fitted). use_attitude_prior = true is the older spelling of
+    # pose = "attitude_prior".
     use_attitude_prior: bool = False
     attitude_prior_std_deg: float = 2.0
 
@@ -34,6 +45,14 @@ class VisionParams:
             raise ValueError("inlier_threshold_px must be > 0")
         if not 0.0 <= self.attitude_prior_std_deg < 90.0:
             raise ValueError("attitude_prior_std_deg must be in [0, 90)")
+        if self.pose not in POSE_METHODS:
+            raise ValueError(f"pose must be one of {POSE_METHODS}, not {self.pose!r}")
+        if self.use_attitude_prior:
+            if self.pose == "6dof":
+                raise ValueError("use_attitude_prior = true contradicts pose = \"6dof\"")
+            object.__setattr__(self, "pose", "attitude_prior")
+        elif self.pose == "attitude_prior":
+            object.__setattr__(self, "use_attitude_prior", True)
 
     def inlier_threshold(self) -> float:
         """The Sampson threshold (px) in use: the explicit one, else 3.29 × vertex_noise_px."""

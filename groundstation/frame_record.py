@@ -4,18 +4,20 @@
 kept is what vision saw, and the vehicle's timing is untouched), a directory `DIR/frames/`:
 
     frames/index.csv              one row per pair, in arrival order: index, exposure_us
-                                  (integer session µs), located (0/1), the station's fix
-                                  x_m, y_m, z_m, yaw_rad (paper frame, float64 as `repr`,
-                                  empty if not located), reason, and the attitude prior
-                                  prior_psi_rad, prior_theta_rad, prior_phi_rad the pose fit
-                                  used (empty without `vision.use_attitude_prior`)
+                                  (integer session µs), located (0/1), what the station
+                                  sent x_m, y_m, z_m, yaw_rad (float64 as `repr`, empty if
+                                  not located: with `vision.pose = "centroid"` the target
+                                  centre in the body frame, else the aircraft's position in
+                                  the scenario frame, paper axes), reason, and the attitude
+                                  prior prior_psi_rad, prior_theta_rad, prior_phi_rad the
+                                  pose fit used (empty unless `vision.pose = "attitude_prior"`)
     frames/000123_<exposure_us>_L.png, …_R.png
                                   the pair, lossless 8-bit BGR PNG (OpenCV; SUB filter, zlib
                                   Huffman-only: the cameras' per-pixel sensor noise leaves
                                   nothing for LZ matching, so this is within 5 % of the
                                   smallest deflate and 2–4× faster)
-    frames/meta.json              format version, the inlier threshold the station used, the
-                                  image size, counts and bytes written
+    frames/meta.json              format version, the inlier threshold and `pose` method the
+                                  station used, the image size, counts and bytes written
 
 Size: a 320×240 pair with the default 2-grey-level sensor noise is ≈ 0.22 MB (the noise's
 entropy alone is ≈ 0.18 MB per pair); 30 s at 18 FPS (546 pairs) ≈ 120 MB, against 250 MB raw.

@@ -9,8 +9,11 @@ the vehicle). Replay runs every pair, in the order received, through a fresh
 - with the station's own estimates (frames/index.csv): with the same calibration and inlier
   threshold the replay is **bit-identical** (max |replay − recorded| = 0), which is what makes
   a recording a regression test of the vision code;
-- with the fixes MCU2 received (fixes.csv: float32 as VISION_POSITION_ESTIMATE carries them);
-- with truth interpolated linearly at each exposure stamp (truth.csv is 100 Hz).
+- with what MCU2 received (float32, as the message carries it): for a recording of the default
+  `vision.pose = "centroid"`, the LANDING_TARGET sightings in modem.tlog (target centre, body
+  frame); for the 6-DoF options, the positions in fixes.csv;
+- with truth interpolated linearly at each exposure stamp (truth.csv is 100 Hz) — for a
+  sighting, the target centre in the true body frame, Rᵀ(c − ξ).
 
 Truth is read here only to score the replay after the fact: the pipeline never sees it, as in
 a live session. Different settings (`--inlier-threshold`, `--vertex-noise`, another
@@ -34,8 +37,10 @@ from groundstation.vision.stereo_pipeline import (
     resolve_inlier_threshold,
 )
 from groundstation.vision_processor import VisionProcessor
+from protocol import mavlink_mapping as mm
 from protocol.frames import euler_zyx_to_R
 from protocol.target import TargetGeometry
+from protocol.tlog import TlogReader
 
 Vec3 = tuple[float, float, float]
 REPLAY_COLUMNS = ["index", "exposure_us", "located", "reason", "x_m", "y_m", "z_m", "yaw_rad",
@@ -67,6 +72,8 @@ class ReplayReport:
     recorded_threshold_px: float | None
     rows: list[ReplayRow] = field(default_factory=list)
     wall_s: float = 0.0
+    # "centroid": the rows hold the target centre in the body frame (truth likewise).
+    pose: str = "6dof"
 
     @property
     def frames(self) -> int:
@@ -103,8 +110,11 @@ class ReplayReport:
         return float(rms[0]), float(rms[1]), float(rms[2])
 
 
-def read_truth(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """truth.csv → (t_us int64, positions N×3 m); None if the file is absent."""
+Truth = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def read_truth(path: Path) -> Truth | None:
+    """truth.csv → (t_us int64, positions N×3 m, Euler (ψ, θ, φ) N×3 rad); None if absent."""
     if not path.is_file():
         return None
     try:
@@ -112,18 +122,52 @@ def read_truth(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
             rows = list(csv.DictReader(f))
         t = np.array([round(float(r["t_s"]) * 1e6) for r in rows], dtype=np.int64)
         pos = np.array([[float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows])
+        eul = np.array([[float(r["psi_rad"]), float(r["theta_rad"]), float(r["phi_rad"])]
+                        for r in rows])
     except (OSError, KeyError, TypeError, ValueError, UnicodeDecodeError) as exc:
         raise RecordingError(f"{path} unreadable: {exc}") from None
-    return (t, pos) if len(t) else None
+    return (t, pos, eul) if len(t) else None
 
 
-def truth_at(truth: tuple[np.ndarray, np.ndarray], t_us: int) -> Vec3 | None:
+def truth_at(truth: Truth, t_us: int) -> Vec3 | None:
     """Truth position interpolated linearly at `t_us`; None outside the recorded span."""
-    t, pos = truth
+    t, pos, _ = truth
     if t_us < t[0] or t_us > t[-1]:
         return None
     x, y, z = (float(np.interp(t_us, t, pos[:, k])) for k in range(3))
     return x, y, z
+
+
+def truth_sighting_at(truth: Truth, t_us: int, centre_m: Vec3) -> Vec3 | None:
+    """The target centre in the true body frame at `t_us`, Rᵀ(c − ξ) (linear interpolation
+    of position and Euler angles at 100 Hz: ≪ 0.1 mm between rows in a hover)."""
+    t, _, eul = truth
+    pos = truth_at(truth, t_us)
+    if pos is None:
+        return None
+    psi = float(np.interp(t_us, t, np.unwrap(eul[:, 0])))
+    theta, phi = (float(np.interp(t_us, t, eul[:, k])) for k in (1, 2))
+    v = euler_zyx_to_R(psi, theta, phi).T @ (np.asarray(centre_m) - np.asarray(pos))
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def read_sightings(path: Path) -> dict[int, Vec3]:
+    """modem.tlog → {exposure µs: body-frame target centre} of the LANDING_TARGET sightings
+    MCU2 received (first copy; the tlog holds uplink frames at their arrival)."""
+    out: dict[int, Vec3] = {}
+    if not path.is_file():
+        return out
+    try:
+        for _, msg in TlogReader(path):
+            if msg.get_type() == "LANDING_TARGET":
+                try:
+                    sg = mm.msg_to_target_sighting(msg)
+                except ValueError:
+                    continue
+                out.setdefault(sg.exposure_us, sg.position_body_m)
+    except (OSError, ValueError) as exc:
+        raise RecordingError(f"{path} unreadable: {exc}") from None
+    return out
 
 
 def read_fixes(path: Path) -> dict[int, Vec3]:
@@ -179,12 +223,16 @@ def replay_session(dir_: str | Path, calibration: str | Path | None = None,
         tau = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
     prior_std_deg = float(rec.meta.get("attitude_prior_std_deg",
                                        DEFAULT_ATTITUDE_PRIOR_STD_DEG))
-    vision = VisionProcessor(calib, target or TargetGeometry(), tau,
-                             attitude_prior_std_rad=math.radians(prior_std_deg))
+    pose = str(rec.meta.get("pose", "6dof"))  # recordings before "pose" held 6-DoF fixes
+    target = target or TargetGeometry()
+    vision = VisionProcessor(calib, target, tau,
+                             attitude_prior_std_rad=math.radians(prior_std_deg), pose=pose)
     truth = read_truth(session / "truth.csv")
-    fixes = read_fixes(session / "fixes.csv")
+    centroid = pose == "centroid"
+    fixes = (read_sightings(session / "modem.tlog") if centroid
+             else read_fixes(session / "fixes.csv"))
     report = ReplayReport(session, calib_path, tau,
-                          None if recorded_tau is None else float(recorded_tau))
+                          None if recorded_tau is None else float(recorded_tau), pose=pose)
     w, h = calib.image_size
     t0 = time.perf_counter()
     for fr in rec.frames:
@@ -194,11 +242,17 @@ def replay_session(dir_: str | Path, calibration: str | Path | None = None,
                                  f"calibration {calib_path} is for {w}×{h}")
         prior = None if fr.attitude_prior is None else euler_zyx_to_R(*fr.attitude_prior)
         res = vision.process(fr.exposure_us, left, right, prior)
-        m = res.measurement
-        report.rows.append(ReplayRow(
-            fr.index, fr.exposure_us, res.reason, None if m is None else m.position_m,
-            None if m is None else m.yaw_rad, fr.position_m, fixes.get(fr.exposure_us),
-            None if truth is None else truth_at(truth, fr.exposure_us)))
+        if centroid:
+            sg = res.sighting
+            vec, yaw = (None if sg is None else sg.position_body_m), None
+            true = None if truth is None else truth_sighting_at(truth, fr.exposure_us,
+                                                                 target.centre_m)
+        else:
+            m = res.measurement
+            vec, yaw = (None if m is None else m.position_m), (None if m is None else m.yaw_rad)
+            true = None if truth is None else truth_at(truth, fr.exposure_us)
+        report.rows.append(ReplayRow(fr.index, fr.exposure_us, res.reason, vec, yaw,
+                                     fr.position_m, fixes.get(fr.exposure_us), true))
     report.wall_s = time.perf_counter() - t0
     return report
 
@@ -235,7 +289,8 @@ def format_report(report: ReplayReport) -> str:
                 f" (recorded: {report.recorded_threshold_px:.4g} px)"
                 if report.recorded_threshold_px is not None else ""),
              f"{'':<18}{'frames':>8}{'located':>9}{'rms x mm':>10}{'rms y mm':>10}"
-             f"{'rms z mm':>10}   (error vs truth at exposure)"]
+             f"{'rms z mm':>10}   (error vs truth at exposure"
+             + (", target centre in the body frame)" if report.pose == "centroid" else ")")]
     for label, which in (("station (recorded)", "recorded"), ("replay", "replay")):
         lines.append(f"{label:<18}{report.frames:>8}{report.located(which):>9}"
                      + "".join(f"{s:>10}" for s in mm(report.rms_error_m(which))))
@@ -244,7 +299,8 @@ def format_report(report: ReplayReport) -> str:
                  f"{report.located_differently()} pairs located differently")
     d, n = report.max_diff_m("received")
     if n:
-        lines.append(f"max |replay − fixes.csv| = {d:.3g} m over the {n} fixes MCU2 received "
+        where = ("modem.tlog's LANDING_TARGET" if report.pose == "centroid" else "fixes.csv")
+        lines.append(f"max |replay − {where}| = {d:.3g} m over the {n} fixes MCU2 received "
                      "(float32, as sent)")
     rate = report.frames / report.wall_s if report.wall_s > 0 else math.inf
     lines.append(f"replayed {report.frames} pairs in {report.wall_s:.2f} s ({rate:.0f} pairs/s)")

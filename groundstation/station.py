@@ -1,11 +1,14 @@
-"""The ground PC of seed 000 as a MAVLink node: stereo frames in, VISION_POSITION_ESTIMATE up.
+"""The ground PC of seed 000 as a MAVLink node: stereo frames in, the target's position up.
 
-It turns each stereo pair into a fix (`VisionProcessor`), sends it as VISION_POSITION_ESTIMATE
-(usec = the frame's exposure time) and, every 18th frame (~1 Hz), its own HEARTBEAT as a GCS.
+It turns each stereo pair into a measurement (`VisionProcessor`) and sends it with the frame's
+exposure time: by default the target's gravity centre relative to the aircraft as
+LANDING_TARGET (body frame; MCU2 applies the attitude), or with `vision.pose = "6dof"` /
+`"attitude_prior"` the fitted position as VISION_POSITION_ESTIMATE; and, every 18th frame
+(~1 Hz), its own HEARTBEAT as a GCS.
 Its uplink is driven by frames only, so in lockstep sessions what it sends depends on nothing
 but the frames — the flight cannot depend on how fast the host runs. Telemetry coming down
 (ATTITUDE, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW, HEARTBEAT) feeds its status (for the live
-view) and, with `vision.use_attitude_prior`, the pose fit. It knows the aircraft only through
+view) and, with `vision.pose = "attitude_prior"`, the pose fit. It knows the aircraft only through
 frames and MAVLink: it never reads the simulator's truth.
 """
 
@@ -28,6 +31,7 @@ from protocol import signing as mavsign
 from protocol.frames import euler_zyx_to_R
 from protocol.mavlink_endpoint import MavlinkEndpoint
 from protocol.plausibility import PlausibilityLimits
+from protocol.records import TargetSighting
 from protocol.stats import FoldingFloats
 from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
@@ -67,9 +71,11 @@ class GroundStation:
         (`protocol.plausibility`); `signing_key` (32 bytes): sign every uplink frame and
         verify the GCS's (`groundstation.ingress`)."""
         self.params = params
+        self.target = target
         self.vision = VisionProcessor(calib, target, params.inlier_threshold(),
                                       attitude_prior_std_rad=math.radians(
-                                          params.attitude_prior_std_deg))
+                                          params.attitude_prior_std_deg),
+                                      pose=params.pose)
         self.mav = mavlink2.MAVLink(None, GCS_SYSID, GCS_COMPID)
         # Signing timestamps: fixed start without a clock (bit-identical lockstep logs),
         # the wall clock in realtime (frames of an earlier session are then stale).
@@ -95,20 +101,29 @@ class GroundStation:
         """Process one stereo pair; return the uplink datagrams it causes (in send order)."""
         self.frames += 1
         prior = None
-        if self.params.use_attitude_prior and self.status.attitude is not None:
+        if self.params.pose == "attitude_prior" and self.status.attitude is not None:
             prior = euler_zyx_to_R(*self.status.attitude)
         res = self.vision.process(exposure_us, left, right, prior)
         self.results.append(res)
         self.cpu_ms.append(res.cpu_ms)
         if self.recorder is not None:
-            m = res.measurement
-            # What a replay needs to weigh the recorded priors as the station did.
+            # What a replay needs to measure and weigh as the station did.
             self.recorder.meta["attitude_prior_std_deg"] = self.params.attitude_prior_std_deg
-            self.recorder.record(exposure_us, left, right, m.position_m if m else None,
-                                 m.yaw_rad if m else None, res.reason,
+            self.recorder.meta["pose"] = self.params.pose
+            if self.params.pose == "centroid":
+                sg = res.sighting
+                vec, yaw = (sg.position_body_m if sg else None), None
+            else:
+                m = res.measurement
+                vec, yaw = (m.position_m if m else None), (m.yaw_rad if m else None)
+            self.recorder.record(exposure_us, left, right, vec, yaw, res.reason,
                                  self.status.attitude if prior is not None else None)
         out: list[bytes] = []
-        if res.measurement is not None:
+        if self.params.pose == "centroid":
+            if res.sighting is not None:
+                self.status.last_fix = self._display_position(res.sighting)
+                out.append(bytes(mm.target_sighting_to_msg(res.sighting).pack(self.mav)))
+        elif res.measurement is not None:
             self.status.last_fix = res.measurement.position_m
             out.append(bytes(mm.vision_position_to_msg(res.measurement).pack(self.mav)))
         if self.frames % HEARTBEAT_EVERY_FRAMES == 1:
@@ -118,6 +133,15 @@ class GroundStation:
                 req = mm.timesync_request(self.clock_us())
                 out.append(bytes(mm.timesync_to_msg(req).pack(self.mav)))
         return out
+
+    def _display_position(self, s: TargetSighting) -> tuple[float, float, float] | None:
+        """For the status view only: the sighting as a position with the last ATTITUDE
+        telemetry (the vehicle flies on its own, exposure-time attitude)."""
+        if self.status.attitude is None:
+            return None
+        R = euler_zyx_to_R(*self.status.attitude)
+        p = np.asarray(self.target.centre_m) - R @ np.asarray(s.position_body_m)
+        return (float(p[0]), float(p[1]), float(p[2]))
 
     def on_downlink(self, frame: bytes) -> None:
         """Telemetry datagram from the vehicle."""

@@ -1,8 +1,11 @@
-"""The ground PC's per-frame job: a stereo pair in, a position fix (or a clean "not found") out.
+"""The ground PC's per-frame job: a stereo pair in, a measurement (or a clean "not found") out.
 
 Detection of the target's 8 vertices in each image (`vision.detection`), then the paper's
 stereo chain (`vision.stereo_pipeline`: inliers under the calibrated epipolar geometry,
-Hartley–Sturm correction, linear triangulation, pose from the known target). The fix carries
+Hartley–Sturm correction, linear triangulation). Its result is the target's gravity centre
+relative to the aircraft (`TargetSighting`, body frame: the paper's measurement, which MCU2
+turns into a position with the IMU's attitude) and, from the 6-DoF fit of the known target, a
+position of the aircraft (`PositionMeasurement`, the `vision.pose = "6dof"` option). Both carry
 the frame's *exposure* stamp, which MCU2's latency-aware filter needs. The ground station knows
 the aircraft only through these frames: it never reads the simulator's truth.
 """
@@ -24,11 +27,13 @@ from groundstation.vision.detection import (
 )
 from groundstation.vision.stereo_pipeline import (
     DEFAULT_ATTITUDE_PRIOR_STD_DEG,
+    MIN_INLIERS,
+    MIN_INLIERS_CENTRE,
     StereoFix,
     locate_from_points,
     resolve_inlier_threshold,
 )
-from protocol.records import PositionMeasurement
+from protocol.records import PositionMeasurement, TargetSighting
 from protocol.target import TargetGeometry
 
 
@@ -37,12 +42,13 @@ class VisionResult:
     """Outcome of one stereo pair."""
 
     exposure_us: int
-    measurement: PositionMeasurement | None
+    measurement: PositionMeasurement | None  # the 6-DoF (or attitude-prior) fit
     fix: StereoFix | None
     reason: str  # "ok" or why the target was not found
     cpu_ms: float  # host time spent on detection + geometry
     detect_ms: float = float("nan")  # of which: detection in both images
     locate_ms: float = float("nan")  # of which: the stereo geometry (nan if not reached)
+    sighting: TargetSighting | None = None  # the gravity centre, body frame (the default)
 
 
 class VisionProcessor:
@@ -56,8 +62,8 @@ class VisionProcessor:
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
                  inlier_threshold_px: float | None = None, *,
                  vertex_noise_px: float | None = None,
-                 attitude_prior_std_rad: float = math.radians(DEFAULT_ATTITUDE_PRIOR_STD_DEG)
-                 ) -> None:
+                 attitude_prior_std_rad: float = math.radians(DEFAULT_ATTITUDE_PRIOR_STD_DEG),
+                 pose: str = "centroid") -> None:
         """`inlier_threshold_px`: Sampson-distance threshold (px) of the epipolar inlier test,
         as given; or, by default, τ = 3.29 σ for the vertex noise σ = `vertex_noise_px`
         (default 0.6 px, τ = 1.97 px) — the chi-square rule of `stereo_pipeline`. Give σ for
@@ -66,6 +72,9 @@ class VisionProcessor:
         `stereo_pipeline.locate_from_points`)."""
         self.calib = calib
         self.target = target
+        # "centroid": a pair counts as located when it gives the target's gravity centre (a
+        # sighting); "6dof" / "attitude_prior": when it gives the fitted position.
+        self.pose = pose
         self.inlier_threshold_px = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
         self.attitude_prior_std_rad = float(attitude_prior_std_rad)
         self.frames = 0
@@ -137,10 +146,14 @@ class VisionProcessor:
         elif dr is None or dr.vertices_px is None:
             reason = f"right image: {dr.reason if dr else 'not processed'}"
         else:
+            centroid = self.pose == "centroid"
             fix = locate_from_points(dl.vertices_px, dr.vertices_px, self.calib, self.target,
                                      self.inlier_threshold_px, attitude_prior=attitude_prior,
-                                     attitude_prior_std_rad=self.attitude_prior_std_rad)
+                                     attitude_prior_std_rad=self.attitude_prior_std_rad,
+                                     min_inliers=MIN_INLIERS_CENTRE if centroid else MIN_INLIERS)
             reason = "ok" if fix is not None else "not found: too few epipolar inliers"
+            if fix is not None and centroid and not np.isfinite(fix.target_body_m).all():
+                fix, reason = None, "not found: no centre from the inliers"
         t2 = time.perf_counter()
         cpu_ms = (t2 - t0) * 1e3
         detect_ms = (t1 - t0) * 1e3
@@ -151,6 +164,20 @@ class VisionProcessor:
             return VisionResult(exposure_us, None, None, reason, cpu_ms, detect_ms, locate_ms)
         self.located += 1
         p = fix.position_m
-        meas = PositionMeasurement(exposure_us, (float(p[0]), float(p[1]), float(p[2])),
-                                   float(fix.yaw_rad), "stereo")
-        return VisionResult(exposure_us, meas, fix, "ok", cpu_ms, detect_ms, locate_ms)
+        meas = None if fix.inliers < MIN_INLIERS else PositionMeasurement(
+            exposure_us, (float(p[0]), float(p[1]), float(p[2])), float(fix.yaw_rad), "stereo")
+        return VisionResult(exposure_us, meas, fix, "ok", cpu_ms, detect_ms, locate_ms,
+                            self._sighting(exposure_us, fix))
+
+    def _sighting(self, exposure_us: int, fix: StereoFix) -> TargetSighting | None:
+        """The gravity centre of `fix` as a sighting (None when it has no centre)."""
+        if not np.isfinite(fix.target_body_m).all():
+            return None
+        cx, cy, cz = (float(v) for v in fix.target_camera_m)
+        d = math.sqrt(cx * cx + cy * cy + cz * cz)
+        t = self.target
+        return TargetSighting(
+            exposure_us, tuple(float(v) for v in fix.target_body_m),  # type: ignore[arg-type]
+            angle_x_rad=math.atan2(cx, cz), angle_y_rad=math.atan2(cy, cz), distance_m=d,
+            size_x_rad=2.0 * math.atan2(0.5 * t.outer_width_m, d),
+            size_y_rad=2.0 * math.atan2(0.5 * t.outer_height_m, d))

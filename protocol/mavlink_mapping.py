@@ -39,7 +39,7 @@ from protocol.frames import (
     paper_to_ned,
     quat_to_euler_zyx,
 )
-from protocol.records import AttitudeEstimate, ImuSample, PositionMeasurement
+from protocol.records import AttitudeEstimate, ImuSample, PositionMeasurement, TargetSighting
 from protocol.telemetry_records import (
     CommandAck,
     CommandLong,
@@ -242,6 +242,58 @@ def msg_to_position_covariance(msg: Message) -> np.ndarray | None:
     for (i, j), k in _COV_XYZ.items():
         c[i, j] = c[j, i] = cov[k]
     return PAPER_TO_NED.T @ c @ PAPER_TO_NED
+
+
+# ------------------------------------------------------------------------------------------
+# LANDING_TARGET (uplink: ground station → MCU2), the paper's measurement
+
+LANDING_TARGET_FRAME = mavlink2.MAV_FRAME_BODY_FRD
+
+
+def target_sighting_to_msg(rec: TargetSighting) -> mavlink2.MAVLink_landing_target_message:
+    """TargetSighting → LANDING_TARGET (``time_usec`` = exposure, MAV_FRAME_BODY_FRD).
+
+    The common dialect's message for "a target seen in the vehicle's own frame" (precision
+    landing uses it the same way): x, y, z the target centre in body FRD (paper body → FRD
+    through `protocol.frames`), ``position_valid`` = 1, type VISION_FIDUCIAL. The target's
+    orientation is not measured (the IMU gives the aircraft's): ``q`` is sent as (0, 0, 0, 0),
+    not a valid quaternion — "unknown", never a claimed zero rotation.
+    """
+    x, y, z = paper_to_ned(_vec3(rec.position_body_m))  # paper body → FRD: the same map
+    return mavlink2.MAVLink_landing_target_message(
+        time_usec=_usec(rec.exposure_us, "exposure_us"),
+        target_num=0,
+        frame=LANDING_TARGET_FRAME,
+        angle_x=float(rec.angle_x_rad),
+        angle_y=float(rec.angle_y_rad),
+        distance=float(rec.distance_m),
+        size_x=float(rec.size_x_rad),
+        size_y=float(rec.size_y_rad),
+        x=x,
+        y=y,
+        z=z,
+        q=(0.0, 0.0, 0.0, 0.0),
+        type=mavlink2.LANDING_TARGET_TYPE_VISION_FIDUCIAL,
+        position_valid=1,
+    )
+
+
+def msg_to_target_sighting(msg: Message, source: str = "stereo") -> TargetSighting:
+    """LANDING_TARGET → TargetSighting (paper body frame). Only a body-FRD position with
+    ``position_valid`` set is a sighting; anything else raises ValueError."""
+    _expect(msg, "LANDING_TARGET")
+    if int(msg.frame) != LANDING_TARGET_FRAME or int(msg.position_valid) != 1:
+        raise ValueError("LANDING_TARGET without a valid body-FRD position")
+    return TargetSighting(
+        exposure_us=int(msg.time_usec),
+        position_body_m=ned_to_paper((msg.x, msg.y, msg.z)),
+        angle_x_rad=float(msg.angle_x),
+        angle_y_rad=float(msg.angle_y),
+        distance_m=float(msg.distance),
+        size_x_rad=float(msg.size_x),
+        size_y_rad=float(msg.size_y),
+        source=source,
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -846,6 +898,7 @@ def msg_to_truth(msg: Message, origin: GeoOrigin = GeoOrigin()) -> VehicleTruth:
 
 _TO_MSG = {
     PositionMeasurement: vision_position_to_msg,
+    TargetSighting: target_sighting_to_msg,
     AttitudeEstimate: attitude_to_msg,
     ImuSample: imu_to_msg,
     LocalPosition: local_position_to_msg,
@@ -865,6 +918,7 @@ _TO_MSG = {
 
 _FROM_MSG = {
     "VISION_POSITION_ESTIMATE": msg_to_vision_position,
+    "LANDING_TARGET": msg_to_target_sighting,
     "ATTITUDE": msg_to_attitude,
     "HIGHRES_IMU": msg_to_imu,
     "LOCAL_POSITION_NED": msg_to_local_position,

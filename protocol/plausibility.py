@@ -12,8 +12,8 @@ in the session TOML, `--set plausibility.max_position_m=…`):
     max_rate_rad_s      |ω| of an angular rate in telemetry (default 50 rad/s)
     max_force_n         |u_x|, |u_y| of a lateral command on the CAN bus (default 100 N;
                         the CAN decoder uses the defaults: it has no configuration)
-    max_fix_age_us      a VISION_POSITION_ESTIMATE whose exposure is older than this at
-                        arrival is stale (default 1 s; the real path is ~40 ms)
+    max_fix_age_us      a VISION_POSITION_ESTIMATE or LANDING_TARGET whose exposure is older
+                        than this at arrival is stale (default 1 s; the real path is ~40 ms)
     max_future_us       … and one stamped later than arrival + this is from the future
                         (default 50 ms: the stamps are the vehicle's own clock)
     max_command_param   |param| of a COMMAND_LONG (default 1e7; NaN is allowed there: it
@@ -41,7 +41,7 @@ Message = mavlink2.MAVLink_message
 
 # What the vehicle takes on its uplink; anything else is counted "unsupported".
 UPLINK_TYPES = frozenset({
-    "VISION_POSITION_ESTIMATE", "HEARTBEAT", "TIMESYNC", "COMMAND_LONG",
+    "VISION_POSITION_ESTIMATE", "LANDING_TARGET", "HEARTBEAT", "TIMESYNC", "COMMAND_LONG",
     "SET_POSITION_TARGET_LOCAL_NED", "PARAM_SET", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ",
 })
 # Uplink messages that name a target system/component.
@@ -125,6 +125,15 @@ def check_uplink(msg: Message, now_us: int, limits: PlausibilityLimits, sysid: i
         if math.isinf(msg.yaw):  # NaN yaw = "not measured"
             raise Rejected("nan", "yaw is inf")
         check_timestamp(int(msg.usec), now_us, limits, "exposure")
+    elif kind == "LANDING_TARGET":
+        # Only what MCU2 flies on: a valid target position in the body frame (FRD).
+        if int(msg.frame) != mavlink2.MAV_FRAME_BODY_FRD or int(msg.position_valid) != 1:
+            raise Rejected("unsupported", f"LANDING_TARGET frame {int(msg.frame)}, "
+                           f"position_valid {int(msg.position_valid)}")
+        bounded((msg.x, msg.y, msg.z), limits.max_position_m, "target position")
+        finite((msg.angle_x, msg.angle_y, msg.distance, msg.size_x, msg.size_y),
+               "target angles")
+        check_timestamp(int(msg.time_usec), now_us, limits, "exposure")
     elif kind == "COMMAND_LONG":
         params = [float(getattr(msg, f"param{i}")) for i in range(1, 8)]
         for p in params:

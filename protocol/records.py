@@ -32,6 +32,27 @@ class PositionMeasurement:
 
 
 @dataclass(frozen=True, slots=True)
+class TargetSighting:
+    """Where the cameras saw the target's gravity centre, relative to the aircraft, at the
+    exposure — the paper's stereo measurement, before any attitude is applied.
+
+    position_body_m: the centre in the *body* frame (paper axes: x to M1, y to M4, z up), m.
+    angle_x_rad, angle_y_rad: its angular offset from the left camera's optical axis (image x
+    right, y down); distance_m: from the left camera; size_x_rad, size_y_rad: the target's
+    angular size — LANDING_TARGET's descriptive fields.
+    """
+
+    exposure_us: int
+    position_body_m: tuple[float, float, float]
+    angle_x_rad: float = 0.0
+    angle_y_rad: float = 0.0
+    distance_m: float = 0.0
+    size_x_rad: float = 0.0
+    size_y_rad: float = 0.0
+    source: str = "stereo"
+
+
+@dataclass(frozen=True, slots=True)
 class AttitudeEstimate:
     """MCU1's attitude estimate (ψ, θ, φ) and Euler rates, at time t_us."""
 
@@ -56,6 +77,16 @@ class AltitudeEstimate:
     t_us: int
     z_m: float
     vz_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class AccelerationEstimate:
+    """MCU2's vision-only estimate of the inertial acceleration (scenario frame, m/s²), for
+    MCU1's accelerometer compensation (the accelerometer feels a + g, not g)."""
+
+    t_us: int
+    accel_m_s2: tuple[float, float, float]
+    std_m_s2: float  # σ of each component
 
 
 @dataclass(frozen=True, slots=True)

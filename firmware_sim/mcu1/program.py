@@ -36,7 +36,13 @@ from firmware_sim.mcu1.blind_descent import BlindDescent
 from firmware_sim.mcu1.imu_failsafe import ImuFailsafe
 from firmware_sim.mcu1.mixer import MainRotorMixer, lateral_thrusts
 from firmware_sim.vehicle.params import VehicleParams
-from protocol.records import AltitudeEstimate, FailsafeCommand, ImuSample, LateralCommand
+from protocol.records import (
+    AccelerationEstimate,
+    AltitudeEstimate,
+    FailsafeCommand,
+    ImuSample,
+    LateralCommand,
+)
 
 
 class Mcu1:
@@ -97,8 +103,13 @@ class Mcu1:
             if self.imu_fs.accept(now_us, s):
                 self.latest_imu = s
 
+    def align(self, samples: list[ImuSample]) -> None:
+        """Ground alignment before the flight on IMU samples taken at rest (attitude, gyro
+        bias: `AttitudeEstimator.align`)."""
+        self.estimator.align(samples)
+
     def on_can(self, now_us: int, msg: can.Message) -> None:
-        """CAN receive from MCU2: lateral forces and altitude estimate."""
+        """CAN receive from MCU2: lateral forces, altitude and acceleration estimates."""
         try:
             rec = can_frames.decode(msg, now_us)
         except ValueError as err:
@@ -112,6 +123,8 @@ class Mcu1:
                 self._mix(*self._last_wrench)
         elif isinstance(rec, AltitudeEstimate):
             self.altitude = rec
+        elif isinstance(rec, AccelerationEstimate):
+            self.estimator.set_acceleration(now_us, rec.accel_m_s2, rec.std_m_s2)
         elif isinstance(rec, FailsafeCommand) and rec.action == "land":
             if self.armed and not self.landing:
                 self.land()  # MCU2's vision failsafe: no fixes for too long

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from firmware_sim.mcu1.attitude_estimator import inv3
+from firmware_sim.control.small_matrix import inv3
 
 
 @dataclass

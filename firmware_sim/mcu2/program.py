@@ -1,7 +1,10 @@
 """MCU2's program: the vision-rate lateral loop of seed 000 (section VI-B).
 
-On each position measurement (one per camera frame, ~18 FPS / 55 ms, arriving by modem):
-the latency-aware Kalman filter estimates position and velocity *now*; the position sPD
+On each position measurement (one per camera frame, ~18 FPS / 55 ms, arriving by modem) —
+the ground PC's sighting of the target relative to the aircraft, turned into a position with
+MCU1's attitude at the exposure (`target_fix.py`), or, with the 6-DoF option or the ideal
+sensor, a position already — the latency-aware Kalman filter estimates position and velocity
+*now*; the position sPD
 (67)–(68) with b1..b4 and σ_b gives the horizontal forces in the scenario frame, with the drag
 term compensated; they are rotated into the body frame by MCU1's yaw (received over CAN) and
 realised by the lateral rotors, each pair pushing one way (u_x = f5 − f7, u_y = f8 − f6).
@@ -21,13 +24,20 @@ from firmware_sim import can_frames
 from firmware_sim.config import ControlGains, FailsafeParams, Mcu2Params
 from firmware_sim.events import EventSink
 from firmware_sim.mcu1.mixer import lateral_thrusts
+from firmware_sim.mcu2.acceleration_observer import AccelerationObserver
 from firmware_sim.mcu2.lateral_loop import position_spd
 from firmware_sim.mcu2.position_estimator import LatencyAwarePositionFilter, PositionEstimate
+from firmware_sim.mcu2.target_fix import AttitudeHistory, position_from_sighting
 from firmware_sim.mcu2.vision_failsafe import VisionFailsafe
 from firmware_sim.vehicle.params import VehicleParams
 from firmware_sim.vehicle.rotors import LATERAL, MotorMap
 from protocol.frames import euler_zyx_to_R
-from protocol.records import AttitudeEstimate, FailsafeCommand, PositionMeasurement
+from protocol.records import (
+    AttitudeEstimate,
+    FailsafeCommand,
+    PositionMeasurement,
+    TargetSighting,
+)
 
 
 class Mcu2:
@@ -38,7 +48,8 @@ class Mcu2:
                  send_can: Callable[[int, can.Message], None],
                  setpoint: tuple[float, float, float],
                  failsafe: FailsafeParams | None = None,
-                 on_event: EventSink | None = None) -> None:
+                 on_event: EventSink | None = None,
+                 target_centre_m: tuple[float, float, float] = (0.0, 0.0, 0.6)) -> None:
         self.p = params
         self.gains = gains
         self.mass = vehicle.mass_kg
@@ -49,7 +60,13 @@ class Mcu2:
         self.setpoint = setpoint
         self.filter = LatencyAwarePositionFilter(params.accel_noise_m_s2,
                                                  params.measurement_noise_m)
+        # Vision-only acceleration for MCU1's accelerometer (CAN 0x113).
+        self.accel_observer = AccelerationObserver(params.jerk_noise_m_s3,
+                                                   params.measurement_noise_m)
         self.euler = (0.0, 0.0, 0.0)  # MCU1's (ψ, θ, φ), over CAN
+        self.attitude_history = AttitudeHistory(age_us=params.attitude_age_us)
+        self.target_centre_m = target_centre_m
+        self.sightings_without_attitude = 0  # no attitude at the exposure: fix not used
         self.g = vehicle.gravity_m_s2
         self.accel_cmd = (0.0, 0.0, 0.0)
         self.u = (0.0, 0.0)
@@ -75,6 +92,7 @@ class Mcu2:
             return
         if isinstance(rec, AttitudeEstimate):
             self.euler = rec.euler_rad
+            self.attitude_history.add(now_us, rec.euler_rad)
         elif isinstance(rec, FailsafeCommand) and rec.action == "disarm":
             self.set_armed(False)  # MCU1 landed: all motors off
         else:
@@ -117,11 +135,32 @@ class Mcu2:
                 self.set_pwm(i, self.maps[i].pwm_min)
             self.u = (0.0, 0.0)
 
-    def lateral_loop(self, now_us: int, meas: PositionMeasurement) -> None:
-        """One release, triggered by a position fix."""
+    def fix_from(self, rec: PositionMeasurement | TargetSighting
+                 ) -> PositionMeasurement | None:
+        """The position a received measurement gives: a sighting through MCU1's attitude at
+        its exposure (None, counted, when the history does not cover it)."""
+        if isinstance(rec, PositionMeasurement):
+            return rec
+        euler = self.attitude_history.at(rec.exposure_us)
+        if euler is None:
+            self.sightings_without_attitude += 1
+            return None
+        return position_from_sighting(rec, euler, self.target_centre_m)
+
+    def lateral_loop(self, now_us: int, rec: PositionMeasurement | TargetSighting
+                     ) -> PositionMeasurement | None:
+        """One release, triggered by a position fix or a sighting; returns the position it
+        gave (None when a sighting had no attitude at its exposure)."""
+        meas = self.fix_from(rec)
+        if meas is None:
+            return None
         if not self.filter.update(meas.exposure_us, meas.position_m, self.accel_cmd):
-            return
+            return meas  # older than the filter (reordered): received, not used
         self.used_fixes += 1
+        if self.accel_observer.update(meas.exposure_us, meas.position_m):
+            ax, ay, az = self.accel_observer.acceleration
+            self.send_can(now_us, can_frames.acceleration_frame(
+                ax, ay, az, self.accel_observer.acceleration_std))
         change = self.vision_fs.on_fix(now_us)
         if change is not None:
             self.on_event("vision_recovered", "servo" if change == "recovered"
@@ -139,7 +178,7 @@ class Mcu2:
         self.accel_cmd = (ax, ay, 0.0)
         if not self.armed:
             self.send_can(now_us, can_frames.altitude_frame(z, vz))
-            return
+            return meas
         f = lateral_thrusts(u_x, u_y)
         pwm = [self.maps[i].pwm_for_thrust(fi) for i, fi in zip(LATERAL, f, strict=True)]
         for i, v in zip(LATERAL, pwm, strict=True):
@@ -150,6 +189,7 @@ class Mcu2:
         self.u = (fa[0] - fa[2], fa[3] - fa[1])
         self.send_can(now_us, can_frames.lateral_frame(*self.u))
         self.send_can(now_us, can_frames.altitude_frame(z, vz))
+        return meas
 
     def watchdog(self, now_us: int) -> None:
         """Periodic failsafe check (MCU2's timer): vision stale → hold, then → descend."""

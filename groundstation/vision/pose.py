@@ -1,4 +1,12 @@
-"""From reconstructed vertices to the aircraft's pose in the scenario frame.
+"""From reconstructed vertices to where the target is, and to the aircraft's pose.
+
+The paper's method (section III, and the abstract's split of the work: "stereo vision for the
+3-D position, the IMU for the orientation"): the correlated points are the rectangles'
+vertices and their **gravity centre**; the centre's 3-D position relative to the cameras is
+what stereo measures well (≈ 1–3 mm per px laterally, a few cm per px in depth at 1.4 m), and
+the aircraft's orientation comes from its IMU. `target_centre_from_points` and
+`target_in_body` give that measurement; the rotation into the scenario frame needs the
+attitude *at the exposure* and happens on board (MCU2, `firmware_sim/mcu2/target_fix.py`).
 
 The 3-D vertices come out of triangulation (section III) in the left camera frame L. The
 target's geometry and placement are known (protocol/target.py): fitting the target-frame
@@ -15,6 +23,37 @@ import numpy as np
 
 from protocol.frames import R_to_euler_zyx
 from protocol.target import TargetGeometry
+
+# The 8 vertices (protocol/target.py order: outer TL, TR, BR, BL, inner TL, TR, BR, BL) form
+# four pairs symmetric about the common gravity centre: the midpoint of each is the centre.
+CENTRE_PAIRS = ((0, 2), (1, 3), (4, 6), (5, 7))
+
+
+def target_centre_from_points(points: np.ndarray, mask: np.ndarray | None = None
+                              ) -> tuple[np.ndarray, int] | None:
+    """The target's gravity centre (3,) from its reconstructed vertices, and the pairs used.
+
+    The mean of the midpoints of the opposite-vertex pairs (`CENTRE_PAIRS`) whose two ends
+    are both selected by `mask`: the centre for any such subset (each midpoint is the centre),
+    so a dropped outlier moves nothing but the noise. With all 8 vertices it is their
+    centroid. None when no complete pair is left.
+    """
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    sel = np.ones(len(P), dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+    mids = [0.5 * (P[i] + P[j]) for i, j in CENTRE_PAIRS if sel[i] and sel[j]]
+    if not mids:
+        return None
+    return np.mean(mids, axis=0), len(mids)
+
+
+def target_in_body(centre_left_cam: np.ndarray, R_BL: np.ndarray | None,
+                   T_BL: np.ndarray | None) -> np.ndarray:
+    """The target centre in the body frame, X_B = R_BL·X_L + T_BL (the left camera frame
+    itself when the calibration has no mount)."""
+    c = np.asarray(centre_left_cam, dtype=float).reshape(3)
+    if R_BL is None or T_BL is None:
+        return c
+    return np.asarray(R_BL, dtype=float) @ c + np.asarray(T_BL, dtype=float).reshape(3)
 
 
 def fit_rigid(points_a: np.ndarray, points_b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

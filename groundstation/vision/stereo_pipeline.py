@@ -10,11 +10,14 @@ The chain of sections II–III of the paper, for the 8 vertices of the target:
 3. move each inlier pair onto a pair of corresponding epipolar lines with the Hartley–Sturm
    optimal correction (eqs. 9–17);
 4. triangulate linearly (eqs. 18–19) with P1 = K1[I|0], P2 = K2[R|T];
-5. fit the known target geometry to the reconstructed vertices and turn the left camera's pose
-   into the aircraft's pose (pose.py).
+5. the target's gravity centre from the reconstructed vertices (pose.target_centre_from_points,
+   the paper's measurement: stereo for the position, the IMU for the attitude) in the camera
+   and body frames — and, as an option (`vision.pose = "6dof"`), the fit of the known target
+   geometry to the vertices, turned into the aircraft's 6-DoF pose (pose.py).
 
 On conditioning: the target is small (0.40 m) and 1.4 m away, so a 6-DoF fit cannot tell a
-slight tilt of the camera from a sideways slide — depth noise on the vertices becomes a large
+slight tilt of the camera from a sideways slide (which is why the default measurement is the
+centre, with the rotation left to the IMU on board) — depth noise on the vertices becomes a large
 lateral position error (≈ 0.11 m in x and 0.14 m in z at σ = 0.5 px at the hover point, against
 ≈ 2 mm / 12 mm / 1 mm with the attitude known). Pass `attitude_prior` (e.g. the IMU attitude
 from the ATTITUDE telemetry) to estimate the translation only; the paper's vision supplies the
@@ -41,8 +44,12 @@ for the noise the cameras really have (or pass an explicit `inlier_threshold_px`
 2 px threshold at σ = 2 px is only τ = 1σ: it rejects 32 % of correct pairs and loses more
 than half of the frames.
 
-Fewer than `MIN_INLIERS` usable vertices is a clean "not found" (None), never an exception:
-the estimator downstream simply has no measurement for this frame.
+Fewer than `min_inliers` usable vertices is a clean "not found" (None), never an exception:
+the estimator downstream simply has no measurement for this frame. The 6-DoF fit wants
+`MIN_INLIERS` = 6; the gravity centre needs only one complete pair of opposite vertices, and
+its pipeline asks for `MIN_INLIERS_CENTRE` = 4 (half the target), so that at σ = 1 px with the
+default τ (≈ 2σ, 5 % of correct pairs rejected) a frame is lost with probability ≈ 2·10⁻⁵
+instead of ≈ 7·10⁻³.
 
 Speed: the Sampson distances come out of the correction's own per-point set-up
 (optimal_triangulation.CorrectionFrame), which is then finished for the inliers only; the
@@ -70,11 +77,14 @@ from groundstation.vision.pose import (
     camera_pose_from_points,
     pose_with_attitude_prior,
     position_with_known_attitude,
+    target_centre_from_points,
+    target_in_body,
 )
 from groundstation.vision.triangulation import triangulate_consistent
 from protocol.target import TargetGeometry
 
 MIN_INLIERS = 6
+MIN_INLIERS_CENTRE = 4
 INLIER_CONFIDENCE = 0.999  # probability that the inlier test keeps a correct correspondence
 DEFAULT_VERTEX_NOISE_PX = 0.6  # assumed σ per vertex coordinate: τ = 1.97 px (module notes)
 # σ of MCU1's attitude as a pose prior: its tilt is 1–2° off while the aircraft accelerates
@@ -126,6 +136,12 @@ class StereoFix:
         far, in pixels, the measurements were from satisfying eq. (1).
     inlier_mask: (8,) booleans, the vertices used.
     rigid_fit_rms_m: RMS residual of the target-geometry fit to the reconstructed vertices.
+    target_camera_m: the target's gravity centre in the left camera frame (OpenCV axes), from
+        the complete opposite-vertex pairs among the inliers; without one, the centre of the
+        fitted target (≥ 3 inliers); NaN when neither exists.
+    target_body_m: the same point in the body frame (paper axes, through the mount).
+    centre_pairs: how many opposite-vertex pairs gave the centre (0–4; 0 with a finite
+        centre: it came from the fit).
     """
 
     position_m: np.ndarray
@@ -137,6 +153,9 @@ class StereoFix:
     fundamental_residual_px: float
     inlier_mask: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     rigid_fit_rms_m: float = float("nan")
+    target_camera_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    target_body_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    centre_pairs: int = 0
 
 
 def _undistort(uv: np.ndarray, K: np.ndarray, D: np.ndarray) -> np.ndarray:
@@ -202,8 +221,10 @@ def _locate(
     attitude_prior: np.ndarray | None = None,
     fixed_mask: np.ndarray | None = None,
     prior_std_rad: float = 0.0,
+    min_inliers: int = MIN_INLIERS,
 ) -> StereoFix | None:
-    """The pipeline body; `fixed_mask` bypasses inlier selection (for differentiation)."""
+    """The pipeline body; `fixed_mask` bypasses inlier selection (for differentiation).
+    With fewer than 3 inliers the 6-DoF fields (position, rotation) are NaN."""
     if rig.distorted:
         xl = _undistort(uv_left, rig.K1, rig.D1)
         xr = _undistort(uv_right, rig.K2, rig.D2)
@@ -225,7 +246,7 @@ def _locate(
     else:
         fm = np.asarray(fixed_mask, dtype=bool).tolist()
         keep = [k for k, i in enumerate(rows) if fm[i]]
-    if len(keep) < MIN_INLIERS or frame is None:
+    if len(keep) < max(2, min_inliers) or frame is None:
         return None
     idx = [rows[k] for k in keep]  # vertex numbers of the inliers
 
@@ -237,7 +258,7 @@ def _locate(
     front = ((X_L[:, 2] > 0) & (X_L @ rig.R2 + rig.T2 > 0)).tolist()
     if not all(front):
         idx = [i for i, ok in zip(idx, front, strict=True) if ok]
-        if len(idx) < MIN_INLIERS:
+        if len(idx) < max(2, min_inliers):
             return None
         X_L = X_L[front]
         x1c, x2c = x1c[front], x2c[front]
@@ -255,7 +276,25 @@ def _locate(
     reproj = math.sqrt(float((r1 * r1).sum() + (r2 * r2).sum()) / (2 * n_in))
     f_res = math.sqrt(sum(d[i] * d[i] for i in idx) / n_in)
 
+    centre = target_centre_from_points(pts_L, mask)
+    if centre is None:
+        c_L, c_B, pairs = np.full(3, np.nan), np.full(3, np.nan), 0
+    else:
+        c_L, pairs = centre
+        c_B = target_in_body(c_L, rig.R_BL, rig.T_BL)
+    if n_in < 3:  # the centre only: no rigid fit from two points
+        nan3 = np.full(3, np.nan)
+        return StereoFix(position_m=nan3, yaw_rad=math.nan, R_world_body=np.full((3, 3), np.nan),
+                         points_m=np.full((8, 3), np.nan), inliers=n_in,
+                         reprojection_error_px=reproj, fundamental_residual_px=f_res,
+                         inlier_mask=mask, target_camera_m=c_L, target_body_m=c_B,
+                         centre_pairs=pairs)
     C_L, R_wL, fit_rms = camera_pose_from_points(pts_L, target, mask)
+    if centre is None:
+        # No complete opposite pair: the fitted target's own centre (its translation in L),
+        # whose error is the fit's rotation error times the inliers' offset from the centre.
+        c_L = R_wL.T @ (np.asarray(target.centre_m, dtype=float) - C_L)
+        c_B = target_in_body(c_L, rig.R_BL, rig.T_BL)
     position, R_wB, yaw = body_pose_from_camera_pose(C_L, R_wL, rig.R_BL, rig.T_BL)
     if attitude_prior is not None and prior_std_rad > 0:
         # σ of the vertex noise the threshold stands for (τ = 3.29 σ, module notes).
@@ -281,6 +320,9 @@ def _locate(
         fundamental_residual_px=f_res,
         inlier_mask=mask,
         rigid_fit_rms_m=fit_rms,
+        target_camera_m=c_L,
+        target_body_m=c_B,
+        centre_pairs=pairs,
     )
 
 
@@ -310,6 +352,7 @@ def locate_from_points(
     *,
     vertex_noise_px: float | None = None,
     attitude_prior_std_rad: float = 0.0,
+    min_inliers: int = MIN_INLIERS,
 ) -> StereoFix | None:
     """The aircraft's pose from the 8 target vertices seen in both images (sections II–III).
 
@@ -335,14 +378,17 @@ def locate_from_points(
             threshold τ = 3.29 σ (`inlier_threshold_for_noise`); default
             DEFAULT_VERTEX_NOISE_PX. Not together with `inlier_threshold_px`.
 
+        min_inliers: fewer surviving vertices is "not found" (default `MIN_INLIERS` = 6, for
+            the 6-DoF fit; the gravity centre's pipeline asks `MIN_INLIERS_CENTRE`).
+
     Returns:
-        A StereoFix, or None when fewer than 6 vertices survive (not found).
+        A StereoFix, or None when fewer than `min_inliers` vertices survive (not found).
     """
     threshold = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
     uv_left = _check_points(uv_left, "uv_left")
     uv_right = _check_points(uv_right, "uv_right")
     return _locate(uv_left, uv_right, _rig_for(calib), target, threshold, attitude_prior,
-                   prior_std_rad=attitude_prior_std_rad)
+                   prior_std_rad=attitude_prior_std_rad, min_inliers=min_inliers)
 
 
 def position_std_first_order(
@@ -356,8 +402,13 @@ def position_std_first_order(
     attitude_prior: np.ndarray | None = None,
     *,
     vertex_noise_px: float | None = None,
+    quantity: str = "position",
 ) -> np.ndarray:
     """First-order standard deviation (3,) of the fix position under pixel noise σ.
+
+    `quantity`: "position" — the 6-DoF (or prior) fix of the body origin in the scenario
+    frame; "target_body" — the target's gravity centre in the body frame (the paper's
+    measurement, `StereoFix.target_body_m`, per body axis).
 
     Every coordinate of every vertex in both images is taken as perturbed by independent
     N(0, σ²) noise. The Jacobian J (3 × 32) of the whole `locate_from_points` mapping
@@ -369,10 +420,16 @@ def position_std_first_order(
 
     Raises ValueError if the unperturbed points give no fix.
     """
+    if quantity not in ("position", "target_body"):
+        raise ValueError(f"quantity must be 'position' or 'target_body', not {quantity!r}")
     threshold = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
     uv_left = _check_points(uv_left, "uv_left")
     uv_right = _check_points(uv_right, "uv_right")
     rig = _rig_for(calib)
+
+    def value(fix: StereoFix) -> np.ndarray:
+        return fix.position_m if quantity == "position" else fix.target_body_m
+
     nominal = _locate(uv_left, uv_right, rig, target, threshold, attitude_prior)
     if nominal is None:
         raise ValueError("no stereo fix at the given points: the bound is undefined")
@@ -390,6 +447,6 @@ def position_std_first_order(
             fm = _locate(minus[:8], minus[8:], rig, target, threshold, attitude_prior, mask)
             if fp is None or fm is None:
                 raise ValueError("fix lost under a perturbation of step_px; reduce step_px")
-            cols.append((fp.position_m - fm.position_m) / (2.0 * step_px))
+            cols.append((value(fp) - value(fm)) / (2.0 * step_px))
     J = np.column_stack(cols)  # (3, 2·2·inliers); unused vertices contribute nothing
     return float(sigma_px) * np.sqrt(np.sum(J * J, axis=1))

@@ -72,12 +72,12 @@ def test_tlog_reads_back_with_pymavlink_with_zero_bad_frames(lockstep_30s):
         assert msg._timestamp >= last  # stamps in order
         last = msg._timestamp
     assert bad == 0
-    for k in ("VISION_POSITION_ESTIMATE", "ATTITUDE", "HEARTBEAT", "SERVO_OUTPUT_RAW",
+    for k in ("LANDING_TARGET", "ATTITUDE", "HEARTBEAT", "SERVO_OUTPUT_RAW",
               "LOCAL_POSITION_NED"):
         assert kinds.get(k, 0) > 0, k
 
 
-def test_9600_baud_modem_serialises_each_vision_estimate_by_its_length(tmp_path):
+def test_9600_baud_modem_serialises_each_target_sighting_by_its_length(tmp_path):
     cfg = load_config(overrides=["session.duration_s=3", "modem.baud=9600",
                                  "modem.propagation_us=0"])
     s = InProcessSession(cfg, tmp_path)
@@ -86,10 +86,10 @@ def test_9600_baud_modem_serialises_each_vision_estimate_by_its_length(tmp_path)
     assert recs
     for r in recs:
         assert r.tx_end_us - r.tx_start_us == -(-r.nbytes * 10 * 1_000_000 // 9600)
-    # VISION_POSITION_ESTIMATE frames were on that link at their true length.
+    # LANDING_TARGET frames (the default fix) were on that link at their true length.
     m = mavutil.mavlink_connection(str(tmp_path / "modem.tlog"))
     lengths = set()
-    while (msg := m.recv_match(type="VISION_POSITION_ESTIMATE")) is not None:
+    while (msg := m.recv_match(type="LANDING_TARGET")) is not None:
         lengths.add(len(msg.get_msgbuf()))
     assert lengths and lengths <= {r.nbytes for r in recs}
 

@@ -10,7 +10,13 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from protocol import mavlink_mapping as mm
 from protocol.frames import quat_to_R, wrap_pi
-from protocol.records import AttitudeEstimate, ImuSample, LateralCommand, PositionMeasurement
+from protocol.records import (
+    AttitudeEstimate,
+    ImuSample,
+    LateralCommand,
+    PositionMeasurement,
+    TargetSighting,
+)
 from protocol.telemetry_records import (
     CommandAck,
     CommandLong,
@@ -375,6 +381,31 @@ def test_truth_quaternion_is_expressed_in_ned() -> None:
 # ------------------------------------------------------------------ dispatch and errors
 
 
+def test_landing_target_carries_the_body_frame_sighting_in_frd() -> None:
+    """LANDING_TARGET: time_usec = exposure, MAV_FRAME_BODY_FRD, position_valid; paper body
+    (x fwd, y left, z up) → FRD (x fwd, y right, z down) and back within float32."""
+    rec = TargetSighting(2_000_000_123, (-1.39, 0.012, -0.004), angle_x_rad=0.01,
+                         angle_y_rad=-0.02, distance_m=1.41, size_x_rad=0.28, size_y_rad=0.21)
+    msg = wire(mm.target_sighting_to_msg(rec))
+    assert msg.get_type() == "LANDING_TARGET"
+    assert msg.time_usec == rec.exposure_us
+    assert msg.frame == mavlink2.MAV_FRAME_BODY_FRD and msg.position_valid == 1
+    assert msg.type == mavlink2.LANDING_TARGET_TYPE_VISION_FIDUCIAL
+    assert (msg.x, msg.y, msg.z) == pytest.approx((-1.39, -0.012, 0.004), rel=1e-6)
+    assert list(msg.q) == [0.0, 0.0, 0.0, 0.0]  # target orientation not measured
+    back = mm.msg_to_target_sighting(msg)
+    assert back.exposure_us == rec.exposure_us
+    assert back.position_body_m == pytest.approx(rec.position_body_m, rel=1e-6)
+    assert back.distance_m == pytest.approx(1.41, rel=1e-6)
+
+
+def test_landing_target_in_another_frame_is_not_a_sighting() -> None:
+    msg = wire(mavlink2.MAVLink_landing_target_message(
+        10, 0, mavlink2.MAV_FRAME_LOCAL_NED, 0, 0, 1, 0, 0, 1.0, 2.0, 3.0, (1, 0, 0, 0), 0, 1))
+    with pytest.raises(ValueError, match="body-FRD"):
+        mm.msg_to_target_sighting(msg)
+
+
 def test_every_record_type_maps_both_ways_through_dispatch() -> None:
     records = [
         PositionMeasurement(1, (1, 2, 3), 0.1),
@@ -392,6 +423,7 @@ def test_every_record_type_maps_both_ways_through_dispatch() -> None:
         ParamRequestList(1, 1),
         ParamRequestRead(1, 1, "X"),
         StatusText("info", "hi"),
+        TargetSighting(5, (1.4, 0.0, 0.0)),
         VehicleTruth(7, (0, 0, 0), (0, 0, 0), (1, 0, 0, 0), (0, 0, 0), (0, 0, 9.81)),
     ]
     seen = set()
