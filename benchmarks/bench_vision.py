@@ -4,11 +4,14 @@
 
 For pixel noise σ ∈ {0, 0.25, 0.5, 1, 2} px (each target vertex displaced before drawing):
 renders stereo pairs at the hover point (0, 1.40, 0.60) m, runs the ground station's whole
-per-pair job (detection + geometry), and prints the RMS position error per axis, the
-first-order bound propagated from σ through the triangulation and pose fit, their ratio, the
-share of frames located, and the per-pair processing time (median, p99) on one core, with
-the medians of its two parts: detection in both images (det_us) and the stereo geometry
-(loc_us).
+per-pair job (detection + geometry), and prints the RMS error per body axis of the paper's
+measurement — the target's gravity centre relative to the aircraft (`vision.pose =
+"centroid"`, the default; body x sideways, y along the cameras' axis (depth), z up) — the
+first-order bound propagated from σ through the triangulation (numeric, `quantity =
+"target_body"`), the closed-form bound of docs/vision_bound.md, their ratio, the RMS of the
+6-DoF option's position for comparison, the share of frames located, and the per-pair
+processing time (median, p99) on one core, with the medians of its two parts: detection in
+both images (det_us) and the stereo geometry (loc_us).
 
 The ground station is configured for the noise it faces: its inlier test assumes the vertex
 noise σ_v = max(σ, 0.6 px) (0.6 px, τ = 1.97 px, is the default), so its Sampson threshold is
@@ -72,9 +75,11 @@ def main() -> int:
     R = euler_zyx_to_R(0.0, 0.0, 0.0)
     target = TargetGeometry()
     print(f"{'sigma_px':>8} {'tau_px':>6} {'rms_x_mm':>9} {'rms_y_mm':>9} {'rms_z_mm':>9} "
-          f"{'bound_x':>8} {'bound_y':>8} {'bound_z':>8} {'rms/bound':>9} "
+          f"{'bound_x':>8} {'bound_y':>8} {'bound_z':>8} {'closed_y':>8} {'ratio_x':>7} "
+          f"{'ratio_y':>7} {'ratio_z':>7} {'6dof_mm':>8} "
           f"{'located':>8} {'median_ms':>9} {'p99_ms':>7} {'det_us':>7} {'loc_us':>7} "
           f"{'tracked':>7} {'cold_ms':>7}")
+    centre = np.asarray(target.centre_m, dtype=float)
     for sigma in (0.0, 0.25, 0.5, 1.0, 2.0):
         rig = StereoRig.paper_default(options=RenderOptions(pixel_noise_px=sigma))
         calib = rig.calibration()
@@ -83,7 +88,7 @@ def main() -> int:
                                vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX))
         cold.redetect_every = 0  # tracking off: every pair fully detected
         rng = np.random.default_rng(1234)
-        errs, times, det, loc, cold_times = [], [], [], [], []
+        errs, errs6, times, det, loc, cold_times = [], [], [], [], [], []
         truth = rig.render_pair_with_truth(R, hover, rng)
         for k in range(args.frames):
             phase = 2.0 * np.pi * k * 0.055 / 4.0  # 55 ms frames on a 4 s period
@@ -99,24 +104,42 @@ def main() -> int:
             cold_times.append((time.perf_counter() - t0) * 1e3)
             det.append(res.detect_ms * 1e3)
             loc.append(res.locate_ms * 1e3)
+            if res.sighting is not None:
+                true_body = R_k.T @ (centre - pos)
+                errs.append(np.asarray(res.sighting.position_body_m) - true_body)
             if res.measurement is not None:
-                errs.append(np.asarray(res.measurement.position_m) - pos)
+                errs6.append(np.asarray(res.measurement.position_m) - pos)
         e = np.array(errs)
         rms = np.sqrt(np.mean(e**2, axis=0)) if len(e) else np.full(3, np.nan)
+        rms6 = float(np.sqrt(np.mean(np.sum(np.array(errs6)**2, axis=1)))) if errs6 else np.nan
         bound = (position_std_first_order(truth.left_true_px, truth.right_true_px, calib,
-                                          target, sigma) if sigma > 0 else np.zeros(3))
-        ratio = (np.linalg.norm(rms) / np.linalg.norm(bound)) if sigma > 0 else float("nan")
+                                          target, sigma, quantity="target_body")
+                 if sigma > 0 else np.zeros(3))
+        cam = hover + R @ rig.left.t_BC  # the left camera, looking along body −y
+        closed = centre_depth_bound(sigma, float(abs(cam[1] - centre[1])),
+                                    calib.K1[0, 0], float(np.linalg.norm(calib.T)))
+        ratio = rms / bound if sigma > 0 else np.full(3, np.nan)
         loc_ok = [x for x in loc if x == x]
         print(f"{sigma:8.2f} {vp.inlier_threshold_px:6.2f} {rms[0]*1e3:9.2f} {rms[1]*1e3:9.2f} "
               f"{rms[2]*1e3:9.2f} {bound[0]*1e3:8.2f} {bound[1]*1e3:8.2f} {bound[2]*1e3:8.2f} "
-              f"{ratio:9.2f} {len(e)/args.frames:8.1%} {np.median(times):9.2f} "
+              f"{closed*1e3:8.2f} {ratio[0]:7.2f} {ratio[1]:7.2f} {ratio[2]:7.2f} "
+              f"{rms6*1e3:8.1f} {len(e)/args.frames:8.1%} {np.median(times):9.2f} "
               f"{np.percentile(times, 99):7.2f} {np.median(det):7.0f} "
               f"{np.median(loc_ok) if loc_ok else float('nan'):7.0f} "
               f"{vp.tracked / args.frames:7.0%} {np.median(cold_times):7.2f}")
     print("bounds: first-order propagation of sigma through detection-free geometry "
-          "(position_std_first_order); rms/bound = |rms| / |bound|; tau_px: the inlier test's "
-          "Sampson threshold for the assumed vertex noise max(sigma, 0.6 px)")
+          "(position_std_first_order, quantity='target_body'), per body axis; closed_y: "
+          "Z^2/(f b)·sigma·sqrt(2/8), the depth term of docs/vision_bound.md; ratio = rms / "
+          "bound per axis; 6dof_mm: |rms| of the 6-DoF option's position; tau_px: the inlier "
+          "test's Sampson threshold for the assumed vertex noise max(sigma, 0.6 px)")
     return 0
+
+
+def centre_depth_bound(sigma_px: float, depth_m: float, f_px: float, baseline_m: float,
+                       vertices: int = 8) -> float:
+    """σ of the centre's depth from the disparities of `vertices` points (docs/vision_bound.md):
+    Z²/(f b) · √2 σ / √vertices (rectified rig, i.i.d. N(0, σ²) on every coordinate)."""
+    return depth_m ** 2 / (f_px * baseline_m) * (2.0 ** 0.5) * sigma_px / vertices ** 0.5
 
 
 if __name__ == "__main__":

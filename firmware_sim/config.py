@@ -10,10 +10,28 @@ from dataclasses import dataclass, field
 
 from firmware_sim.mcu1.attitude_estimator import AttitudeEstimatorParams
 
+# How the printed Table I/II numbers are read (docs/control_reading.md):
+# "airframe" (default) — the saturations and the position/altitude gains as printed, in SI
+#   (σ_a = 150 rad/s², σ_b = 250 m/s²: beyond the rotors' authority, ≈ 30 rad/s² in pitch and
+#   roll and ≈ 2 m/s² sideways, so the rotors' own saturation is what acts); the pitch and
+#   roll gains with their time in units of
+#   `attitude_time_unit_s` (a3 → a3/T s⁻¹, a4 → a4/T² s⁻²): the printed damping ratios, at the
+#   bandwidth a 1 kg airframe's inner loop needs; the yaw gains as printed (yaw is turned by
+#   the rotors' reaction torque, ~15× weaker than the thrust differential that tilts the
+#   aircraft, its disturbances are small and nothing depends on it being fast); and slow
+#   integral action (trim) on every loop;
+# "si_literal" — every number as printed, in SI (rad, m, s): an attitude loop with a 6 s pole
+#   and σ's that never act, which a 2 mm centre-of-mass offset already tips over.
+READINGS = ("airframe", "si_literal")
+
 
 @dataclass(frozen=True)
 class ControlGains:
-    """Table I gains and Table II saturations (units: s⁻¹, s⁻² and rad/s², m/s²)."""
+    """Table I gains and Table II saturations as printed, and how they are read (`reading`).
+
+    The programs use `attitude_law()` and `position_saturation()`, never the raw fields, so the
+    reading is applied in one place; the MAVLink parameters hold the printed numbers.
+    """
 
     a1: float = 3.2
     a2: float = 1.5
@@ -29,11 +47,47 @@ class ControlGains:
     b6: float = 1.8
     sigma_a: float = 150.0
     sigma_b: float = 250.0
+    reading: str = "airframe"
+    attitude_time_unit_s: float = 0.1
+    # Trim (slow integral action, control/trim.py) under the "airframe" reading: integral
+    # times of the attitude loops (57)–(59) and of the position/altitude loops (67)–(69);
+    # 0 = none. The "si_literal" reading has none (the paper's laws exactly).
+    attitude_integral_time_s: float = 1.0
+    position_integral_time_s: float = 2.0
 
     def __post_init__(self) -> None:
         for name, v in self.__dict__.items():
+            if name in ("reading", "attitude_time_unit_s", "attitude_integral_time_s",
+                        "position_integral_time_s"):
+                continue
             if v <= 0:
                 raise ValueError(f"{name} must be > 0 (s² + a·s + b must be stable)")
+        if self.reading not in READINGS:
+            raise ValueError(f"reading must be one of {READINGS}, not {self.reading!r}")
+        if not 0.001 <= self.attitude_time_unit_s <= 1.0:
+            raise ValueError("attitude_time_unit_s must be in [0.001, 1] s")
+        for name in ("attitude_integral_time_s", "position_integral_time_s"):
+            if not 0.0 <= getattr(self, name) <= 1000.0:
+                raise ValueError(f"{name} must be in [0, 1000] s (0: no trim)")
+
+    def attitude_law(self) -> tuple[tuple[float, float, float, float, float, float], float]:
+        """(a1..a6, σ_a) in SI (s⁻¹, s⁻², rad/s²) for (57)–(59) under this reading."""
+        a = (self.a1, self.a2, self.a3, self.a4, self.a5, self.a6)
+        if self.reading == "si_literal":
+            return a, self.sigma_a
+        k = 1.0 / self.attitude_time_unit_s
+        # Yaw (a1, a2) as printed: see the module notes on READINGS.
+        return (a[0], a[1], a[2] * k, a[3] * k * k, a[4] * k, a[5] * k * k), self.sigma_a
+
+    def integral_times(self) -> tuple[float, float]:
+        """(attitude, position) trim integral times in s under this reading (0: none)."""
+        if self.reading == "si_literal":
+            return 0.0, 0.0
+        return self.attitude_integral_time_s, self.position_integral_time_s
+
+    def position_saturation(self) -> float:
+        """σ_b in m/s² for (67)–(69) (as printed, under either reading)."""
+        return self.sigma_b
 
 
 @dataclass(frozen=True)

@@ -127,12 +127,22 @@ _ATT = {
     "a6": _gain("ATT_A6", "a6", "1/s^2", "roll angle gain of (59)", _GAIN_MAX),
     "sigma_a": _gain("ATT_SIGMA_A", "sigma_a", "rad/s^2", "attitude saturation of (57)-(59)",
                      _SIGMA_MAX),
+    # How the printed gains are read (control.reading "airframe"; firmware_sim/config.py).
+    "attitude_time_unit_s": ParamSpec("ATT_TIME_UNIT", 0.001, 1.0, units="s",
+                                      gains_field="attitude_time_unit_s",
+                                      description="time unit of the pitch/roll gains a3-a6"),
+    "attitude_integral_time_s": ParamSpec("ATT_TRIM_TI", 0.0, 1000.0, units="s",
+                                          gains_field="attitude_integral_time_s",
+                                          description="trim integral time of (57)-(59), 0=off"),
 }
 _ALT = {
     "b5": _gain("ALT_B5", "b5", "1/s", "vertical rate gain of (69)", _GAIN_MAX),
     "b6": _gain("ALT_B6", "b6", "1/s^2", "altitude gain of (69)", _GAIN_MAX),
     "sigma_b": _gain("ALT_SIGMA_B", "sigma_b", "m/s^2", "MCU1's copy of sigma_b, for (69)",
                      _SIGMA_MAX),
+    "position_integral_time_s": ParamSpec("ALT_TRIM_TI", 0.0, 1000.0, units="s",
+                                          gains_field="position_integral_time_s",
+                                          description="trim integral time of (69), 0=off"),
 }
 _POS = {
     "b1": _gain("POS_B1", "b1", "1/s", "x rate gain of (67)", _GAIN_MAX),
@@ -141,6 +151,9 @@ _POS = {
     "b4": _gain("POS_B4", "b4", "1/s^2", "y position gain of (68)", _GAIN_MAX),
     "sigma_b": _gain("POS_SIGMA_B", "sigma_b", "m/s^2", "MCU2's sigma_b, for (67)-(68)",
                      _SIGMA_MAX),
+    "position_integral_time_s": ParamSpec("POS_TRIM_TI", 0.0, 1000.0, units="s",
+                                          gains_field="position_integral_time_s",
+                                          description="trim integral time of (67)-(68), 0=off"),
 }
 SP_X = ParamSpec("SP_X", -_SP_XY_MAX_M, _SP_XY_MAX_M, units="m",
                  description="setpoint x_d, inertial paper frame")

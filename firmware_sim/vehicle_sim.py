@@ -36,14 +36,17 @@ from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.mcu1.program import Mcu1
 from firmware_sim.mcu2.link_monitor import LinkMonitor
 from firmware_sim.mcu2.program import Mcu2
+from firmware_sim.vehicle.airframe import draw_airframe
 from firmware_sim.vehicle.dynamics import Aircraft
 from firmware_sim.vehicle.ideal_position_sensor import IdealPositionSensor
 from firmware_sim.vehicle.imu import Imu
-from firmware_sim.vehicle.rotors import motor_maps
+from firmware_sim.vehicle.pilot import HumanPilot
+from firmware_sim.vehicle.rotors import motor_maps, wrench_matrix
 from firmware_sim.vehicle.stereo_rig import RenderOptions, StereoRig
 from protocol import mavlink_mapping as mm
 from protocol import signing as mavsign
 from protocol.clock import ClockView, SimClock
+from protocol.frames import wrap_pi
 from protocol.link import Channel, Link, LinkConfig
 from protocol.mavlink_endpoint import MavlinkEndpoint
 from protocol.plausibility import check_uplink
@@ -58,7 +61,7 @@ from protocol.scheduler import (
     PRIO_SENSOR,
     Scheduler,
 )
-from protocol.stats import FoldingFloats, FoldingRows, HoverAccumulator
+from protocol.stats import AxisErrors, FoldingFloats, FoldingRows, HoverAccumulator
 from protocol.target import TargetGeometry
 from protocol.telemetry_records import (
     Heartbeat,
@@ -168,7 +171,11 @@ class VehicleSim:
 
         # Plant.
         dt_us = int(round(1e6 / cfg.session.physics_rate_hz))
-        self.plant = Aircraft(cfg.vehicle, cfg.rotors, dt_us)
+        # The true airframe ([plant]) is not the nominal model ([vehicle], [rotors]) the
+        # MCUs are built on: seeded draws within tolerances, and fixed offsets.
+        self.airframe = draw_airframe(cfg.vehicle, cfg.rotors, cfg.plant,
+                                      child_rng(seed, "plant"))
+        self.plant = Aircraft(cfg.vehicle, cfg.rotors, dt_us, self.airframe)
         sc = cfg.scenario
         start = tuple(p + o for p, o in zip(sc.setpoint_m, sc.initial_offset_m, strict=True))
         self.plant.reset(0, start, (math.radians(sc.initial_yaw_deg), 0.0, 0.0))
@@ -192,7 +199,8 @@ class VehicleSim:
         self.events = EventLog(self.clock.now_us, self._event_downlink)
         fs = cfg.failsafe
         self.mcu1 = Mcu1(cfg.mcu1, cfg.control, cfg.vehicle,
-                         MainRotorMixer(self.plant.W, maps), scales, self.plant.set_pwm,
+                         MainRotorMixer(wrench_matrix(cfg.vehicle, cfg.rotors), maps), scales,
+                         self.plant.set_pwm,
                          self.can_1to2.send, sc.setpoint_m, math.radians(sc.setpoint_yaw_deg),
                          math.atan2(field[1], field[0]), failsafe=fs,
                          on_event=self.events.sink("mcu1"))
@@ -258,6 +266,8 @@ class VehicleSim:
                                        armed=True)
         # Bounded: the oldest entries fold into statistics (protocol.stats) in long sessions.
         self.vision_errors = FoldingFloats()  # m; percentiles to 0.1 % once folded
+        self.attitude_errors = AxisErrors(("psi", "theta", "phi"))  # rad
+        self._truth_at_imu: tuple[int, tuple[float, float, float]] | None = None
         self.sighting_errors = FoldingFloats()  # m, body frame (LANDING_TARGET fixes)
         self._fixes_flushed_us = 0
         # End-to-end timing of each fix (timing.json): see `_lateral`.
@@ -297,6 +307,13 @@ class VehicleSim:
                        batch=True)
         s.add_periodic("imu", cfg.imu.period_us, self._imu_sample, phase_us=cfg.imu.phase_us,
                        priority=PRIO_SENSOR)
+        if sc.altitude == "manual":
+            # The paper's flight: a pilot on the throttle by radio, vision for x–y only.
+            self.pilot = HumanPilot(cfg.pilot, sc.setpoint_m[2],
+                                    cfg.vehicle.mass_kg * cfg.vehicle.gravity_m_s2)
+            self.rc_link = self._link("rc", LinkConfig(propagation_us=cfg.pilot.rc_latency_us))
+            s.add_periodic("pilot", int(round(1e6 / cfg.pilot.rate_hz)), self._pilot,
+                           priority=PRIO_SENSOR, record=False)
         self._attitude_task = s.add_periodic(
             "attitude_loop", int(round(1e6 / cfg.mcu1.loop_rate_hz)), self._attitude,
             phase_us=cfg.mcu1.loop_phase_us, view=self.mcu1_clock, priority=PRIO_CONTROL)
@@ -363,6 +380,7 @@ class VehicleSim:
 
     def _imu_sample(self, t_us: int) -> None:
         p = self.plant
+        self._truth_at_imu = (t_us & 0xFFFFFFFF, p.euler())  # for `attitude_errors` only
         sample = self.imu.sample(t_us, p.rates, p.specific_force, p.rotation())
         if self._imu_dropout and in_windows(t_us, self._imu_dropout):
             return  # injected fault: the IMU is silent
@@ -371,6 +389,17 @@ class VehicleSim:
             sample = type(sample)(sample.t_us, (spin, *sample.gyro_rad_s[1:]),
                                   sample.accel_m_s2, sample.mag_gauss)
         self.imu_wire.write(t_us, encode(sample, self.imu_scales))
+
+    def _pilot(self, t_us: int) -> None:
+        """The pilot looks at the aircraft and moves the stick; the RC frame reaches MCU1."""
+        u = self.pilot.throttle(t_us, self.plant.pos[2], self.plant.vel[2])
+        if u is None:
+            return
+        for t in self.rc_link.send(t_us, 0):
+            self.sched.at(t, self._rc_arrives, u, priority=PRIO_DELIVERY)
+
+    def _rc_arrives(self, thrust_n: float) -> None:
+        self.mcu1.on_rc_throttle(self.mcu1_clock.local_us(self.clock.now_us()), thrust_n)
 
     def _ideal_fix(self, t_us: int) -> None:
         meas = self.ideal.measure(t_us, self.plant.pos)
@@ -546,6 +575,13 @@ class VehicleSim:
     def _attitude(self, t_us: int) -> None:
         local = self.mcu1_clock.local_us(t_us)
         self.mcu1.attitude_loop(local, self._on_time(self._attitude_task, local))
+        est = self.mcu1.estimator
+        if est.initialised and self._truth_at_imu is not None and \
+                est.t_us == self._truth_at_imu[0]:
+            # MCU1's estimate for this IMU sample against the truth at the sample's instant
+            # (summary.json attitude_error_deg; the MCUs never see truth).
+            self.attitude_errors.add([wrap_pi(e - t) for e, t in
+                                      zip(est.euler, self._truth_at_imu[1], strict=True)])
 
     def _watchdog(self, t_us: int) -> None:
         """MCU2's failsafe timer (session `t_us`; MCU2 sees its local time)."""

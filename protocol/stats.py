@@ -365,3 +365,29 @@ class HoverAccumulator:
         return {"settle_time_s": settle, "rms_xy_m": math.sqrt(s[1] / s[0]),
                 "rms_z_m": math.sqrt(s[2] / s[0]), "max_tilt_deg": self.max_tilt_deg,
                 "final_position_m": list(self.final or ())}
+
+
+class AxisErrors:
+    """Per-axis error statistics (rms, max |e|, count) in O(1) memory — e.g. MCU1's attitude
+    estimate against truth (summary.json `attitude_error_deg`)."""
+
+    def __init__(self, axes: Sequence[str]) -> None:
+        self.axes = tuple(axes)
+        self.n = 0
+        self._sq = [0.0] * len(self.axes)
+        self._max = [0.0] * len(self.axes)
+
+    def add(self, errors: Sequence[float]) -> None:
+        self.n += 1
+        for k, e in enumerate(errors):
+            a = abs(e)
+            self._sq[k] += a * a
+            if a > self._max[k]:
+                self._max[k] = a
+
+    def figures(self, scale: float = 1.0) -> dict[str, dict[str, float | None]]:
+        """{axis: {rms, max}} × `scale` (None before any sample)."""
+        if self.n == 0:
+            return {ax: {"rms": None, "max": None} for ax in self.axes}
+        return {ax: {"rms": math.sqrt(self._sq[k] / self.n) * scale,
+                     "max": self._max[k] * scale} for k, ax in enumerate(self.axes)}

@@ -22,8 +22,10 @@ from firmware_sim.config import (
     Mcu2Params,
 )
 from firmware_sim.faults import FaultParams
+from firmware_sim.vehicle.airframe import PlantParams
 from firmware_sim.vehicle.imu import ImuParams
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
+from firmware_sim.vehicle.pilot import PilotParams
 from groundstation.config import VisionParams
 from protocol.config import ConfigError, apply_overrides, build, load_toml
 from protocol.link import LinkConfig
@@ -67,14 +69,24 @@ class SessionParams:
             raise ValueError("settle_tolerance_m must be > 0")
 
 
+ALTITUDE_MODES = ("vision", "manual")
+
+
 @dataclass(frozen=True)
 class ScenarioParams:
-    """The hover experiment of section VII: setpoint and the airborne start offset."""
+    """The hover experiment of section VII: setpoint, the airborne start offset, and who flies
+    the altitude — law (69) on the vision altitude, or (as in the paper's flight) a pilot by
+    radio (`firmware_sim/vehicle/pilot.py`, `[pilot]`)."""
 
     setpoint_m: tuple[float, float, float] = (0.0, 1.40, 0.60)
     setpoint_yaw_deg: float = 0.0
     initial_offset_m: tuple[float, float, float] = (0.10, -0.10, -0.05)
     initial_yaw_deg: float = 5.0
+    altitude: str = "vision"
+
+    def __post_init__(self) -> None:
+        if self.altitude not in ALTITUDE_MODES:
+            raise ValueError(f"altitude must be one of {ALTITUDE_MODES}, not {self.altitude!r}")
 
 
 def _imu_link() -> LinkConfig:
@@ -101,8 +113,11 @@ class SessionConfig:
 
     session: SessionParams = field(default_factory=SessionParams)
     scenario: ScenarioParams = field(default_factory=ScenarioParams)
+    pilot: PilotParams = field(default_factory=PilotParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     rotors: RotorParams = field(default_factory=RotorParams)
+    # The true airframe, apart from the nominal model above that the MCUs use.
+    plant: PlantParams = field(default_factory=PlantParams)
     imu: ImuParams = field(default_factory=ImuParams)
     imu_link: LinkConfig = field(default_factory=_imu_link)
     can: LinkConfig = field(default_factory=_can_link)

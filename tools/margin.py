@@ -1,12 +1,20 @@
 """`sitl margin`: the largest value of one parameter at which the hover stays within bounds.
 
-    sitl margin --param KEY --range LO,HI [--bounds rms_xy_m=0.03,max_tilt_deg=5 …] [--tol X]
+    sitl margin --param KEY --range LO,HI [--criterion performance|stability]
+                [--bounds rms_xy_m=0.03,max_tilt_deg=5 …] [--tol X]
                 [--seeds N] [--duration S] [--set K=V]… [--config FILE] [--out DIR]
                 [--scheduler tcp://HOST:PORT] [--workers N]
 
 Bisection on KEY over [LO, HI], assuming the hover gets worse as KEY grows (a latency, a
-noise): a value *passes* when every seed's run is not crashed and each bounded figure is ≤ its
-limit. LO must pass (else there is no margin); if HI passes the margin is ≥ HI; otherwise the
+noise). Two criteria:
+- performance (default): a value *passes* when every seed's run is not crashed and each
+  bounded figure is ≤ its limit;
+- stability: a value passes when no seed's run diverges — tilts past 45°, ends more than
+  0.5 m from the setpoint, or loses the target from the cameras' view for good
+  (`tools.sweep_run.divergence`); the bounds are not used. The distance between the two
+  margins is how far the aircraft still flies after it stops flying well.
+
+LO must pass (else there is no margin); if HI passes the margin is ≥ HI; otherwise the
 bracket [pass, fail] is halved until it is narrower than `--tol` (default (HI − LO)/100), and
 the margin is the largest passing value, printed with the bracketing pass and fail runs.
 
@@ -58,6 +66,7 @@ def parse_bounds(texts: list[str]) -> dict[str, float]:
     if not texts:
         return dict(DEFAULT_BOUNDS)
     numeric = [f for f in FIGURES if f not in ("crashed", "error", "position_source", "worker",
+                                                "target_lost",
                                                 *HOST_DEPENDENT)]
     out: dict[str, float] = {}
     for text in texts:
@@ -74,8 +83,12 @@ def parse_bounds(texts: list[str]) -> dict[str, float]:
     return out
 
 
+CRITERIA = ("performance", "stability")
+
+
 def check(rows: list[dict[str, Any]], bounds: dict[str, float]) -> tuple[bool, str]:
-    """(passed, reason): every row not crashed and each bounded figure ≤ its limit."""
+    """(passed, reason): every row not crashed (not diverged) and each bounded figure ≤ its
+    limit (no bounds: the stability criterion)."""
     for r in rows:
         if r["crashed"]:
             return False, f"seed {r['seed']} crashed: {r['error']}"
@@ -193,8 +206,13 @@ def add_parser(sub: Any) -> None:
                                       "hover within bounds")
     p.add_argument("--param", required=True, metavar="SECTION.KEY", help="the parameter")
     p.add_argument("--range", required=True, metavar="LO,HI", help="search interval")
+    p.add_argument("--criterion", choices=CRITERIA, default="performance",
+                   help="performance: within --bounds; stability: does not diverge (tilt "
+                        "> 45 deg, ends > 0.5 m away, target lost for good) (default: "
+                        "%(default)s)")
     p.add_argument("--bounds", action="append", default=[], metavar="FIGURE=LIMIT,...",
-                   help="limits (default: rms_xy_m=0.03,rms_z_m=0.03,max_tilt_deg=5)")
+                   help="limits of the performance criterion (default: "
+                        "rms_xy_m=0.03,rms_z_m=0.03,max_tilt_deg=5)")
     p.add_argument("--tol", type=float, help="bracket width to stop at (default (HI-LO)/100)")
     p.add_argument("--seeds", type=int, default=1, help="runs per value (all must pass)")
     p.add_argument("--duration", type=float, help="seconds of flight per run")
@@ -217,7 +235,12 @@ def cmd_margin(args: argparse.Namespace) -> int:
         lo, hi = (float(v) for v in args.range.split(","))
     except ValueError:
         raise ConfigError("--range", f"expected LO,HI, got {args.range!r}") from None
-    bounds = parse_bounds(args.bounds)
+    if args.criterion == "stability":
+        if args.bounds:
+            raise ConfigError("--bounds", "not used with --criterion stability")
+        bounds: dict[str, float] = {}
+    else:
+        bounds = parse_bounds(args.bounds)
     if args.seeds < 1:
         raise ConfigError("--seeds", "must be ≥ 1")
     tol = args.tol if args.tol is not None else (hi - lo) / 100
@@ -230,8 +253,9 @@ def cmd_margin(args: argparse.Namespace) -> int:
                               args.config, integer, client)
         ev.specs(lo), ev.specs(hi)  # validate both ends before flying
         print(f"margin of {args.param} in [{lo:g}, {hi:g}], tol {tol:g}, "
-              f"{len(ev.seeds)} seed(s) {ev.seeds}, {ev.duration_s:g} s per run; bounds "
-              + ", ".join(f"{k} ≤ {v:g}" for k, v in bounds.items()), flush=True)
+              f"{len(ev.seeds)} seed(s) {ev.seeds}, {ev.duration_s:g} s per run; "
+              + ("criterion: stability (no divergence)" if not bounds else "bounds "
+                 + ", ".join(f"{k} ≤ {v:g}" for k, v in bounds.items())), flush=True)
 
         def logged(value: float) -> Evaluation:
             e = ev(value)
@@ -253,7 +277,8 @@ def cmd_margin(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        rec = {"param": args.param, "range": [lo, hi], "tol": tol, "bounds": bounds,
+        rec = {"param": args.param, "range": [lo, hi], "tol": tol,
+               "criterion": args.criterion, "bounds": bounds,
                "seeds": ev.seeds, "duration_s": ev.duration_s, "overrides": overrides,
                "margin": res.margin,
                "passed": res.passed.value if res.passed else None,

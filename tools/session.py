@@ -195,6 +195,10 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
         "setpoint_m": list(cfg.scenario.setpoint_m),
         "position_source": vehicle.position_source,
         "hover": hover,
+        # MCU1's attitude estimate against truth at each IMU sample it used (deg, per axis).
+        "attitude_error_deg": vehicle.attitude_errors.figures(180.0 / math.pi),
+        # How the true airframe differs from the MCUs' nominal model ([plant]).
+        "plant": vehicle.airframe.deviations(cfg.vehicle),
         "rates_hz": {
             "physics": rate("physics"),
             "imu": rate("imu"),

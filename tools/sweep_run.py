@@ -22,7 +22,8 @@ from typing import Any
 from protocol.config import parse_override
 
 # A hover has diverged (the row counts as crashed) when it tilts past this, ends this far
-# from its setpoint, or any figure is not finite: well beyond any bound `sitl margin` uses.
+# from its setpoint, loses the target from the cameras' view for good (stereo), or any figure
+# is not finite: well beyond any bound `sitl margin` uses — its stability criterion.
 DIVERGED_TILT_DEG = 45.0
 DIVERGED_ERROR_M = 0.5  # e.g. fallen from the 0.6 m setpoint to the ground
 
@@ -30,7 +31,8 @@ DIVERGED_ERROR_M = 0.5  # e.g. fallen from the 0.6 m setpoint to the ground
 FIGURES = (
     "crashed", "error", "position_source",
     "rms_xy_m", "rms_z_m", "max_tilt_deg", "settle_time_s", "final_error_m",
-    "vision_located_fraction", "vision_rms_error_m", "vision_p99_error_m",
+    "vision_located_fraction", "vision_rms_error_m", "vision_p99_error_m", "target_lost",
+    "attitude_error_max_deg",
     "lateral_loop_hz", "attitude_loop_hz", "position_fixes_used",
     "modem_latency_p50_ms", "modem_latency_p99_ms", "modem_up_lost",
     "e2e_latency_p50_ms", "e2e_latency_p99_ms", "failsafe_events",
@@ -98,6 +100,8 @@ def summary_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, 
         "vision_located_fraction": located / frames if frames else None,
         "vision_rms_error_m": _get(vis, "rms_error_m"),
         "vision_p99_error_m": _get(vis, "p99_error_m"),
+        "target_lost": target_lost(summary.get("events") or []),
+        "attitude_error_max_deg": _attitude_max(summary.get("attitude_error_deg")),
         "lateral_loop_hz": summary["rates_hz"]["lateral_loop"],
         "attitude_loop_hz": summary["rates_hz"]["attitude_loop"],
         "position_fixes_used": summary["counters"]["position_fixes_used"],
@@ -110,6 +114,25 @@ def summary_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, 
         "vision_cpu_ms": _get(vis, "processing_ms", "median"),
         "real_time_factor": summary["real_time_factor"],
     }
+
+
+def target_lost(events: list[dict]) -> bool:
+    """The fixes stopped and never came back: the last vision failsafe event is a loss
+    (vision_stale / vision_lost) with no vision_recovered after it — the cameras lost the
+    target for good (a stability criterion of `sitl margin`)."""
+    last = None
+    for e in events:
+        if e.get("cause") in ("vision_stale", "vision_lost", "vision_recovered"):
+            last = e["cause"]
+    return last in ("vision_stale", "vision_lost")
+
+
+def _attitude_max(block: dict | None) -> float | None:
+    """The largest per-axis max of summary.json `attitude_error_deg`."""
+    if not block:
+        return None
+    vals = [ax.get("max") for ax in block.values() if ax.get("max") is not None]
+    return max(vals) if vals else None
 
 
 def failsafe_events(events: list[dict]) -> str | None:
@@ -133,6 +156,10 @@ def divergence(fig: dict[str, Any]) -> str | None:
                f"(> {DIVERGED_ERROR_M:g} m)")
         return why + (f"; failsafe: {fig['failsafe_events']}" if fig.get("failsafe_events")
                       else "")
+    if fig.get("target_lost") and fig.get("position_source") == "stereo":
+        return ("diverged: the cameras lost the target for good"
+                + (f"; failsafe: {fig['failsafe_events']}" if fig.get("failsafe_events")
+                   else ""))
     return None
 
 

@@ -11,6 +11,8 @@ from firmware_sim.control.spd import saturate
 
 
 def altitude_thrust(z: float, vz: float, z_d: float, b5: float, b6: float, sigma_b: float,
-                    mass: float, gravity: float, drag_z: float) -> float:
-    """Vertical thrust u (N) of (69), before the lateral extra lift is taken off."""
-    return -mass * saturate(b5 * vz + b6 * (z - z_d), sigma_b) + mass * gravity + drag_z * vz
+                    mass: float, gravity: float, drag_z: float, trim: float = 0.0) -> float:
+    """Vertical thrust u (N) of (69), before the lateral extra lift is taken off; `trim`
+    (m/s², `control.trim`) is added inside the saturation."""
+    return (-mass * saturate(b5 * vz + b6 * (z - z_d) - trim, sigma_b) + mass * gravity
+            + drag_z * vz)

@@ -71,9 +71,9 @@ class AttitudeEstimatorParams:
     bias_walk_rad_s2: float = 2e-5
     tilt_noise_rad: float = 0.08
     yaw_noise_rad: float = 0.08
-    accel_gate_m_s2: float = 0.5
+    accel_gate_m_s2: float = 0.2
     initial_bias_std_rad_s: float = 0.01
-    compensate_acceleration: bool = True
+    compensate_acceleration: bool = False
     acceleration_max_age_s: float = 0.3
     mag_tilt: str = "estimate"
 

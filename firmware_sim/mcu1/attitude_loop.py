@@ -14,14 +14,16 @@ from protocol.frames import euler_rates_to_body_rates, wrap_pi
 
 def attitude_spd(euler: tuple[float, float, float], euler_rates: tuple[float, float, float],
                  psi_d: float, a: tuple[float, float, float, float, float, float],
-                 sigma_a: float) -> tuple[float, float, float]:
-    """(τ̃_ψ, τ̃_θ, τ̃_φ) of (57)–(59): wanted Euler accelerations, rad/s²."""
+                 sigma_a: float, trim: tuple[float, float, float] = (0.0, 0.0, 0.0)
+                 ) -> tuple[float, float, float]:
+    """(τ̃_ψ, τ̃_θ, τ̃_φ) of (57)–(59): wanted Euler accelerations, rad/s²; `trim` (rad/s²,
+    `control.trim`) is added inside the saturation."""
     psi, theta, phi = euler
     psi_dot, theta_dot, phi_dot = euler_rates
     a1, a2, a3, a4, a5, a6 = a
-    return (saturate(-a1 * psi_dot - a2 * wrap_pi(psi - psi_d), sigma_a),  # (57)
-            saturate(-a3 * theta_dot - a4 * theta, sigma_a),  # (58)
-            saturate(-a5 * phi_dot - a6 * phi, sigma_a))  # (59)
+    return (saturate(-a1 * psi_dot - a2 * wrap_pi(psi - psi_d) + trim[0], sigma_a),  # (57)
+            saturate(-a3 * theta_dot - a4 * theta + trim[1], sigma_a),  # (58)
+            saturate(-a5 * phi_dot - a6 * phi + trim[2], sigma_a))  # (59)
 
 
 def linearising_torque(tau_tilde: tuple[float, float, float],

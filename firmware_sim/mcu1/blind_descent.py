@@ -63,13 +63,16 @@ class BlindDescent:
         return self.vz is not None
 
     def update(self, now_us: int, euler: tuple[float, float, float],
-               accel_body_m_s2: tuple[float, float, float], sink_rate_m_s: float) -> float:
+               accel_body_m_s2: tuple[float, float, float], sink_rate_m_s: float,
+               trim_m_s2: float = 0.0) -> float:
         """Fold one accelerometer sample in; return the vertical thrust u [N] that sinks at
-        `sink_rate_m_s` (0 = hold)."""
+        `sink_rate_m_s` (0 = hold). `trim_m_s2`: the altitude loop's learnt trim (the hover
+        thrust the nominal mass gets wrong, control/trim.py) — without it a 2 % mass error
+        holds a climb of (g/k_v)·2 % ≈ 7 cm/s."""
         assert self.vz is not None and self._last_t_us is not None
         dt = (now_us - self._last_t_us) * 1e-6
         self._last_t_us = now_us
         self.vz += (self._vertical_accel(euler, accel_body_m_s2) - self.bias_m_s2) * dt
-        u = self.mass * (self.g + self.k * (-sink_rate_m_s - self.vz))
+        u = self.mass * (self.g + trim_m_s2 + self.k * (-sink_rate_m_s - self.vz))
         w = self.mass * self.g
         return min(max(u, self.lo * w), self.hi * w)

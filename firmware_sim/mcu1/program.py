@@ -27,6 +27,7 @@ import can
 
 from firmware_sim import can_frames
 from firmware_sim.config import ControlGains, FailsafeParams, Mcu1Params
+from firmware_sim.control.trim import Trim
 from firmware_sim.events import EventSink
 from firmware_sim.imu_frame import ImuFrameDecoder, ImuScales
 from firmware_sim.mcu1.altitude_loop import altitude_thrust
@@ -36,6 +37,7 @@ from firmware_sim.mcu1.blind_descent import BlindDescent
 from firmware_sim.mcu1.imu_failsafe import ImuFailsafe
 from firmware_sim.mcu1.mixer import MainRotorMixer, lateral_thrusts
 from firmware_sim.vehicle.params import VehicleParams
+from protocol.frames import wrap_pi
 from protocol.records import (
     AccelerationEstimate,
     AltitudeEstimate,
@@ -94,6 +96,17 @@ class Mcu1:
         self.imu_fs = ImuFailsafe(int(round(fs.imu_stale_s * params.loop_rate_hz)),
                                   fs.gyro_limit_dps, fs.accel_limit_g, fs.enabled)
         self.blind = BlindDescent(self.mass, self.g)
+        # Trim of the attitude (ψ, θ, φ) and altitude loops (control/trim.py); the integral
+        # times and limits are set from the gains at each release (they may change in flight).
+        # Limits: 5 rad/s² (≈ 0.1 N·m, a sixth of the pitch/roll authority) and 0.2 g. The
+        # attitude trims learn only near a steady state (rates ≤ 0.05 rad/s); the altitude's
+        # always (a mass or thrust error holds the aircraft off z_d from the first second).
+        self.attitude_trim = [Trim(0.0, 5.0, rate_gate=0.05) for _ in range(3)]
+        self.altitude_trim = Trim(0.0, 0.2 * self.g)
+        # The pilot's collective over RC (manual altitude), (receive time, N); stale after
+        # `rc_stale_s` (the receiver's failsafe): MCU1 then flies its own law again.
+        self.rc_throttle: tuple[int, float] | None = None
+        self.rc_stale_s = 0.5
         self.on_event: EventSink = on_event or (lambda cause, action, latency=None: None)
 
     # -- inputs ----------------------------------------------------------------------------
@@ -102,6 +115,17 @@ class Mcu1:
         for s in self.decoder.feed(data):
             if self.imu_fs.accept(now_us, s):
                 self.latest_imu = s
+
+    def _trim_gains(self) -> tuple[float, float, float]:
+        """The proportional gains (a2, a4, a6) the attitude trims are scaled by."""
+        a, _ = self.gains.attitude_law()
+        return a[1], a[3], a[5]
+
+    def on_rc_throttle(self, now_us: int, thrust_n: float) -> None:
+        """RC receiver (input capture): the pilot's collective, calibrated in newtons. Once
+        one has arrived, MCU1 flies the altitude by it (`scenario.altitude = "manual"`)."""
+        if math.isfinite(thrust_n):
+            self.rc_throttle = (now_us, thrust_n)
 
     def align(self, samples: list[ImuSample]) -> None:
         """Ground alignment before the flight on IMU samples taken at rest (attitude, gyro
@@ -145,6 +169,8 @@ class Mcu1:
         if not armed:
             self.landing = False
             self._ground_since_us = None
+            for tr in (*self.attitude_trim, self.altitude_trim):
+                tr.reset()
             for i in range(4):
                 self.set_pwm(i, self.mixer.maps[i].pwm_min)
 
@@ -197,6 +223,8 @@ class Mcu1:
                 self.send_can(now_us, can_frames.failsafe_frame("disarm"))
                 self.on_event("landed", "disarm", None)
                 return
+        dt = 0.0 if self._last_loop_us is None else \
+            min(0.1, max(0.0, (now_us - self._last_loop_us) * 1e-6))
         self._last_loop_us = now_us
         imu_ok = not self.imu_fs.failed
         if not imu_ok:
@@ -209,19 +237,42 @@ class Mcu1:
         euler = self.estimator.euler
         _, theta, phi = euler
         g = self.gains
+        t_att, t_pos = g.integral_times()
         if imu_ok:
-            t_tilde = attitude_spd(euler, self.estimator.euler_rates, self.psi_d,
-                                   (g.a1, g.a2, g.a3, g.a4, g.a5, g.a6), g.sigma_a)
+            a, sigma_a = g.attitude_law()
+            kp = self._trim_gains()
+            for tr in self.attitude_trim:
+                tr.integral_time_s = t_att
+            trim = tuple(tr.value(k) for tr, k in zip(self.attitude_trim, kp, strict=True))
+            t_tilde = attitude_spd(euler, self.estimator.euler_rates, self.psi_d, a, sigma_a,
+                                   trim)  # type: ignore[arg-type]
+            errors = (wrap_pi(euler[0] - self.psi_d), theta, phi)
+            for tr, e, rate, k, out in zip(self.attitude_trim, errors, self.estimator.euler_rates,
+                                           kp, t_tilde, strict=True):
+                tr.update(e, dt, k, abs(out) >= sigma_a, rate)
             tau = linearising_torque(t_tilde, euler, self.estimator.rates, self.J, self.kf)
-        else:  # no attitude feedback: no torque (rotor friction damps the rates)
-            tau = (0.0, 0.0, 0.0)
+        else:
+            # No attitude feedback: only the trims' learnt torques, open loop — the constant
+            # disturbances (centre of mass, motor spread) they cancelled still act, and
+            # without them the aircraft tips within seconds; rotor friction damps the rates.
+            trim = tuple(tr.value(k) for tr, k in zip(
+                self.attitude_trim, self._trim_gains(), strict=True))
+            tau = linearising_torque(trim, euler, (0.0, 0.0, 0.0), self.J, self.kf)
         # Altitude (69) on MCU2's estimate, extrapolated to now; hover thrust until it exists.
         u = self.mass * self.g
         alt = self.altitude
         age = (now_us - alt.t_us) * 1e-6 if alt is not None else math.inf
-        if alt is not None and age <= self.altitude_stale_s:
-            u = altitude_thrust(alt.z_m + alt.vz_m_s * age, alt.vz_m_s, self.z_d, g.b5, g.b6,
-                                g.sigma_b, self.mass, self.g, self.kdz)
+        rc = self.rc_throttle
+        if rc is not None and not self.landing and now_us - rc[0] <= self.rc_stale_s * 1e6:
+            u = rc[1]  # the pilot flies the altitude (the paper's experiment)
+        elif alt is not None and age <= self.altitude_stale_s:
+            z_now, sigma_b = alt.z_m + alt.vz_m_s * age, g.position_saturation()
+            tr = self.altitude_trim
+            tr.integral_time_s = 0.0 if self.landing else t_pos  # a landing is not trimmed
+            u = altitude_thrust(z_now, alt.vz_m_s, self.z_d, g.b5, g.b6, sigma_b, self.mass,
+                                self.g, self.kdz, tr.value(g.b6))
+            tr.update(z_now - self.z_d, dt, g.b6,
+                      abs(g.b5 * alt.vz_m_s + g.b6 * (z_now - self.z_d)) >= sigma_b, alt.vz_m_s)
             if self.blind.running:
                 self.blind.stop()
             if imu_ok:
@@ -233,7 +284,8 @@ class Mcu1:
             if not self.blind.running:
                 self.blind.start(now_us, alt.vz_m_s if alt is not None else 0.0)
             u = self.blind.update(now_us, euler, s.accel_m_s2,
-                                  self.descent_rate_m_s if self.landing else 0.0)
+                                  self.descent_rate_m_s if self.landing else 0.0,
+                                  self.altitude_trim.value(g.b6))
         elif self.landing:
             # Neither altitude nor IMU: sink on open-loop thrust.
             u = self.mass * self.g * self.blind_descent_thrust

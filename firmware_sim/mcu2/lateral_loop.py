@@ -11,8 +11,9 @@ from firmware_sim.control.spd import saturate
 
 def position_spd(pos: tuple[float, float], vel: tuple[float, float],
                  setpoint: tuple[float, float], b: tuple[float, float, float, float],
-                 sigma_b: float) -> tuple[float, float]:
-    """Wanted horizontal accelerations (ẍ, ẏ) of (70)–(71), m/s²."""
+                 sigma_b: float, trim: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
+    """Wanted horizontal accelerations (ẍ, ẏ) of (70)–(71), m/s²; `trim` (m/s²,
+    `control.trim`) is added inside the saturation."""
     b1, b2, b3, b4 = b
-    return (-saturate(b1 * vel[0] + b2 * (pos[0] - setpoint[0]), sigma_b),
-            -saturate(b3 * vel[1] + b4 * (pos[1] - setpoint[1]), sigma_b))
+    return (-saturate(b1 * vel[0] + b2 * (pos[0] - setpoint[0]) - trim[0], sigma_b),
+            -saturate(b3 * vel[1] + b4 * (pos[1] - setpoint[1]) - trim[1], sigma_b))

@@ -22,6 +22,7 @@ import can
 
 from firmware_sim import can_frames
 from firmware_sim.config import ControlGains, FailsafeParams, Mcu2Params
+from firmware_sim.control.trim import Trim
 from firmware_sim.events import EventSink
 from firmware_sim.mcu1.mixer import lateral_thrusts
 from firmware_sim.mcu2.acceleration_observer import AccelerationObserver
@@ -76,6 +77,10 @@ class Mcu2:
         self.can_causes: dict[str, int] = {}  # rejections by cause (summary rejected{})
         self.armed = True
         self.used_fixes = 0
+        # Trim of the x and y loops (control/trim.py), integrated between fixes.
+        # Learns only near a steady state: |ẋ| ≤ 2 cm/s (control/trim.py).
+        self.position_trim = [Trim(0.0, 1.0, rate_gate=0.02) for _ in range(2)]
+        self._last_fix_us: int | None = None
         fs = failsafe or FailsafeParams()
         self.vision_fs = VisionFailsafe(int(round(fs.vision_stale_s * 1e6)),
                                         int(round(fs.vision_descend_s * 1e6)), fs.enabled)
@@ -131,6 +136,8 @@ class Mcu2:
         """Disarmed: lateral motors off (the filter keeps running on the fixes)."""
         self.armed = armed
         if not armed:
+            for tr in self.position_trim:
+                tr.reset()
             for i in LATERAL:
                 self.set_pwm(i, self.maps[i].pwm_min)
             self.u = (0.0, 0.0)
@@ -170,8 +177,22 @@ class Mcu2:
         g = self.gains
         (x, y, z), (vx, vy, vz) = est.position, est.velocity
         xd, yd, _ = self.setpoint
-        # (67)–(68): sPD in the scenario frame, accelerations then forces (drag compensated).
-        ax, ay = position_spd((x, y), (vx, vy), (xd, yd), (g.b1, g.b2, g.b3, g.b4), g.sigma_b)
+        # (67)–(68): sPD in the scenario frame, accelerations then forces (drag compensated),
+        # with the trim (control/trim.py) integrated over the time between fixes.
+        sigma_b = g.position_saturation()
+        _, t_pos = g.integral_times()
+        trim = []
+        for tr, kp in zip(self.position_trim, (g.b2, g.b4), strict=True):
+            tr.integral_time_s = t_pos
+            trim.append(tr.value(kp))
+        ax, ay = position_spd((x, y), (vx, vy), (xd, yd), (g.b1, g.b2, g.b3, g.b4), sigma_b,
+                              (trim[0], trim[1]))
+        dt = 0.0 if self._last_fix_us is None else \
+            min(0.5, max(0.0, (meas.exposure_us - self._last_fix_us) * 1e-6))
+        self._last_fix_us = meas.exposure_us
+        for tr, e, v, kp, out in zip(self.position_trim, (x - xd, y - yd), (vx, vy),
+                                     (g.b2, g.b4), (ax, ay), strict=True):
+            tr.update(e, dt, kp, abs(out) >= sigma_b, v)
         fx = self.mass * ax + self.kd[0] * vx
         fy = self.mass * ay + self.kd[1] * vy
         u_x, u_y = self.body_forces(fx, fy)
@@ -179,6 +200,12 @@ class Mcu2:
         if not self.armed:
             self.send_can(now_us, can_frames.altitude_frame(z, vz))
             return meas
+        self._apply_lateral(now_us, u_x, u_y)
+        self.send_can(now_us, can_frames.altitude_frame(z, vz))
+        return meas
+
+    def _apply_lateral(self, now_us: int, u_x: float, u_y: float) -> None:
+        """Body forces (u_x, u_y) onto M5..M8, and MCU1 told what they really push."""
         f = lateral_thrusts(u_x, u_y)
         pwm = [self.maps[i].pwm_for_thrust(fi) for i, fi in zip(LATERAL, f, strict=True)]
         for i, v in zip(LATERAL, pwm, strict=True):
@@ -188,30 +215,31 @@ class Mcu2:
         fa = [min(fi, self.maps[i].max_thrust_n) for i, fi in zip(LATERAL, f, strict=True)]
         self.u = (fa[0] - fa[2], fa[3] - fa[1])
         self.send_can(now_us, can_frames.lateral_frame(*self.u))
-        self.send_can(now_us, can_frames.altitude_frame(z, vz))
-        return meas
+
+    def hold(self, now_us: int) -> None:
+        """No position feedback: hold the learned trim as a scenario-frame force, with the
+        main thrust's horizontal part cancelled by MCU1's current attitude (51)–(52) — so
+        the aircraft drifts only by what the attitude estimate and the trim get wrong."""
+        g = self.gains
+        ax, ay = (tr.value(kp) for tr, kp in zip(self.position_trim, (g.b2, g.b4),
+                                                 strict=True))
+        self.accel_cmd = (ax, ay, 0.0)
+        if not self.armed:
+            return
+        self._apply_lateral(now_us, *self.body_forces(self.mass * ax, self.mass * ay))
 
     def watchdog(self, now_us: int) -> None:
-        """Periodic failsafe check (MCU2's timer): vision stale → hold, then → descend."""
+        """Periodic failsafe check (MCU2's timer): vision stale → hold, then → descend.
+        While no fix comes, every check re-applies the hold with MCU1's latest attitude."""
         change = self.vision_fs.check(now_us)
+        if not self.vision_fs.lateral_servo:
+            self.hold(now_us)
         if change is None:
             return
         age = self.vision_fs.age_s(now_us)
         if change == "stale":
-            self.zero_lateral(now_us)
-            self.on_event("vision_stale", "hold: zero lateral thrust, attitude and hover "
-                          "thrust held", age)
+            self.on_event("vision_stale", "hold: trim and tilt compensation on M5-M8, "
+                          "attitude and altitude held", age)
         else:
             self.send_can(now_us, can_frames.failsafe_frame("land"))
             self.on_event("vision_lost", "descend", age)
-
-    def zero_lateral(self, now_us: int) -> None:
-        """Lateral rotors off, and MCU1 told so (it re-mixes without their lift)."""
-        self.accel_cmd = (0.0, 0.0, 0.0)
-        self.u = (0.0, 0.0)
-        if not self.armed:
-            return
-        for i in LATERAL:
-            self.set_pwm(i, self.maps[i].pwm_min)
-        self.last_pwm = [self.maps[i].pwm_min for i in LATERAL]
-        self.send_can(now_us, can_frames.lateral_frame(0.0, 0.0))

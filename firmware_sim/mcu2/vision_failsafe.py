@@ -7,7 +7,8 @@ the last command for ever. The state machine, checked by MCU2's watchdog task:
         ▲                                 │
         └──────────(a fix arrives)────────┘
 
-- hold: zero lateral thrust (M5..M8 at minimum PWM, u_x = u_y = 0 told to MCU1); MCU1 keeps
+- hold: no position feedback; M5..M8 hold the learned trim and cancel the main thrust's tilt
+  (`Mcu2.hold`, re-applied at every check with MCU1's attitude); MCU1 keeps
   holding attitude on its IMU and, its altitude (MCU2's, from vision) gone stale, hover thrust.
 - descend: MCU2 asks MCU1 to land (CAN); latched — a fix arriving then brings lateral
   servoing back (`resumed_landing`), but the landing continues.

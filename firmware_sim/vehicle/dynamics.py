@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from firmware_sim.vehicle.airframe import TrueAirframe
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
 from firmware_sim.vehicle.rotors import MAIN, N_ROTORS, motor_maps, rotor_geometry, wrench_matrix
 from protocol.frames import euler_zyx_to_quat, quat_to_euler_zyx
@@ -30,10 +31,11 @@ if TYPE_CHECKING:
 
 # Where W (rows F_x, F_y, F_z, τ_x, τ_y, τ_z) can be non-zero for this rotor geometry
 # (`rotors.rotor_geometry`): M1..M4 push along body z, M5/M7 along ±x, M6/M8 along ∓y, and each
-# lateral rotor's extra lift lands on its main neighbour. `Aircraft.step` is unrolled over
-# exactly these entries, in this order.
-_WRENCH_PATTERN = ((0, (4, 6)), (1, (5, 7)), (2, (0, 1, 2, 3, 4, 5, 6, 7)),
-                   (3, (1, 3, 4, 5, 6, 7)), (4, (0, 2, 4, 5, 6, 7)), (5, (0, 1, 2, 3)))
+# lateral rotor's extra lift lands on its main neighbour; every rotor may have a moment about
+# every axis (a centre of mass off the body origin moves each thrust's lever arm).
+# `Aircraft.step` is unrolled over exactly these entries, in this order.
+_ALL = (0, 1, 2, 3, 4, 5, 6, 7)
+_WRENCH_PATTERN = ((0, (4, 6)), (1, (5, 7)), (2, _ALL), (3, _ALL), (4, _ALL), (5, _ALL))
 
 
 def _sparse_wrench(W: np.ndarray) -> tuple[float, ...]:
@@ -82,28 +84,32 @@ class TruthState:
 class Aircraft:
     """The eight-rotor plant: state, rotor commands and one fixed integration step."""
 
-    def __init__(self, vehicle: VehicleParams, rotors: RotorParams, dt_us: int) -> None:
+    def __init__(self, vehicle: VehicleParams, rotors: RotorParams, dt_us: int,
+                 airframe: TrueAirframe | None = None) -> None:
+        """`airframe`: the true airframe (`airframe.draw_airframe`); default: exactly the
+        nominal `vehicle` and `rotors`."""
         if dt_us <= 0:
             raise ValueError("physics step must be > 0 µs")
+        af = airframe or TrueAirframe.nominal(vehicle, rotors)
+        self.airframe = af
+        vehicle = af.vehicle
         self.vehicle = vehicle
         self.rotor_params = rotors
         self.dt_us = int(dt_us)
         self.dt = dt_us * 1e-6
-        self.mass = vehicle.mass_kg
-        self.Jx, self.Jy, self.Jz = vehicle.inertia()
+        self.mass = af.mass_kg
+        self.Jx, self.Jy, self.Jz = af.inertia
         self.g = vehicle.gravity_m_s2
         self.kd = vehicle.drag_n_per_m_s
         self.kf = vehicle.friction_nm_per_rad_s
-        self.maps = motor_maps(rotors)
-        self.k = [m.k for m in self.maps]
-        W = wrench_matrix(vehicle, rotors)
+        self.maps = motor_maps(rotors)  # PWM → speed: the ESC and motor type (as nominal)
+        # Thrust per ω² of each rotor: the true one (a motor of the batch gives more or less
+        # thrust at the same PWM).
+        self.k = [m.k * s for m, s in zip(self.maps, af.thrust_scale, strict=True)]
+        W = wrench_matrix(vehicle, rotors, af.com_offset_m, af.torque_ratio_scale)
         self.W = W
         self._wrench_coef = _sparse_wrench(W)
-        self.alpha = [
-            1.0 - math.exp(-self.dt / (rotors.main_time_constant_s if i in MAIN
-                                       else rotors.lateral_time_constant_s))
-            for i in range(N_ROTORS)
-        ]
+        self.alpha = [1.0 - math.exp(-self.dt / tau) for tau in af.time_constants()]
         _, _, spin = rotor_geometry(vehicle)
         self._gyro_coef = [-rotors.rotor_inertia_kg_m2 * float(spin[i]) for i in MAIN]
         # Constants of the step, unpacked at once (the step is ~60 float operations, so every
@@ -187,14 +193,14 @@ class Aircraft:
         f4, f5, f6, f7 = k4 * o4 * o4, k5 * o5 * o5, k6 * o6 * o6, k7 * o7 * o7
         # Body wrench W f, unrolled over the non-zero entries of W (`_sparse_wrench`), summed
         # in rotor order.
-        (x4, x6, y5, y7, z0, z1, z2, z3, z4, z5, z6, z7, p1, p3, p4, p5, p6, p7,
-         q0, q2, q4, q5, q6, q7, r0, r1, r2, r3) = self._wrench_coef
+        (x4, x6, y5, y7, z0, z1, z2, z3, z4, z5, z6, z7, p0, p1, p2, p3, p4, p5, p6, p7,
+         q0, q1, q2, q3, q4, q5, q6, q7, r0, r1, r2, r3, r4, r5, r6, r7) = self._wrench_coef
         fbx = x4 * f4 + x6 * f6
         fby = y5 * f5 + y7 * f7
         fbz = z0 * f0 + z1 * f1 + z2 * f2 + z3 * f3 + z4 * f4 + z5 * f5 + z6 * f6 + z7 * f7
-        tx = p1 * f1 + p3 * f3 + p4 * f4 + p5 * f5 + p6 * f6 + p7 * f7
-        ty = q0 * f0 + q2 * f2 + q4 * f4 + q5 * f5 + q6 * f6 + q7 * f7
-        tz = r0 * f0 + r1 * f1 + r2 * f2 + r3 * f3
+        tx = p0 * f0 + p1 * f1 + p2 * f2 + p3 * f3 + p4 * f4 + p5 * f5 + p6 * f6 + p7 * f7
+        ty = q0 * f0 + q1 * f1 + q2 * f2 + q3 * f3 + q4 * f4 + q5 * f5 + q6 * f6 + q7 * f7
+        tz = r0 * f0 + r1 * f1 + r2 * f2 + r3 * f3 + r4 * f4 + r5 * f5 + r6 * f6 + r7 * f7
 
         qw, qx, qy, qz = self.q
         # R (eq. 24) from the quaternion, body → inertial (as `_rotation`, inlined).

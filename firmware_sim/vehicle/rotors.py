@@ -46,12 +46,22 @@ def rotor_geometry(v: VehicleParams) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return pos, axis, spin
 
 
-def wrench_matrix(v: VehicleParams, r: RotorParams) -> np.ndarray:
-    """W (6×8): body [F_x, F_y, F_z, τ_x, τ_y, τ_z] per newton of each rotor's thrust."""
+def wrench_matrix(v: VehicleParams, r: RotorParams,
+                  com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                  torque_ratio_scale: tuple[float, ...] | None = None) -> np.ndarray:
+    """W (6×8): body [F_x, F_y, F_z, τ_x, τ_y, τ_z] per newton of each rotor's thrust.
+
+    Moments are taken about the centre of mass, `com_offset_m` from the body origin (the
+    true airframe's, `airframe.TrueAirframe`; the MCUs' nominal model has it at the origin);
+    `torque_ratio_scale` multiplies each rotor's reaction-torque ratio k_r/k.
+    """
     pos, axis, spin = rotor_geometry(v)
+    pos = pos - np.asarray(com_offset_m, dtype=float)
     W = np.zeros((6, N_ROTORS))
     for i in range(N_ROTORS):
         ratio = r.main_torque_ratio_m if i in MAIN else r.lateral_torque_ratio_m
+        if torque_ratio_scale is not None:
+            ratio *= torque_ratio_scale[i]
         W[:3, i] = axis[i]
         W[3:, i] = np.cross(pos[i], axis[i]) + spin[i] * ratio * axis[i]
         if i in WAKE_TARGET:

@@ -32,8 +32,10 @@ SETPOINT = (0.0, 1.40, 0.60)
 GAINS = ControlGains()
 
 MCU1_NAMES = ("ATT_A1", "ATT_A2", "ATT_A3", "ATT_A4", "ATT_A5", "ATT_A6", "ATT_SIGMA_A",
-              "ALT_B5", "ALT_B6", "ALT_SIGMA_B", "SP_Z", "SP_YAW")
-MCU2_NAMES = ("POS_B1", "POS_B2", "POS_B3", "POS_B4", "POS_SIGMA_B", "SP_X", "SP_Y")
+              "ATT_TIME_UNIT", "ATT_TRIM_TI", "ALT_B5", "ALT_B6", "ALT_SIGMA_B", "ALT_TRIM_TI",
+              "SP_Z", "SP_YAW")
+MCU2_NAMES = ("POS_B1", "POS_B2", "POS_B3", "POS_B4", "POS_SIGMA_B", "POS_TRIM_TI", "SP_X",
+              "SP_Y")
 
 
 def f32(x: float) -> float:
@@ -93,8 +95,9 @@ def test_each_mcu_owns_the_parameters_its_laws_use() -> None:
     # Every ControlGains field is tunable on exactly the MCU(s) that use it.
     owned1 = {t1.spec(n).gains_field for n in t1} - {None}
     owned2 = {t2.spec(n).gains_field for n in t2} - {None}
-    assert owned1 | owned2 == {f.name for f in dataclasses.fields(ControlGains)}
-    assert owned1 & owned2 == {"sigma_b"}  # each MCU holds its own copy
+    # (`reading` is a choice of interpretation, not a number to tune in flight.)
+    assert owned1 | owned2 == {f.name for f in dataclasses.fields(ControlGains)} - {"reading"}
+    assert owned1 & owned2 == {"sigma_b", "position_integral_time_s"}  # each its own copy
     assert all(len(n) <= 16 for n in (*t1, *t2))
 
 

@@ -74,11 +74,10 @@ def test_killed_ground_station_fails_safe_and_a_new_one_resumes_servoing(tmp_pat
     # Never flips; the recovery from a ~2 s drift (and a loaded host) tilts more than a hover.
     print(f"max tilt {tilt.max():.1f} deg")
     assert tilt.max() < 15.0 and all(np.all(np.isfinite(d[n])) for n in d.dtype.names)
-    # Events carry the loop's actual start on the wall clock, truth rows the plant's time; the
-    # lateral loop starts up to ~1 ms after its planned instant, so a row in between may
-    # already show the resumed command.
+    # Events carry the loop's actual start on the wall clock, truth rows the plant's time.
     stale = (d["t_s"] > t["vision_stale"] + 0.02) & (d["t_s"] < t["vision_recovered"] - 0.001)
-    assert np.all(np.stack([d[f"pwm{i}_us"][stale] for i in range(5, 9)]) == 1000)
+    x, y = d["x_m"][stale], d["y_m"][stale]
+    assert np.max(np.hypot(x - x[0], y - y[0])) < 0.3  # held without position feedback
     # Back over the setpoint by the end (servoing on the new station's fixes).
     assert abs(d["y_m"][-1] - 1.40) < 0.1 and abs(d["x_m"][-1]) < 0.1
     assert (out / "groundstation-2.log").exists()

@@ -3,8 +3,9 @@ implausible (descent, disarm on the ground), modem outage (lost, restored).
 
 Each test injects a fault at a known onset (`[faults]`, `modem.outages_s`), then checks the
 event sequence in summary.json `events[]`, the reaction time (event time − onset) against
-the configured thresholds, that the aircraft never flips, that the lateral rotors are off
-while the fixes are stale, that nothing is NaN, and the recovery. Measured reaction times are
+the configured thresholds, that the aircraft never flips, that without fixes it holds (the
+lateral rotors keep only the trim and the tilt compensation: it drifts by centimetres, not
+metres), that nothing is NaN, and the recovery. Measured reaction times are
 printed (pytest -s) and listed in docs/failsafes.md.
 """
 
@@ -41,6 +42,13 @@ def lateral_pwm(d: np.ndarray, t0: float, t1: float) -> np.ndarray:
     return np.stack([d[f"pwm{i}_us"][sel] for i in range(5, 9)])
 
 
+def horizontal_drift(d: np.ndarray, t0: float, t1: float) -> float:
+    """The largest horizontal distance from where the aircraft was at t0, over [t0, t1)."""
+    sel = (d["t_s"] >= t0) & (d["t_s"] < t1)
+    x, y = d["x_m"][sel], d["y_m"][sel]
+    return float(np.max(np.hypot(x - x[0], y - y[0])))
+
+
 def no_nan(d: np.ndarray) -> bool:
     return all(np.all(np.isfinite(d[n])) for n in d.dtype.names)
 
@@ -58,7 +66,7 @@ def test_vision_stale_holds_then_recovers_before_the_descent(tmp_path):
     assert 0.5 - FIX_PATH_S <= reaction <= 0.5 + FIX_PATH_S + WATCHDOG_S
     assert s["events"][0]["detection_latency_s"] == pytest.approx(0.5, abs=WATCHDOG_S)
     assert 0.0 < recovered - end <= FIX_PATH_S + 0.01
-    assert np.all(lateral_pwm(d, stale + 0.001, recovered) == 1000)  # zero lateral thrust
+    assert horizontal_drift(d, stale, recovered) < 0.1  # held: ~1.5 s without feedback
     hold = (d["t_s"] >= stale) & (d["t_s"] < recovered)
     assert np.ptp(d["z_m"][hold]) < 0.05  # altitude held (accelerometer vertical speed)
     assert tilt_deg(d).max() < 5.0
@@ -77,8 +85,9 @@ def test_vision_lost_for_T2_descends_and_disarms_on_the_ground(tmp_path):
     print(f"vision lost: descent {descend:.3f} s after the onset (T2 = 3 s), "
           f"disarmed {ev[2][1] - onset:.2f} s after it")
     assert 3.0 - FIX_PATH_S <= descend <= 3.0 + FIX_PATH_S + WATCHDOG_S
-    assert np.all(lateral_pwm(d, ev[0][1] + 0.001, 60.0) == 1000)
+    assert horizontal_drift(d, ev[0][1], 60.0) < 0.5  # held sideways through the descent
     assert d["z_m"][-1] == 0.0 and not s["armed_at_end"]
+    assert np.all(lateral_pwm(d, d["t_s"][-1] - 0.1, 60.0) == 1000)  # MCU2 disarmed too
     assert np.all(d["pwm1_us"][-10:] == 1000)
     assert d["vz_m_s"].min() > -0.6  # a controlled descent, not a fall
     assert tilt_deg(d).max() < 5.0 and no_nan(d)
@@ -121,8 +130,20 @@ def test_modem_outage_fails_safe_and_recovers(tmp_path):
     assert 1.5 - 0.06 <= r["modem_lost"] <= 1.5 + FIX_PATH_S + WATCHDOG_S
     assert 0.0 < r["modem_restored"] <= 0.1 and 0.0 < r["vision_recovered"] <= 0.1
     assert s["links"]["modem_up"]["lost"] > 0
-    assert np.all(lateral_pwm(d, ev["vision_stale"] + 0.001, ev["vision_recovered"]) == 1000)
+    assert horizontal_drift(d, ev["vision_stale"], ev["vision_recovered"]) < 0.1
     assert tilt_deg(d).max() < 5.0 and no_nan(d) and s["armed_at_end"]
+
+
+def test_a_camera_blackout_from_10_s_drifts_under_a_third_of_a_metre_in_5_s(tmp_path):
+    """Issue 11's hold: 5 s without vision (the default stereo path), drift ≤ 0.3 m — the
+    trims and MCU1's attitude estimate are good enough to hold without position feedback."""
+    s, d = fly(tmp_path, "session.duration_s=16", "faults.camera_blackout_s=[[10.0, 16.0]]")
+    sel = (d["t_s"] >= 10.0) & (d["t_s"] < 15.0)
+    p = np.column_stack([d["x_m"][sel], d["y_m"][sel], d["z_m"][sel]])
+    drift = float(np.max(np.linalg.norm(p - p[0], axis=1)))
+    print(f"blackout from 10 s: drift {drift * 1000:.0f} mm in 5 s")
+    assert drift <= 0.3
+    assert [e["cause"] for e in s["events"]] == ["vision_stale", "vision_lost"]
 
 
 def test_no_fault_no_event(tmp_path):
