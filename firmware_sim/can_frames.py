@@ -8,11 +8,15 @@
                                                                    and turns sightings into ξ)
     0x112  MCU2 → MCU1  8    uint8 action (1 = land), 7 zero bytes  failsafe request
     0x121  MCU1 → MCU2  8    uint8 action (2 = disarm), 7 zero bytes failsafe notice
+    0x122  MCU1 → MCU2  8    float32 z̈_cmd [m/s²], 4 zero bytes  MCU1's commanded vertical
+                                                                   acceleration
 
 MCU1 needs u_x, u_y for the −b·u_x, −b·u_y terms of (58)–(59) and the extra lift b·ū of (69);
 MCU2 needs ψ to express its inertial-frame law in the body frame, and MCU1's attitude at each
 exposure to turn the camera's view of the target into a position; MCU1's accelerometer needs
-MCU2's vision-only acceleration estimate (0x113) to tell gravity from manoeuvres. A frame with
+MCU2's vision-only acceleration estimate (0x113) to tell gravity from manoeuvres; MCU2's
+latency-aware filter predicts z with MCU1's commanded vertical acceleration (0x122) as it
+predicts x, y with its own. A frame with
 an unknown id, a wrong DLC or a non-finite value is counted and dropped by the receiver.
 """
 
@@ -30,6 +34,7 @@ from protocol.records import (
     AttitudeEstimate,
     FailsafeCommand,
     LateralCommand,
+    VerticalCommand,
 )
 from protocol.rejections import Rejected
 
@@ -37,11 +42,13 @@ ID_LATERAL = 0x110
 ID_ALTITUDE = 0x111
 ID_ACCELERATION = 0x113
 ID_ATTITUDE = 0x120
+ID_VERTICAL = 0x122
 ID_FAILSAFE_2TO1 = 0x112
 ID_FAILSAFE_1TO2 = 0x121
 FAILSAFE_ACTIONS = {1: "land", 2: "disarm"}
 _FS = struct.Struct("<B7x")
 _FF = struct.Struct("<ff")
+_F4 = struct.Struct("<f4x")
 _ATT = struct.Struct("<hhhH")
 ATT_LSB = 1e-4
 ACC_LSB = 1e-3
@@ -74,6 +81,11 @@ def acceleration_frame(ax: float, ay: float, az: float, std: float) -> can.Messa
     return can.Message(arbitration_id=ID_ACCELERATION, data=data, is_extended_id=False)
 
 
+def vertical_frame(az_cmd: float) -> can.Message:
+    """MCU1's commanded vertical acceleration (scenario z, m/s²)."""
+    return can.Message(arbitration_id=ID_VERTICAL, data=_F4.pack(az_cmd), is_extended_id=False)
+
+
 def failsafe_frame(action: str) -> can.Message:
     """A failsafe request/notice: "land" goes MCU2 → MCU1, "disarm" MCU1 → MCU2."""
     code = {v: k for k, v in FAILSAFE_ACTIONS.items()}[action]
@@ -83,7 +95,7 @@ def failsafe_frame(action: str) -> can.Message:
 
 def decode(msg: can.Message, t_us: int
            ) -> (LateralCommand | AltitudeEstimate | AttitudeEstimate | AccelerationEstimate
-                 | FailsafeCommand):
+                 | VerticalCommand | FailsafeCommand):
     """Frame → record; raises `Rejected` (a ValueError) with the cause: ``bad_frame`` (bad
     DLC, a malformed failsafe frame, an extended id), ``unknown_id``, ``nan`` or
     ``out_of_range`` (a force beyond `max_force_n`, an altitude or climb rate beyond the
@@ -106,6 +118,14 @@ def decode(msg: can.Message, t_us: int
         ax, ay, az, std = _ATT.unpack(data)
         return AccelerationEstimate(t_us, (ax * ACC_LSB, ay * ACC_LSB, az * ACC_LSB),
                                     std * ACC_LSB)
+    if msg.arbitration_id == ID_VERTICAL:
+        (az,) = _F4.unpack(data)
+        if not math.isfinite(az):
+            raise Rejected("nan", "non-finite value")
+        if data[4:] != bytes(4) or abs(az) > 100.0:
+            raise Rejected("out_of_range" if abs(az) > 100.0 else "bad_frame",
+                           f"vertical command {az:g} m/s²")
+        return VerticalCommand(t_us, az)
     if msg.arbitration_id == ID_ATTITUDE:
         psi, th, ph, _ = _ATT.unpack(data)
         return AttitudeEstimate(t_us, (psi * ATT_LSB, th * ATT_LSB, ph * ATT_LSB), (0.0, 0.0, 0.0))

@@ -126,6 +126,15 @@ class Mcu2Params:
     # How long before its arrival an attitude frame's estimate was taken: MCU1's loop runs
     # 3 ms after the IMU sample and the 8-byte CAN frame takes ~0.2 ms (target_fix.py).
     attitude_age_us: int = 3200
+    # The rotors' lag as a dead time in the filter's command history (command_history.py).
+    command_lag_us: int = 40_000
+    # Bring each fix forward from its exposure to now with the commands given since (the
+    # latency-aware filter); false flies on the filter's state at the exposure — a plain
+    # delayed loop, as a margin comparison (docs/margins.md).
+    predict_to_now: bool = True
+    # How far back MCU2 keeps MCU1's attitude frames: a sighting older than this has no
+    # attitude and is not used (target_fix.py).
+    attitude_history_s: float = 1.0
     rotate_by_yaw: bool = True
     # Cancel the main thrust's horizontal part with MCU1's attitude (see Mcu2.body_forces).
     compensate_tilt: bool = True
@@ -136,6 +145,10 @@ class Mcu2Params:
                 raise ValueError(f"{name} must be > 0")
         if not 0 <= self.attitude_age_us <= 100_000:
             raise ValueError("attitude_age_us must be in [0, 100000]")
+        if not 0 <= self.command_lag_us <= 500_000:
+            raise ValueError("command_lag_us must be in [0, 500000]")
+        if not 0.1 <= self.attitude_history_s <= 60.0:
+            raise ValueError("attitude_history_s must be in [0.1, 60]")
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,13 @@
 """The ground station's command line: `groundstation locate`, `calibrate`, `run`, `replay`.
 
     groundstation locate --left L.png --right R.png --calibration C.yaml [--target T.toml]
-        Detect the target's 8 vertices in both images and print ONE JSON object: position_m,
-        yaw_deg, points_m, inliers, reprojection_error_px, fundamental_residual_px, time_ms
-        (detection + geometry, excluding file I/O).
+                         [--attitude PSI,THETA,PHI]
+        Detect the target's 8 vertices in both images and print ONE JSON object: the paper's
+        measurement — target_body_m (the target's gravity centre relative to the aircraft,
+        body frame), target_camera_m, centre_pairs, and with --attitude (deg) the position it
+        gives, position_from_centre_m — then the 6-DoF fit's position_m and yaw_deg, points_m,
+        inliers, reprojection_error_px, fundamental_residual_px, time_ms (detection +
+        geometry, excluding file I/O).
     groundstation calibrate --pairs DIR --pattern 9x6 --square 0.025 --out C.yaml
         Stereo calibration from chessboard pairs DIR/left_*.png, DIR/right_*.png; prints the
         RMS reprojection error.
@@ -48,6 +52,7 @@ from groundstation.vision.calibration import (
 )
 from groundstation.vision.detection import detect_target_vertices
 from groundstation.vision.stereo_pipeline import locate_from_points
+from protocol.frames import euler_zyx_to_R
 from protocol.target import TargetGeometry
 
 PROG = "groundstation"
@@ -172,6 +177,19 @@ def cmd_locate(args: argparse.Namespace) -> int:
                        "pairs agree with the calibrated epipolar geometry (wrong calibration "
                        "or left/right swapped?)")
     out = {
+        # The paper's measurement: the target's gravity centre relative to the aircraft.
+        "target_body_m": [_json_number(v) for v in fix.target_body_m],
+        "target_camera_m": [_json_number(v) for v in fix.target_camera_m],
+        "centre_pairs": int(fix.centre_pairs),
+    }
+    if args.attitude is not None:
+        # With the IMU's attitude at the exposure, as MCU2 does on board.
+        R = euler_zyx_to_R(*(math.radians(a) for a in args.attitude))
+        p_c = np.asarray(target.centre_m) - R @ np.asarray(fix.target_body_m)
+        out["position_from_centre_m"] = [float(v) for v in p_c]
+        out["attitude_deg"] = list(args.attitude)
+    out |= {
+        # The 6-DoF fit of the target to the vertices (the `vision.pose = "6dof"` option).
         "position_m": [float(v) for v in fix.position_m],
         "yaw_deg": math.degrees(fix.yaw_rad),
         "points_m": [[_json_number(v) for v in row] for row in fix.points_m],
@@ -190,6 +208,18 @@ def cmd_locate(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------
 # calibrate
 # --------------------------------------------------------------------------------------------
+
+
+def _attitude(text: str) -> tuple[float, float, float]:
+    try:
+        psi, theta, phi = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"attitude must be PSI,THETA,PHI in degrees, got {text!r}") from exc
+    if not all(math.isfinite(v) and abs(v) <= 180.0 for v in (psi, theta, phi)):
+        raise argparse.ArgumentTypeError(f"attitude angles must be finite, within ±180°: "
+                                         f"{text!r}")
+    return psi, theta, phi
 
 
 def _parse_pattern(text: str) -> tuple[int, int]:
@@ -269,6 +299,10 @@ def build_parser() -> argparse.ArgumentParser:
     inl.add_argument("--vertex-noise", type=_positive_float, default=None,
                    help="assumed noise (px) of each detected vertex coordinate; sets the "
                         "inlier threshold (default 0.6 px)")
+    p.add_argument("--attitude", type=_attitude, default=None, metavar="PSI,THETA,PHI",
+                   help="the aircraft's attitude at the exposure (deg, Z-Y-X, e.g. from its "
+                        "IMU): also print position_from_centre_m, the paper's position (the "
+                        "target centre rotated by it)")
     p.set_defaults(func=cmd_locate)
 
     c = sub.add_parser("calibrate", help="stereo calibration from chessboard image pairs")

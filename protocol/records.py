@@ -71,6 +71,15 @@ class LateralCommand:
 
 
 @dataclass(frozen=True, slots=True)
+class VerticalCommand:
+    """MCU1's commanded vertical acceleration (paper z up, m/s²), for MCU2's latency-aware
+    filter (as MCU2's own commanded x–y accelerations are)."""
+
+    t_us: int
+    az_m_s2: float
+
+
+@dataclass(frozen=True, slots=True)
 class AltitudeEstimate:
     """MCU2's filtered altitude and vertical speed (paper z up), sent to MCU1's law (69)."""
 

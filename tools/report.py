@@ -48,6 +48,15 @@ def tables(summary: dict, timing: dict) -> list[Table]:
     t0.add_row(_f(h["rms_xy_m"] * 1e3, ".1f"), _f(h["rms_z_m"] * 1e3, ".1f"),
                _f(h["max_tilt_deg"], ".2f"), _f(h["settle_time_s"], ".2f"),
                _f(summary["real_time_factor"], ".1f"))
+    out = [t0]
+    att = summary.get("attitude_error_deg")
+    if att:  # sessions written before issue 11 have none
+        ta = Table(title="MCU1's attitude estimate − truth (°, at each IMU sample it used)")
+        for c in ("", "ψ rms", "ψ max", "θ rms", "θ max", "φ rms", "φ max"):
+            ta.add_column(c, justify="right")
+        ta.add_row("error", *(_f(att[a][k], ".3f") for a in ("psi", "theta", "phi")
+                              for k in ("rms", "max")))
+        out.append(ta)
     t1 = Table(title=f"tasks ({timing['clock']} clock)")
     for c in ("task", "computer", "period µs", "rate Hz", "rate err ppm", "rel.err p50 µs",
               "p99 µs", "max µs", "exec mean µs", "exec p99 µs", "overruns", "missed"):
@@ -86,7 +95,7 @@ def tables(summary: dict, timing: dict) -> list[Table]:
     for name, c in timing["computers"].items():
         t4.add_row(name, str(c["configured_offset_us"]), _f(c["configured_drift_ppm"], ".1f"),
                    _f(c["measured_drift_ppm"], ".1f"))
-    return [t0, t1, t2, t3, t4]
+    return [*out, t1, t2, t3, t4]
 
 
 def plots(dir_: Path) -> list[Path]:

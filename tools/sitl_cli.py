@@ -68,6 +68,11 @@ def _print_summary(s: dict, out: str) -> None:
     print(f"hover about {s['setpoint_m']} m: settle {settle}, rms_xy {h['rms_xy_m']*1000:.1f} mm,"
           f" rms_z {h['rms_z_m']*1000:.1f} mm, max tilt {h['max_tilt_deg']:.2f} deg")
     print("final position: [" + ", ".join(f"{v:.3f}" for v in h["final_position_m"]) + "] m")
+    att = s.get("attitude_error_deg")
+    if att and att["psi"]["rms"] is not None:
+        print("attitude estimate error (MCU1 vs truth): rms " + "/".join(
+            f"{att[a]['rms']:.2f}" for a in ("psi", "theta", "phi")) + " deg, max " + "/".join(
+            f"{att[a]['max']:.2f}" for a in ("psi", "theta", "phi")) + " deg (psi/theta/phi)")
     print(f"rates: physics {r['physics']:.1f} Hz, imu {r['imu']:.3f} Hz, attitude loop "
           f"{r['attitude_loop']:.3f} Hz, lateral loop {r['lateral_loop']:.3f} Hz")
     print(f"written: {out}/summary.json, {out}/truth.csv")

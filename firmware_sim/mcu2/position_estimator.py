@@ -3,8 +3,10 @@
 A fix arrives long after its camera exposure (capture, vision processing, modem). The filter
 therefore lives at *exposure time*: each fix is folded in at its own exposure stamp (predict
 from the previous exposure, then update), and the controller gets the state extrapolated from
-that exposure to *now* with the accelerations commanded meanwhile. A fix older than the
-filter's time (reordered by the link) cannot be used and is counted.
+that exposure to *now* with the accelerations commanded meanwhile — integrated segment by
+segment from their history (`command_history.py`), x–y from MCU2's own law and z from
+MCU1's. A fix older than the filter's time (reordered by the link) cannot be used and is
+counted.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from firmware_sim.control.small_matrix import inv3
+from firmware_sim.mcu2.command_history import CommandHistory
 
 
 @dataclass
@@ -65,8 +68,10 @@ class _ModelCache:
 class LatencyAwarePositionFilter:
     """Constant-velocity Kalman filter driven by the commanded acceleration."""
 
-    def __init__(self, accel_noise_m_s2: float, measurement_noise_m: float) -> None:
+    def __init__(self, accel_noise_m_s2: float, measurement_noise_m: float,
+                 commands: CommandHistory | None = None) -> None:
         self.q = accel_noise_m_s2
+        self.commands = commands
         kf = KalmanFilter(dim_x=6, dim_z=3)
         kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])
         kf.R = np.eye(3) * measurement_noise_m**2
@@ -79,8 +84,12 @@ class LatencyAwarePositionFilter:
         self._model = _ModelCache(accel_noise_m_s2)
 
     def update(self, exposure_us: int, position: tuple[float, float, float],
-               accel_cmd: tuple[float, float, float]) -> bool:
-        """Fold in a fix taken at `exposure_us`; False if it is older than the filter."""
+               accel_cmd: tuple[float, float, float] | None = None) -> bool:
+        """Fold in a fix taken at `exposure_us`; False if it is older than the filter.
+
+        The prediction since the previous exposure integrates `commands` (the history of
+        commanded accelerations, `command_history.py`) when the filter has one and no
+        `accel_cmd` is given; else `accel_cmd` as constant over the interval."""
         kf = self.kf
         if self.t_us is None:
             kf.x = np.array([*position, 0.0, 0.0, 0.0])
@@ -95,16 +104,28 @@ class LatencyAwarePositionFilter:
         # The filter's own F, B, Q (set rather than passed: filterpy then skips its scalar
         # checks); the fix is already the 1-D z filterpy's reshape would make.
         kf.F, kf.B, kf.Q = self._model.get(exposure_us - self.t_us)
-        kf.predict(u=np.asarray(accel_cmd))
+        if accel_cmd is None and self.commands is not None:
+            kf.predict()
+            dp, dv = self.commands.effect(self.t_us, exposure_us)
+            kf.x = kf.x + np.array([*dp, *dv])
+        else:
+            kf.predict(u=np.asarray(accel_cmd if accel_cmd is not None else (0.0,) * 3))
         kf.update(np.array(position, dtype=float), H=kf.H)
         self.t_us = exposure_us
         self.fixes += 1
         return True
 
-    def estimate_at(self, t_us: int, accel_cmd: tuple[float, float, float]) -> PositionEstimate:
-        """The state extrapolated from the last exposure to `t_us`."""
+    def estimate_at(self, t_us: int, accel_cmd: tuple[float, float, float] | None = None
+                    ) -> PositionEstimate:
+        """The state extrapolated from the last exposure to `t_us` (with the command
+        history, or a constant `accel_cmd`, as in `update`)."""
         assert self.t_us is not None, "no fix yet"
         F, B, _ = self._model.get(max(0, t_us - self.t_us))
-        x = F @ self.kf.x + B @ np.asarray(accel_cmd)
+        if accel_cmd is None and self.commands is not None:
+            dp, dv = self.commands.effect(self.t_us, max(self.t_us, t_us))
+            x = F @ self.kf.x + np.array([*dp, *dv])
+        else:
+            x = F @ self.kf.x + B @ np.asarray(accel_cmd if accel_cmd is not None else
+                                               (0.0,) * 3)
         return PositionEstimate(t_us, (float(x[0]), float(x[1]), float(x[2])),
                                 (float(x[3]), float(x[4]), float(x[5])))

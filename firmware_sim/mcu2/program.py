@@ -26,6 +26,7 @@ from firmware_sim.control.trim import Trim
 from firmware_sim.events import EventSink
 from firmware_sim.mcu1.mixer import lateral_thrusts
 from firmware_sim.mcu2.acceleration_observer import AccelerationObserver
+from firmware_sim.mcu2.command_history import CommandHistory
 from firmware_sim.mcu2.lateral_loop import position_spd
 from firmware_sim.mcu2.position_estimator import LatencyAwarePositionFilter, PositionEstimate
 from firmware_sim.mcu2.target_fix import AttitudeHistory, position_from_sighting
@@ -38,6 +39,7 @@ from protocol.records import (
     FailsafeCommand,
     PositionMeasurement,
     TargetSighting,
+    VerticalCommand,
 )
 
 
@@ -59,17 +61,20 @@ class Mcu2:
         self.set_pwm = set_pwm
         self.send_can = send_can
         self.setpoint = setpoint
+        self.commands = CommandHistory(params.command_lag_us)
         self.filter = LatencyAwarePositionFilter(params.accel_noise_m_s2,
-                                                 params.measurement_noise_m)
+                                                 params.measurement_noise_m, self.commands)
         # Vision-only acceleration for MCU1's accelerometer (CAN 0x113).
         self.accel_observer = AccelerationObserver(params.jerk_noise_m_s3,
                                                    params.measurement_noise_m)
         self.euler = (0.0, 0.0, 0.0)  # MCU1's (ψ, θ, φ), over CAN
-        self.attitude_history = AttitudeHistory(age_us=params.attitude_age_us)
+        self.attitude_history = AttitudeHistory(int(params.attitude_history_s * 1e6),
+                                                params.attitude_age_us)
         self.target_centre_m = target_centre_m
         self.sightings_without_attitude = 0  # no attitude at the exposure: fix not used
         self.g = vehicle.gravity_m_s2
         self.accel_cmd = (0.0, 0.0, 0.0)
+        self.az_cmd = 0.0  # MCU1's commanded vertical acceleration (CAN 0x122)
         self.u = (0.0, 0.0)
         self.last_estimate: PositionEstimate | None = None
         self.last_pwm: list[int] = []
@@ -98,6 +103,11 @@ class Mcu2:
         if isinstance(rec, AttitudeEstimate):
             self.euler = rec.euler_rad
             self.attitude_history.add(now_us, rec.euler_rad)
+        elif isinstance(rec, VerticalCommand):
+            self.az_cmd = rec.az_m_s2
+            ax, ay, _ = self.accel_cmd
+            self.accel_cmd = (ax, ay, rec.az_m_s2)
+            self.commands.set(now_us, self.accel_cmd)
         elif isinstance(rec, FailsafeCommand) and rec.action == "disarm":
             self.set_armed(False)  # MCU1 landed: all motors off
         else:
@@ -161,7 +171,7 @@ class Mcu2:
         meas = self.fix_from(rec)
         if meas is None:
             return None
-        if not self.filter.update(meas.exposure_us, meas.position_m, self.accel_cmd):
+        if not self.filter.update(meas.exposure_us, meas.position_m):
             return meas  # older than the filter (reordered): received, not used
         self.used_fixes += 1
         if self.accel_observer.update(meas.exposure_us, meas.position_m):
@@ -172,7 +182,7 @@ class Mcu2:
         if change is not None:
             self.on_event("vision_recovered", "servo" if change == "recovered"
                           else "servo, landing continues", None)
-        est = self.filter.estimate_at(now_us, self.accel_cmd)
+        est = self.filter.estimate_at(now_us if self.p.predict_to_now else self.filter.t_us)
         self.last_estimate = est
         g = self.gains
         (x, y, z), (vx, vy, vz) = est.position, est.velocity
@@ -196,7 +206,8 @@ class Mcu2:
         fx = self.mass * ax + self.kd[0] * vx
         fy = self.mass * ay + self.kd[1] * vy
         u_x, u_y = self.body_forces(fx, fy)
-        self.accel_cmd = (ax, ay, 0.0)
+        self.accel_cmd = (ax, ay, self.az_cmd)
+        self.commands.set(now_us, self.accel_cmd)
         if not self.armed:
             self.send_can(now_us, can_frames.altitude_frame(z, vz))
             return meas
@@ -223,7 +234,8 @@ class Mcu2:
         g = self.gains
         ax, ay = (tr.value(kp) for tr, kp in zip(self.position_trim, (g.b2, g.b4),
                                                  strict=True))
-        self.accel_cmd = (ax, ay, 0.0)
+        self.accel_cmd = (ax, ay, self.az_cmd)
+        self.commands.set(now_us, self.accel_cmd)
         if not self.armed:
             return
         self._apply_lateral(now_us, *self.body_forces(self.mass * ax, self.mass * ay))

@@ -65,6 +65,9 @@ def test_locate_project_rendered_pair_via_subprocess(sample: Path) -> None:
     fix = json.loads(lines[0])
     np.testing.assert_allclose(fix["position_m"], HOVER, atol=0.01)
     assert abs(fix["yaw_deg"]) < 0.5
+    # The paper's measurement: the centre 1.40 m behind the level aircraft (body −y).
+    np.testing.assert_allclose(fix["target_body_m"], [0.0, -1.40, 0.0], atol=0.005)
+    assert fix["centre_pairs"] == 4 and "position_from_centre_m" not in fix
     assert fix["inliers"] == 8
     assert np.array(fix["points_m"]).shape == (8, 3)
     np.testing.assert_allclose(fix["points_m"], TargetScene().vertices_world(), atol=0.01)
@@ -85,6 +88,15 @@ def test_locate_perturbed_pose_and_target_file(tmp_path: Path,
     fix = json.loads(out)
     np.testing.assert_allclose(fix["position_m"], pose, atol=0.01)
     assert fix["yaw_deg"] == pytest.approx(np.degrees(0.1), abs=0.5)
+    # With the attitude at the exposure (as the IMU would give it) the centre gives the
+    # position too — the paper's method, far better than the 6-DoF fit laterally.
+    code, out, _ = run_locate(capsys, *paths(tmp_path), "--attitude",
+                              f"{np.degrees(0.1)},0,0")
+    both = json.loads(out)
+    np.testing.assert_allclose(both["position_from_centre_m"], pose, atol=0.003)
+    assert both["attitude_deg"] == pytest.approx([np.degrees(0.1), 0.0, 0.0])
+    code, _, err = run_locate(capsys, *paths(tmp_path), "--attitude", "5,nan,0")
+    assert code == 2 and "attitude" in err
     # Tell the ground station the board stands 0.1 m further along x: the fix moves with it.
     (tmp_path / "t.toml").write_text("[target]\ncentre_m = [0.1, 0.0, 0.60]\n")
     code, out, _ = run_locate(capsys, *paths(tmp_path), "--target", str(tmp_path / "t.toml"))
