@@ -116,12 +116,13 @@ def differential_solutions(B: np.ndarray, tol: float = 1e-14) -> list[PlanarVelo
     r3 = np.sqrt(max(-2.0 * l3, 0.0))
     alpha = 0.5 * (l1 - l3)
     out: list[PlanarVelocity] = []
+    sa = np.sqrt(alpha)
     for s1, s3 in ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)):
         vt = 0.5 * (r1 * s1 * u1 + r3 * s3 * u3)
         nt = 0.5 * (r1 * s1 * u1 - r3 * s3 * u3)
-        omega = vee(skew_part(B - np.outer(vt, nt)))
-        out.append(PlanarVelocity(omega=omega, v_over_d=np.sqrt(alpha) * vt,
-                                  n=nt / np.sqrt(alpha)))
+        M = B - vt[:, None] * nt[None, :]  # ω̂ = skew part of B − ṽñᵀ, eq. (3.15)
+        omega = 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
+        out.append(PlanarVelocity(omega=omega, v_over_d=sa * vt, n=nt / sa))
     return out
 
 
@@ -138,12 +139,12 @@ def decompose_planar_differential(
     if len(sols) == 1:
         return sols
     X = np.array([[0.0, 0.0, 1.0]]) if x is None else as_image_points(x, "x")
-    keep = [s for s in sols if np.all(X @ s.n > 0.0)]
+    keep = [s for s in sols if (X @ s.n > 0.0).all()]
     if not keep:
         keep = [s for s in sols if np.sum(X @ s.n) > 0.0]
     out: list[PlanarVelocity] = []
     for s in keep:
-        if not any(np.allclose(s.n, o.n, atol=1e-12) and np.allclose(s.v_over_d, o.v_over_d,
-                                                                     atol=1e-12) for o in out):
+        if not any(np.abs(s.n - o.n).max() < 1e-12 and np.abs(s.v_over_d - o.v_over_d).max()
+                   < 1e-12 for o in out):
             out.append(s)
     return out

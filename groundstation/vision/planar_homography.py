@@ -56,13 +56,39 @@ def as_image_points(x: np.ndarray, name: str) -> np.ndarray:
         a = a[:, 0, :]
     if a.ndim != 2 or a.shape[1] not in (2, 3):
         raise ValueError(f"{name} must have shape (m, 2) or (m, 3), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{name} contains NaN or infinite coordinates")
     if a.shape[1] == 2:
-        return np.column_stack([a, np.ones(len(a))])
-    if not np.allclose(a[:, 2], 1.0):
+        out = np.ones((len(a), 3))
+        out[:, :2] = a
+        return out
+    if len(a) and np.abs(a[:, 2] - 1.0).max() > 1e-9:
         raise ValueError(f"{name} is (m, 3) but its third coordinate is not 1 (x = q/q_z, eq. 2.5)")
     return a
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (np.cross costs ~10× more on these sizes)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+def _points_pair(x0: np.ndarray, x1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    X0 = as_image_points(x0, "x0")
+    X1 = as_image_points(x1, "x1")
+    if len(X0) != len(X1):
+        raise ValueError(f"x0 and x1 must have the same number of points ({len(X0)} ≠ {len(X1)})")
+    return X0, X1
+
+
+def _epipolar_rows(X0: np.ndarray, X1: np.ndarray) -> np.ndarray:
+    m = len(X0)
+    F = np.zeros((2 * m, 9))
+    F[0::2, 0:3] = X1
+    F[0::2, 6:9] = -X0[:, 0:1] * X1
+    F[1::2, 3:6] = X1
+    F[1::2, 6:9] = -X0[:, 1:2] * X1
+    return F
 
 
 def planar_epipolar_matrix(x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
@@ -71,17 +97,7 @@ def planar_epipolar_matrix(x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
     Row 1 of (3.5) is (a₁ − x⁰ a₃)ᵀ x¹ = 0 and row 2 (a₂ − y⁰ a₃)ᵀ x¹ = 0, with aᵢᵀ the rows of
     A; the third row is identically zero and is dropped, as in the seed.
     """
-    X0 = as_image_points(x0, "x0")
-    X1 = as_image_points(x1, "x1")
-    if len(X0) != len(X1):
-        raise ValueError(f"x0 and x1 must have the same number of points ({len(X0)} ≠ {len(X1)})")
-    m = len(X0)
-    F = np.zeros((2 * m, 9))
-    F[0::2, 0:3] = X1
-    F[0::2, 6:9] = -X0[:, 0:1] * X1
-    F[1::2, 3:6] = X1
-    F[1::2, 6:9] = -X0[:, 1:2] * X1
-    return F
+    return _epipolar_rows(*_points_pair(x0, x1))
 
 
 def estimate_planar_essential(
@@ -93,13 +109,13 @@ def estimate_planar_essential(
     scale); A = A_L / σ2(A_L) since σ2(A) = 1; the sign makes Σᵢ x⁰ᵢᵀ A x¹ᵢ > 0 (every term is
     λ¹/λ⁰ > 0 without noise). Raises `PlanarDegeneracyError` unless rank F = 8 (Prop. 3.3).
     """
-    F = planar_epipolar_matrix(x0, x1)
-    m = F.shape[0] // 2
+    X0, X1 = _points_pair(x0, x1)
+    m = len(X0)
     if m < 4:
         raise PlanarDegeneracyError(
             f"the planar essential matrix needs at least 4 point correspondences, got {m}"
         )
-    _, s, Vt = np.linalg.svd(F, full_matrices=False)
+    _, s, Vt = np.linalg.svd(_epipolar_rows(X0, X1), full_matrices=False)
     if s[7] <= rcond * s[0]:
         raise PlanarDegeneracyError(
             "rank(F) < 8: the points are not in general configuration in the plane "
@@ -108,9 +124,7 @@ def estimate_planar_essential(
         )
     A_L = Vt[8].reshape(3, 3)
     A = A_L / np.linalg.svd(A_L, compute_uv=False)[1]
-    X0 = as_image_points(x0, "x0")
-    X1 = as_image_points(x1, "x1")
-    if np.einsum("ij,jk,ik->", X0, A, X1) < 0.0:
+    if np.sum(X0 * (X1 @ A.T)) < 0.0:
         A = -A
     return A
 
@@ -136,19 +150,18 @@ def decompose_planar_essential(
     if A.shape != (3, 3) or not np.all(np.isfinite(A)):
         raise ValueError(f"A must be a finite 3×3 matrix, got shape {A.shape}")
     X1 = np.array([[0.0, 0.0, 1.0]]) if x1 is None else as_image_points(x1, "x1")
-    sv = np.linalg.svd(A, compute_uv=False)
+    Us, sv, Vt = np.linalg.svd(A)  # AᵀA = V diag(σ²) Vᵀ
     if sv[1] <= 0.0:
         raise ValueError("A has a zero middle singular value: not a planar essential matrix")
     A = A / sv[1]
-    if np.linalg.det(A) < 0.0:
+    if _det3(A) < 0.0:
         raise ValueError("det(A) < 0: A is not R + (1/d) p nᵀ with positive depths (eq. 3.4)")
-    _, s, Vt = np.linalg.svd(A.T @ A)
+    s = (sv / sv[1]) ** 2
     s1, s3 = s[0], s[2]
     v1, v2, v3 = Vt[0], Vt[1], Vt[2]
     if s1 - s3 <= tol:
         # Pure rotation: A = R (up to rounding); project on SO(3).
-        U, _, Wt = np.linalg.svd(A)
-        return [PlanarMotion(R=U @ Wt, p_over_d=np.zeros(3), n=np.full(3, np.nan))]
+        return [PlanarMotion(R=Us @ Vt, p_over_d=np.zeros(3), n=np.full(3, np.nan))]
     # A repeated singular value (translation along the normal) is exact in theory but off by
     # rounding here, which the square root would amplify to ~1e-8: snap it.
     a = np.sqrt(1.0 - s3) if 1.0 - s3 > snap else 0.0
@@ -157,25 +170,22 @@ def decompose_planar_essential(
     solutions: list[PlanarMotion] = []
     for sign in (1.0, -1.0):
         u = (a * v1 + sign * b * v3) / den
-        U = np.column_stack([v2, u, np.cross(v2, u)])
+        n = cross(v2, u)
+        U = np.array([v2, u, n]).T
         Av2, Au = A @ v2, A @ u
-        W = np.column_stack([Av2, Au, np.cross(Av2, Au)])
+        W = np.array([Av2, Au, cross(Av2, Au)]).T
         R = W @ U.T
-        n = np.cross(v2, u)
         t = (A - R) @ n
         if np.sum(X1 @ n) < 0.0:  # positive depth: keep n with nᵀx¹ > 0
             n, t = -n, -t
-        if solutions and _same(solutions[0], R, t, n):
+        if solutions and (a == 0.0 or b == 0.0):  # the branches coincide (p ∥ normal)
             continue
         solutions.append(PlanarMotion(R=R, p_over_d=t, n=n))
-    visible = [sol for sol in solutions if np.all(X1 @ sol.n > 0.0)]
+    visible = [sol for sol in solutions if (X1 @ sol.n > 0.0).all()]
     return visible if visible else solutions
 
 
-def _same(sol: PlanarMotion, R: np.ndarray, t: np.ndarray, n: np.ndarray) -> bool:
-    """The two SVD branches coincide (b = 0: translation along the plane normal)."""
-    return bool(
-        np.allclose(sol.R, R, atol=1e-12)
-        and np.allclose(sol.p_over_d, t, atol=1e-12)
-        and np.allclose(sol.n, n, atol=1e-12)
-    )
+def _det3(M: np.ndarray) -> float:
+    return float(M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+                 - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+                 + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
