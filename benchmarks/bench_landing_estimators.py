@@ -1,7 +1,8 @@
 """Seed 003's chapter-4 bench: planar homography / differential algorithms against the 8-point.
 
     .venv/bin/python benchmarks/bench_landing_estimators.py [--seed 0] [--trials 50]
-        [--out docs/figures/seed003] [--no-cost] [--table FILE] [--cpu N]
+        [--out docs/figures/seed003] [--no-cost] [--no-plots] [--cost-repeats 200]
+        [--table FILE] [--cpu N]
 
 50 random points in a 60° field of view, depths 100–400 focal lengths (the planar algorithms on
 the fronto-parallel plane at 250), 50 trials per plotted point, Gaussian noise on the
@@ -49,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=_positive_int, default=50, help="trials per point (50)")
     ap.add_argument("--out", default="docs/figures/seed003", help="directory for the PNG plots")
     ap.add_argument("--no-cost", action="store_true", help="skip the cost-vs-points sweep")
+    ap.add_argument("--no-plots", action="store_true", help="print the tables only")
+    ap.add_argument("--cost-repeats", type=_positive_int, default=200,
+                    help="timed calls per point count (median; default 200)")
     ap.add_argument("--table", default=None, help="also write the Markdown tables to this file")
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last)")
     args = ap.parse_args(argv)
@@ -65,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     cfg = replace(BenchConfig(), seed=args.seed, trials=args.trials,
-                  cost_points=(8, 16, 25, 32, 64, 128, 256, 512, 1024))
+                  cost_points=(8, 16, 25, 32, 64, 128, 256, 512, 1024),
+                  cost_repeats=args.cost_repeats)
     print(f"machine: {describe()}; pinned to CPU {cpu}")
     print(f"seed {cfg.seed}, {cfg.n_points} points, {cfg.trials} trials per point, "
           f"f = {cfg.f_px:.1f} px, T = {cfg.translation:g} f, rotation {cfg.rotation_deg:g}°")
@@ -85,8 +90,9 @@ def main(argv: list[str] | None = None) -> int:
         r25 = next(r for r in res.cost if r["m"] == 25)
         print(f"25 points, discrete + differential planar: {r25['both_planar_us']:.0f} µs "
               f"= {1e6 / r25['both_planar_us']:.0f} Hz (seed: > 150 Hz on a 450 MHz Pentium II)")
-    paths = write_plots(res, args.out)
-    print("plots: " + ", ".join(paths))
+    if not args.no_plots:
+        paths = write_plots(res, args.out)
+        print("plots: " + ", ".join(paths))
     if args.table:
         Path(args.table).write_text(tables + "\n\nWhere planar wins:\n\n" + verdict_text(res)
                                     + "\n", encoding="utf-8")

@@ -379,7 +379,7 @@ def write_plots(res: BenchResult, out_dir) -> list[str]:
             ax.set_title(lab, fontsize=9)
             ax.set_xlabel(xlabel)
             ax.set_yscale("log")
-            ax.grid(True, which="both", alpha=0.3)
+            ax.grid(True, alpha=0.3)
         axs[0].legend()
         fig.suptitle(title, fontsize=10)
         fig.tight_layout()
@@ -404,7 +404,7 @@ def write_plots(res: BenchResult, out_dir) -> list[str]:
             ax.set_xticks(xs, labels, rotation=90, fontsize=7)
             ax.set_yscale("log")
             ax.set_title(f"{lab}, σ = {s:g} px", fontsize=9)
-            ax.grid(True, axis="y", which="both", alpha=0.3)
+            ax.grid(True, axis="y", alpha=0.3)
     axs[0][0].legend(fontsize=8)
     fig.suptitle("Motion sensitivity (Figs. 4.3, 4.4): translation along T, rotation about W",
                  fontsize=10)
@@ -425,7 +425,7 @@ def write_plots(res: BenchResult, out_dir) -> list[str]:
         ax.set_xlabel("points m")
         ax.set_ylabel("median time per estimate (µs)")
         ax.set_title("Cost against the number of points (§3.3: O(m))", fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
+        ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
         path = out / "landing_bench_cost.png"

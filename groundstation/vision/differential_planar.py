@@ -95,7 +95,8 @@ def estimate_planar_differential(
     return B_L - 0.5 * gamma[1] * np.eye(3)  # eq. (3.13) with ξ = −½γ2
 
 
-def differential_solutions(B: np.ndarray, tol: float = 1e-14) -> list[PlanarVelocity]:
+def differential_solutions(B: np.ndarray, tol: float = 1e-14,
+                           snap: float = 1e-12) -> list[PlanarVelocity]:
     """All four algebraic solutions of Theorem 3.9 (eq. 3.15), before positive depth.
 
     Order: (+u1, +u3), (+u1, −u3), (−u1, +u3), (−u1, −u3). For the true (ω, v/d, n) they are
@@ -112,8 +113,10 @@ def differential_solutions(B: np.ndarray, tol: float = 1e-14) -> list[PlanarVelo
         return [PlanarVelocity(omega=vee(skew_part(B)), v_over_d=np.zeros(3),
                                n=np.full(3, np.nan))]
     u1, u3 = Uev[:, 2], Uev[:, 0]
-    r1 = np.sqrt(max(2.0 * l1, 0.0))
-    r3 = np.sqrt(max(-2.0 * l3, 0.0))
+    # v ∥ n makes λ1 or λ3 vanish in theory (Lemma 3.7), only to rounding here, which the
+    # square root would amplify to ~1e-8: snap it.
+    r1 = np.sqrt(2.0 * l1) if l1 > snap * scale else 0.0
+    r3 = np.sqrt(-2.0 * l3) if -l3 > snap * scale else 0.0
     alpha = 0.5 * (l1 - l3)
     out: list[PlanarVelocity] = []
     sa = np.sqrt(alpha)
