@@ -10,7 +10,8 @@ correspondences and the image velocities. Prints (and plots into --out) the mean
 p/d, n, ω and v/d against noise, depth and motion axis for the planar algorithms and the
 8-point baselines (OpenCV's FM_8POINT + recoverPose for the discrete case, the continuous
 8-point algorithm for the differential one), which of them wins where, and the cost of one
-estimate against the number of points with a linear fit (§3.3: O(m)). Setting and choices:
+estimate against the number of points with a linear fit (§3.3: O(m)), and the planar errors
+against their Cramér–Rao bound (`tools/landing_bounds.py`). Setting and choices:
 `tools/landing_bench.py`; derivations and figures: `docs/seed003_landing.md`.
 
 "One core": the process pins itself to one CPU (`--cpu`, default the last) before OpenCV
@@ -60,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from benchmarks.machine import describe
     from tools.landing_bench import (
+        GENERIC_T,
+        GENERIC_W,
         BenchConfig,
         linear_fit,
         markdown_tables,
@@ -67,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         verdict_text,
         write_plots,
     )
+    from tools.landing_bounds import planar_bounds
 
     cfg = replace(BenchConfig(), seed=args.seed, trials=args.trials,
                   cost_points=(8, 16, 25, 32, 64, 128, 256, 512, 1024),
@@ -77,6 +81,17 @@ def main(argv: list[str] | None = None) -> int:
     res = run_bench(cfg, with_cost=not args.no_cost)
     tables = markdown_tables(res)
     print(tables)
+    bound_rows = ["", "Planar estimators against the Cramér–Rao bound (noise sweep, generic "
+                  "motion; tools/landing_bounds.py):", "",
+                  "| σ px | R° bench | R° bound | T° bench | T° bound | ω% bench | ω% bound "
+                  "| V° bench | V° bound |", "|---|---|---|---|---|---|---|---|---|"]
+    for row in res.noise:
+        b = planar_bounds(cfg, GENERIC_T, GENERIC_W, row["sigma_px"], draws=10, seed=cfg.seed)
+        bound_rows.append(f"| {row['sigma_px']:g} | " + " | ".join(
+            f"{row[k]:.3g} | {b[k]:.3g}" for k in ("planar_R_deg", "planar_T_deg",
+                                                  "dplanar_w_pct", "dplanar_V_deg")) + " |")
+    tables += "\n".join(bound_rows)
+    print("\n".join(bound_rows))
     print()
     print("Where the planar algorithm beats the 8-point algorithm:")
     print(verdict_text(res))
