@@ -102,3 +102,15 @@ def test_bench_script_writes_the_plots(tmp_path):
                     "landing_bench_depth.png", "landing_bench_noise.png"]
     for p in (tmp_path / "fig").glob("*.png"):
         assert p.stat().st_size > 10_000 and p.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_planar_errors_sit_at_their_cramer_rao_bound():
+    """The bound comes from the projection alone (tools/landing_bounds.py), not the estimators:
+    the linear planar algorithms should be close to efficient at moderate noise."""
+    from tools.landing_bounds import planar_bounds
+
+    cfg = replace(BenchConfig(), trials=30)
+    bench = mean_of_trials(np.random.default_rng(8), cfg, GENERIC_T, GENERIC_W, 1.0)
+    bound = planar_bounds(cfg, GENERIC_T, GENERIC_W, 1.0, draws=4, seed=8)
+    for k in ("planar_R_deg", "planar_T_deg", "dplanar_w_pct", "dplanar_V_deg"):
+        assert 0.7 < bench[k] / bound[k] < 1.4, (k, bench[k], bound[k])
