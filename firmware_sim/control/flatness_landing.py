@@ -123,6 +123,11 @@ class LandingCommand:
     theta_d: np.ndarray  # Θ_d (rad)
     thrust_d: float  # T_Md (N)
     v_p: np.ndarray  # the pseudo-input (5.6), m/s²
+    #: with the feed-forward: Θ̇_d, Θ̈_d (rad/s, rad/s²) and Ṫ_Md (N/s), for a vehicle's own
+    #: attitude loop (a multirotor's inner system differs from the seed's Θ⁽³⁾ = V_Θ)
+    theta_d_dot: np.ndarray | None = None
+    theta_d_ddot: np.ndarray | None = None
+    thrust_d_rate: float | None = None
 
 
 def wrap_pi(a: float) -> float:
@@ -240,7 +245,8 @@ def landing_control(state: InnerOuterState, ref: FlatReference, mass: float,
     e[2] = wrap_pi(e[2])
     V = D[:, 3] - c2 * (thdd - D[:, 2]) - c1 * (thd - D[:, 1]) - c0 * e
     return LandingCommand(theta_jerk=V, thrust_rate=float(T1), theta_d=D[:, 0],
-                          thrust_d=float(Tj.c[0]), v_p=vp0)
+                          thrust_d=float(Tj.c[0]), v_p=vp0, theta_d_dot=D[:, 1],
+                          theta_d_ddot=D[:, 2], thrust_d_rate=float(Td[1]))
 
 
 # --- the descent reference ----------------------------------------------------------------

@@ -227,6 +227,13 @@ def test_lands_from_the_seeds_start_with_ideal_state_feedback(feedforward):
     assert x_td[5] == pytest.approx(0.2, abs=0.01 if feedforward else 0.02)
     # measured: 0.3 mm with the feed-forward, 49 mm without (at 50 Hz)
     assert err < (0.005 if feedforward else 0.1)
+    if feedforward:  # the exported Θ̇_d, Ṫ_Md are the time derivatives along the flight
+        cmds = [c for *_, c in log]
+        for k in range(5, len(cmds) - 5, 50):
+            fd = (cmds[k + 1].theta_d - cmds[k - 1].theta_d) / 0.04
+            assert np.abs(fd - cmds[k].theta_d_dot).max() < 1e-4  # of up to 0.1 rad/s
+            fdT = (cmds[k + 1].thrust_d - cmds[k - 1].thrust_d) / 0.04
+            assert abs(fdT - cmds[k].thrust_d_rate) < 2e-3  # of up to 1.9 N/s
 
 
 def test_regulation_to_the_hover_point_from_five_metres_converges():
