@@ -14,8 +14,10 @@ estimate against the number of points with a linear fit (§3.3: O(m)), and the p
 against their Cramér–Rao bound (`tools/landing_bounds.py`). Setting and choices:
 `tools/landing_bench.py`; derivations and figures: `docs/seed003_landing.md`.
 
-"One core": the process pins itself to one CPU (`--cpu`, default the last) before OpenCV
-starts its thread pool, so the timings are single-threaded.
+"One core": the process pins itself to one CPU (`--cpu`, default the last) and sets one BLAS
+thread before numpy and OpenCV start their thread pools, so the timings are single-threaded.
+Each point count is timed in several interleaved rounds (median per round, then the median of
+the rounds), so a burst of load from other jobs hits all counts alike.
 """
 
 from __future__ import annotations
@@ -27,6 +29,13 @@ from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+
+def _single_threaded() -> None:
+    """One BLAS/OpenMP thread: pinned to one CPU, OpenBLAS's extra thread would only compete
+    with the first (it doubled the 1024-point SVD). Must run before numpy is imported."""
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
 
 def _pin(cpu: int | None) -> int | None:
@@ -57,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--table", default=None, help="also write the Markdown tables to this file")
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last)")
     args = ap.parse_args(argv)
+    _single_threaded()
     cpu = _pin(args.cpu)
 
     from benchmarks.machine import describe

@@ -224,13 +224,17 @@ def _both_planar(x0: np.ndarray, x1: np.ndarray, x_dot: np.ndarray):
     return planar_discrete(x0, x1), planar_differential(x1, x_dot)
 
 
-def cost_sweep(cfg: BenchConfig, rng: np.random.Generator) -> list[dict]:
-    """Median time of one estimate against the number of points m (§3.3: O(m))."""
-    rows = []
+def cost_sweep(cfg: BenchConfig, rng: np.random.Generator, rounds: int = 5) -> list[dict]:
+    """Median time of one estimate against the number of points m (§3.3: O(m)).
+
+    `rounds` interleaved passes over all m (each the median of cost_repeats/rounds calls), the
+    median of the passes reported: load from other jobs then affects every m alike.
+    """
     R = exp_so3(math.radians(cfg.rotation_deg) * GENERIC_W)
     p = cfg.translation * GENERIC_T
     omega, v = math.radians(cfg.rotation_deg) * GENERIC_W, cfg.translation * GENERIC_T
-    n = cfg.cost_repeats
+    n = max(1, cfg.cost_repeats // rounds)
+    cases = []
     for m in cfg.cost_points:
         c = replace(cfg, n_points=m)
         X1 = _fov_points(rng, c)
@@ -244,15 +248,20 @@ def cost_sweep(cfg: BenchConfig, rng: np.random.Generator) -> list[dict]:
         x80 = (q80 / q80[:, 2:3])[:, :2]
         qd8 = -q8 @ hat(omega).T - v
         xd8 = (qd8[:, :2] - X1[:, :2] * qd8[:, 2:3]) / q8[:, 2:3]
-        rows.append({
-            "m": m,
-            "planar_us": _time_us(planar_discrete, n, x0, x1),
-            "dplanar_us": _time_us(planar_differential, n, x1, xd),
-            "both_planar_us": _time_us(_both_planar, n, x0, x1, xd),
-            "eight_us": _time_us(eight_point_opencv, n, x80, x1),
-            "deight_us": _time_us(continuous_eight_point, n, x1, xd8),
-        })
-    return rows
+        cases.append((m, {
+            "planar_us": (planar_discrete, (x0, x1)),
+            "dplanar_us": (planar_differential, (x1, xd)),
+            "both_planar_us": (_both_planar, (x0, x1, xd)),
+            "eight_us": (eight_point_opencv, (x80, x1)),
+            "deight_us": (continuous_eight_point, (x1, xd8)),
+        }))
+    samples: dict[tuple[int, str], list[float]] = {}
+    for _ in range(rounds):
+        for m, fns in cases:
+            for key, (fn, args) in fns.items():
+                samples.setdefault((m, key), []).append(_time_us(fn, n, *args))
+    return [{"m": m, **{key: float(np.median(samples[(m, key)])) for key in fns}}
+            for m, fns in cases]
 
 
 def linear_fit(ms: list[int], us: list[float]) -> tuple[float, float, float]:
