@@ -107,7 +107,8 @@ def estimate_planar_essential(
 
     Least squares: a = the right singular vector of F for its smallest singular value (A_L up to
     scale); A = A_L / σ2(A_L) since σ2(A) = 1; the sign makes Σᵢ x⁰ᵢᵀ A x¹ᵢ > 0 (every term is
-    λ¹/λ⁰ > 0 without noise). Raises `PlanarDegeneracyError` unless rank F = 8 (Prop. 3.3).
+    (λ⁰/λ¹)‖x⁰ᵢ‖² > 0 without noise). Raises `PlanarDegeneracyError` unless rank F = 8
+    (Prop. 3.3).
     """
     X0, X1 = _points_pair(x0, x1)
     m = len(X0)
@@ -137,7 +138,8 @@ def decompose_planar_essential(
     A is first rescaled so that σ2(A) = 1. With AᵀA = V diag(σ1², 1, σ3²) Vᵀ, the unit vectors
     u± = (√(1 − σ3²) v1 ± √(σ1² − 1) v3)/√(σ1² − σ3²) keep their length under A, and
     U± = [v2, u±, v2×u±], W± = [Av2, Au±, Av2×Au±] give R± = W± U±ᵀ, n± = v2×u±,
-    p/d = (A − R±) n± (Ma et al. 2004, eq. 5.44 / Alg. 5.2 of the seed's ref. [26]).
+    p/d = (A − R±) n± (Weng, Huang and Ahuja, the seed's ref. [26], in the form of Ma et al.
+    2004, §5.3.3).
 
     Positive depth: of each pair ±(p/d, n) the member with Σᵢ nᵀx¹ᵢ > 0 is kept (x¹ the points
     seen in frame 1; the optical axis e3 when none are given, as in §3.2.2), and a solution is
