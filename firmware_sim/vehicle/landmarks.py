@@ -128,5 +128,7 @@ def normalised_points(camera: PinholeCamera, uv: Array) -> Array:
     """
     uv = np.asarray(uv, dtype=float).reshape(-1, 2)
     if camera.has_distortion:
-        return cv2.undistortPoints(uv.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+        return cv2.undistortPoints(uv.reshape(-1, 1, 2), camera.K, camera.dist,
+                                   criteria=crit).reshape(-1, 2)
     return (uv - (camera.cx, camera.cy)) / (camera.fx, camera.fy)

@@ -102,3 +102,17 @@ def test_spec_and_landmarks_validate():
         build(DownwardCameraSpec, {"focal": 133.0}, "camera")
     with pytest.raises(ValueError, match="ground plane"):
         landmarks_array([[0, 0, 0.1], [1, 0, 0], [0, 1, 0]])
+
+
+def test_normalised_points_undo_a_lens_model_if_one_is_set():
+    from firmware_sim.vehicle.camera import PinholeCamera
+
+    base = DownwardCameraSpec().camera()
+    cam = PinholeCamera(width=base.width, height=base.height, fx=base.fx, fy=base.fy,
+                        cx=base.cx, cy=base.cy, dist=np.array([-0.2, 0.05, 0.001, -0.001, 0.0]),
+                        R_BC=base.R_BC, t_BC=base.t_BC)
+    R, p = Rotation.from_euler("z", 0.3).as_matrix(), np.array([0.05, -0.02, 0.6])
+    view = project_landmarks(cam, DEFAULT_LANDMARKS_W, R, p)
+    Xc = cam.points_in_camera(np.asarray(DEFAULT_LANDMARKS_W), R, p)
+    np.testing.assert_allclose(normalised_points(cam, view.uv), Xc[:, :2] / Xc[:, 2:3],
+                               atol=1e-9)
