@@ -10,6 +10,14 @@ diag(1, −1, −1) for positions/velocities and paper body → FRD is the same 
 Euler angles then map as roll' = φ, pitch' = −θ, yaw' = −ψ.
 
 Cameras use OpenCV's frame: x right in the image, y down, z along the optical axis.
+
+Seed 002 (Beard's quadrotor) works in NED itself: inertial x north, y east, z down; body FRD
+(x out the nose, y out the right rotor, z out the belly); Euler 3-2-1 (ψ, θ, φ) — the same
+Z–Y–X sequence as eq. (24), so `euler_zyx_to_R(ψ, θ, φ)` is Beard's R_b^v (body → NED) and its
+transpose his R_v^b. Its vehicle-1 frame v1 is NED turned by the heading ψ; its downward camera
+has x out the right rotor, y toward the back and z along the body z axis (`body_to_down_camera`).
+RotorPy's world (z up) and body (x forward, y left, z up) frames are seed 000's paper frames:
+`ned_to_paper`, `mavlink_euler_to_paper` and `zup_rotation_to_ned` map between them and NED/FRD.
 """
 
 from __future__ import annotations
@@ -126,3 +134,36 @@ def paper_euler_to_mavlink(psi: float, theta: float, phi: float) -> tuple[float,
 def mavlink_euler_to_paper(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
     """MAVLink (roll, pitch, yaw) → paper (ψ, θ, φ)."""
     return (wrap_pi(-yaw), -pitch, roll)
+
+
+# -- seed 002: NED, the vehicle-1 frame, the downward camera ------------------------------------
+def ned_to_v1(north: float, east: float, psi: float) -> tuple[float, float]:
+    """A horizontal NED vector resolved in the vehicle-1 frame: R_v^{v1}(ψ) (seed 002, §1.2.3)."""
+    c, s = math.cos(psi), math.sin(psi)
+    return (c * north + s * east, -s * north + c * east)
+
+
+def v1_to_ned(x: float, y: float, psi: float) -> tuple[float, float]:
+    """A horizontal vehicle-1 vector resolved in NED: R_{v1}^v(ψ) = R_v^{v1}(ψ)ᵀ."""
+    c, s = math.cos(psi), math.sin(psi)
+    return (c * x - s * y, s * x + c * y)
+
+
+def body_to_down_camera(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Body FRD → seed 002's downward camera: x_c = y_b (right), y_c = −x_b (back), z_c = z_b.
+
+    This is R_g^c R_b^g of seed 002 §6.6, [[0, 1, 0], [−1, 0, 0], [0, 0, 1]]; in the image, x is
+    to the right and y down (toward the back of the aircraft), as in OpenCV.
+    """
+    return (v[1], -v[0], v[2])
+
+
+def down_camera_to_body(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Inverse of `body_to_down_camera`."""
+    return (-v[1], v[0], v[2])
+
+
+def zup_rotation_to_ned(R: np.ndarray) -> np.ndarray:
+    """A body → world rotation between z-up frames (paper / RotorPy: x fwd, y left, z up) as the
+    same rotation between FRD and NED: D R D with D = diag(1, −1, −1). Its own inverse."""
+    return PAPER_TO_NED @ np.asarray(R, dtype=float) @ PAPER_TO_NED

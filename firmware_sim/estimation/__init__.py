@@ -1,0 +1,1 @@
+"""On-board state estimators (pure: no clock, no I/O), testable without a session."""
