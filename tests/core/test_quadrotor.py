@@ -155,32 +155,44 @@ def _independent_rhs(params: QuadrotorParams, delta: np.ndarray):
     return rhs
 
 
-def _fly_both(dt_us: int) -> tuple[np.ndarray, np.ndarray]:
-    """2 s of a tumbling, accelerating flight: our step at dt vs RK45 at 1e-11."""
+_SEGMENTS = 6  # 0.2 s each
+
+
+def _commands() -> list[np.ndarray]:
     rng = np.random.default_rng(3)
+    return [HB.hover_delta * (1 + 0.05 * rng.normal(size=4)) for _ in range(_SEGMENTS)]
+
+
+_X0 = [0.5, -0.3, -20.0, 1.0, -0.5, 0.2, 0.1, -0.2, 0.5, 0.8, -0.6, 0.3]
+
+
+def _fly_ours(dt_us: int) -> np.ndarray:
     q = Quadrotor(HB, dt_us)
-    x0 = [0.5, -0.3, -20.0, 1.0, -0.5, 0.2, 0.1, -0.2, 0.5, 0.8, -0.6, 0.3]
-    q.reset(0, tuple(x0[:3]), tuple(x0[6:9]), tuple(x0[3:6]), tuple(x0[9:12]))
-    s = np.array(x0 + [HB.hover_delta] * 4)
-    for _ in range(10):  # ten 0.2 s segments of constant random commands
-        delta = HB.hover_delta * (1 + 0.05 * rng.normal(size=4))
+    q.reset(0, tuple(_X0[:3]), tuple(_X0[6:9]), tuple(_X0[3:6]), tuple(_X0[9:12]))
+    for delta in _commands():  # segments of constant random commands
         q.set_motor_commands(tuple(delta))
         for _ in range(200_000 // dt_us):
             q.step()
-        s = solve_ivp(_independent_rhs(HB, delta), (0.0, 0.2), s, rtol=1e-11,
+    return np.array(q.x + q.delta)
+
+
+def _fly_scipy() -> np.ndarray:
+    s = np.array(_X0 + [HB.hover_delta] * 4)
+    for delta in _commands():
+        s = solve_ivp(_independent_rhs(HB, delta), (0.0, 0.2), s, rtol=1e-10,
                       atol=1e-12).y[:, -1]
-    return np.array(q.x + q.delta), s
+    return s
 
 
 def test_step_agrees_with_scipy_on_an_independent_model() -> None:
-    """The plant is (16)–(19): it converges, at second order, to an independent implementation."""
-    ours, ref = _fly_both(1000)
-    err_1ms = np.abs(ours - ref)
-    assert err_1ms[:3].max() < 2e-4  # m, after 6 m of travel and ~1 rad/s tumbling
-    assert err_1ms[3:12].max() < 5e-4  # m/s, rad, rad/s
+    """The plant is (16)–(19): it converges, at second order, to an independent implementation
+    (1.2 s of a tumbling, accelerating flight; RK45 at rtol 1e-10)."""
+    ref = _fly_scipy()
+    err_1ms = np.abs(_fly_ours(1000) - ref)
+    assert err_1ms[:3].max() < 1e-4  # m, after ~4 m of travel at ~1 rad/s
+    assert err_1ms[3:12].max() < 2e-4  # m/s, rad, rad/s
     assert err_1ms[12:].max() < 1e-12  # the motor lag is exact
-    ours, ref = _fly_both(500)
-    ratio = err_1ms[:12].max() / np.abs(ours - ref)[:12].max()
+    ratio = err_1ms[:12].max() / np.abs(_fly_ours(500) - ref)[:12].max()
     assert 3.0 < ratio < 5.0  # halving dt quarters the error: second order
 
 
