@@ -17,18 +17,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firmware_sim.control.successive_loops import (ControlEstimate, SuccessiveLoopController,
-                                                   SuccessiveLoopGains, design_gains,
-                                                   target_feedforward_v1)
-from firmware_sim.estimation.quadrotor_ekf import (PSI, QuadrotorEKF, QuadrotorEkfParams,
-                                                   N_STATES)
+from firmware_sim.control.successive_loops import (
+    ControlEstimate,
+    SuccessiveLoopController,
+    SuccessiveLoopGains,
+    design_gains,
+    target_feedforward_v1,
+)
+from firmware_sim.estimation.quadrotor_ekf import N_STATES, PSI, QuadrotorEKF, QuadrotorEkfParams
 from firmware_sim.vehicle.ground_robot import RobotState, Unicycle, straight
 from firmware_sim.vehicle.imu import Imu, ImuParams
 from firmware_sim.vehicle.quadrotor import Quadrotor
 from firmware_sim.vehicle.quadrotor_params import QuadrotorParams, hummingbird
-from firmware_sim.vehicle.quadrotor_sensors import (AltimeterParams, DownCamera,
-                                                    DownCameraParams, TargetPatch,
-                                                    UltrasonicAltimeter, quadrotor_imu_params)
+from firmware_sim.vehicle.quadrotor_sensors import (
+    AltimeterParams,
+    DownCamera,
+    DownCameraParams,
+    TargetPatch,
+    UltrasonicAltimeter,
+    quadrotor_imu_params,
+)
 from protocol.frames import euler_zyx_to_R, ned_to_v1, wrap_pi
 
 Setpoint = Callable[[float], tuple[float, float, float]]

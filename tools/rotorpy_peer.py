@@ -37,8 +37,14 @@ import numpy as np
 
 from firmware_sim.vehicle.quadrotor import Quadrotor
 from firmware_sim.vehicle.quadrotor_params import QuadrotorParams
-from protocol.frames import (R_to_euler_zyx, euler_zyx_to_quat, euler_zyx_to_R, ned_to_paper,
-                             quat_to_R, zup_rotation_to_ned)
+from protocol.frames import (
+    R_to_euler_zyx,
+    euler_zyx_to_quat,
+    euler_zyx_to_R,
+    ned_to_paper,
+    quat_to_R,
+    zup_rotation_to_ned,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / ".venv-rotorpy"

@@ -72,7 +72,7 @@ def dominant_damping(gains: PidGains, b: float) -> float:
 
 
 class Pid:
-    """One loop: u = sat(−k_p e − k_d ė − k_i ∫e + u_ff), with conditional-integration anti-windup."""
+    """One loop: u = sat(−k_p e − k_d ė − k_i ∫e + u_ff), conditional-integration anti-windup."""
 
     def __init__(self, gains: PidGains) -> None:
         self.g = gains

@@ -200,7 +200,7 @@ def _wrap_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 # -- the filter --------------------------------------------------------------------------------
 class QuadrotorEKF:
-    """Algorithm 2 on the 9-state model: `propagate` each T_out, `update_*` when a sensor reports."""
+    """Algorithm 2 on the 9-state model: `propagate` each T_out, `update_*` as sensors report."""
 
     def __init__(self, params: QuadrotorEkfParams, x0: np.ndarray, P0: np.ndarray) -> None:
         self.p = params

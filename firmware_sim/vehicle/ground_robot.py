@@ -47,7 +47,7 @@ class Unicycle:
                  heading_rad: float = 0.0, speed_m_s: float = 0.0) -> None:
         if not segments or segments[0].t_start_s != 0.0:
             raise ValueError("segments must start at t = 0")
-        if any(b.t_start_s <= a.t_start_s for a, b in zip(segments, segments[1:])):
+        if any(b.t_start_s <= a.t_start_s for a, b in zip(segments, segments[1:], strict=False)):
             raise ValueError("segments must be in increasing start time")
         self.segments = list(segments)
         # The state at each segment's start, integrated once.

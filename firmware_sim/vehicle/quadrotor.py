@@ -12,9 +12,9 @@ Integration: the explicit midpoint rule (RK2) over the step, with the lagged δ(
 exactly at both stages (δ(s) = δ_c + (δ_0 − δ_c) e^{−s/τ_m}); at 1 kHz its error is far below
 what any test or peer comparison resolves (tests/core/test_quadrotor.py checks it against
 scipy's adaptive integrator). The step is scalar Python, as the octorotor's (`dynamics.py`),
-since for 3-vectors that is several times faster than numpy: one derivative costs ~2 µs. The Euler-angle
-kinematics (18) are singular at θ = ±90°; the model, as the paper's, holds for |θ| < 90°, and the
-step raises `ValueError` rather than produce NaNs when the pitch gets within 0.1° of it.
+since for 3-vectors that is several times faster than numpy: one derivative costs ~2 µs.
+The Euler-angle kinematics (18) are singular at θ = ±90°; the model, as the paper's, holds for
+|θ| < 90°, and the step raises `ValueError` rather than produce NaNs within 0.1° of it.
 """
 
 from __future__ import annotations
@@ -152,8 +152,8 @@ class Quadrotor:
         e0, e1, e2, e3 = (c0 + (a0 - c0) * lf, c1 + (a1 - c1) * lf, c2 + (a2 - c2) * lf,
                           c3 + (a3 - c3) * lf)
         k1 = self._deriv(x0, a0, a1, a2, a3)
-        k2 = self._deriv([a + h * b for a, b in zip(x0, k1)], m0, m1, m2, m3)
-        x = [a + dt * b for a, b in zip(x0, k2)]
+        k2 = self._deriv([a + h * b for a, b in zip(x0, k1, strict=True)], m0, m1, m2, m3)
+        x = [a + dt * b for a, b in zip(x0, k2, strict=True)]
         self.delta = [e0, e1, e2, e3]
         if x[2] >= 0.0:
             self._ground_contact(x)
@@ -163,7 +163,7 @@ class Quadrotor:
         self.t_us += self.dt_us
 
     def _ground_contact(self, x: list[float]) -> None:
-        """On or below p_d = 0: no sinking; below-weight thrust leaves the vehicle at rest, level."""
+        """At p_d ≥ 0: no sinking; with thrust below weight the vehicle rests, level."""
         p = self.params
         x[2] = 0.0
         thrust = p.k1_n * sum(self.delta)

@@ -1,4 +1,4 @@
-"""The + quadrotor's motor map: commands δ = (δ_f, δ_r, δ_b, δ_l) ↔ (F, τ_φ, τ_θ, τ_ψ) (seed 002, §3).
+"""The + quadrotor's motor map: δ = (δ_f, δ_r, δ_b, δ_l) ↔ (F, τ_φ, τ_θ, τ_ψ) (seed 002, §3).
 
 F = ΣF_i, τ_φ = ℓ(F_l − F_r), τ_θ = ℓ(F_f − F_b), τ_ψ = τ_r + τ_l − τ_f − τ_b with F_i = k1 δ_i,
 τ_i = k2 δ_i. In body FRD a left rotor's lift rolls the right side down (+τ_φ), a front rotor's

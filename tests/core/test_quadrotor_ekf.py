@@ -1,4 +1,4 @@
-"""The 9-state continuous–discrete EKF: Jacobians by hand and by differences, Algorithm 2's steps."""
+"""The 9-state continuous–discrete EKF: Jacobians by hand and by differences; Algorithm 2."""
 
 from __future__ import annotations
 
