@@ -138,13 +138,12 @@ def run(config: HarnessConfig, duration_s: float, seed: int,
     prm = config.params
     plant = Quadrotor(prm, config.physics_dt_us)
     r0 = robot.state(0.0)
-    plant.reset(0, (r0.position_ne_m[0] + start_offset_ned[0],
-                    r0.position_ne_m[1] + start_offset_ned[1], start_offset_ned[2]),
-                start_euler)
-    # The vehicle starts moving with the robot (hovering relative to it, heading-locked).
+    # The vehicle starts moving with the robot (hovering relative to it).
     v0_b = euler_zyx_to_R(start_euler[2], start_euler[1], start_euler[0]).T @ np.array(
         [*r0.velocity_ne_m_s, 0.0])
-    plant.x[3:6] = v0_b.tolist()
+    plant.reset(0, (r0.position_ne_m[0] + start_offset_ned[0],
+                    r0.position_ne_m[1] + start_offset_ned[1], start_offset_ned[2]),
+                start_euler, tuple(v0_b.tolist()))  # type: ignore[arg-type]
     imu = Imu(config.imu, r_imu)
     alt = UltrasonicAltimeter(config.altimeter, r_alt)
     cam = DownCamera(config.camera, config.patch, r_cam)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_sim.estimation.cd_ekf import ContinuousDiscreteEKF
-from protocol.frames import wrap_pi
+from protocol.frames import body_to_down_camera, wrap_pi
 
 PX, PY, PZ, VX, VY, VZ, PHI, THETA, PSI = range(9)
 N_STATES = 9
@@ -77,7 +77,7 @@ class QuadrotorEkfParams:
 def f(x: np.ndarray, gyro: tuple[float, float, float], a_z: float, V_t: float = 0.0,
       psi_dot_t: float = 0.0, g: float = 9.80665, rotating_frame: bool = True) -> np.ndarray:
     """ẋ = f(x, u) (Table 4 model, with the changes of the module docstring)."""
-    px, py, _, vx, vy, vz, phi, theta, psi = x
+    px, py, _, vx, vy, vz, phi, theta, psi = x.tolist()
     p, q, r = gyro
     cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
     qr = q * sf + r * cf
@@ -98,54 +98,53 @@ def f(x: np.ndarray, gyro: tuple[float, float, float], a_z: float, V_t: float = 
 def A_matrix(x: np.ndarray, gyro: tuple[float, float, float], a_z: float, V_t: float = 0.0,
              rotating_frame: bool = True) -> np.ndarray:
     """A = ∂f/∂x, analytic; entry (9, 8) (1-based) is the corrected +(q sφ + r cφ) sθ/c²θ."""
-    px, py, _, vx, vy, _, phi, theta, psi = x
+    px, py, _, vx, vy, _, phi, theta, psi = x.tolist()
     _, q, r = gyro
     cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
     qr = q * sf + r * cf  # q sφ + r cφ
     dqr = q * cf - r * sf  # ∂(q sφ + r cφ)/∂φ
-    A = np.zeros((N_STATES, N_STATES))
-    A[PX, VX] = A[PY, VY] = A[PZ, VZ] = 1.0
-    A[VX, PHI] = -sf * st * a_z
-    A[VX, THETA] = cf * ct * a_z
-    A[VY, PHI] = -cf * a_z
-    A[VZ, PHI] = -sf * ct * a_z
-    A[VZ, THETA] = -cf * st * a_z
-    A[PHI, PHI] = dqr * st / ct
-    A[PHI, THETA] = qr / (ct * ct)
-    A[THETA, PHI] = -qr
-    A[PSI, PHI] = dqr / ct
-    A[PSI, THETA] = qr * st / (ct * ct)  # (9, 8), corrected sign
-    A[PX, PSI] = V_t * math.sin(psi)
-    A[PY, PSI] = V_t * math.cos(psi)
+    c2 = ct * ct
+    a79 = qr * st / c2  # ∂ψ̇/∂θ: (9, 8), corrected sign
+    a76 = dqr / ct  # ∂ψ̇/∂φ
     if rotating_frame:
         w = qr / ct  # ψ̇ of the vehicle
-        dw_dphi, dw_dtheta = dqr / ct, qr * st / (ct * ct)
-        A[PX, PY], A[PY, PX] = w, -w
-        A[VX, VY], A[VY, VX] = w, -w
-        A[PX, PHI], A[PX, THETA] = py * dw_dphi, py * dw_dtheta
-        A[PY, PHI], A[PY, THETA] = -px * dw_dphi, -px * dw_dtheta
-        A[VX, PHI] += vy * dw_dphi
-        A[VX, THETA] += vy * dw_dtheta
-        A[VY, PHI] -= vx * dw_dphi
-        A[VY, THETA] -= vx * dw_dtheta
-    return A
+        r1 = [0.0, w, 0.0, 1.0, 0.0, 0.0, py * a76, py * a79, V_t * math.sin(psi)]
+        r2 = [-w, 0.0, 0.0, 0.0, 1.0, 0.0, -px * a76, -px * a79, V_t * math.cos(psi)]
+        r4 = [0.0, 0.0, 0.0, 0.0, w, 0.0, -sf * st * a_z + vy * a76, cf * ct * a_z + vy * a79,
+              0.0]
+        r5 = [0.0, 0.0, 0.0, -w, 0.0, 0.0, -cf * a_z - vx * a76, -vx * a79, 0.0]
+    else:
+        r1 = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, V_t * math.sin(psi)]
+        r2 = [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, V_t * math.cos(psi)]
+        r4 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -sf * st * a_z, cf * ct * a_z, 0.0]
+        r5 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -cf * a_z, 0.0, 0.0]
+    return np.array([
+        r1, r2,
+        [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+        r4, r5,
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -sf * ct * a_z, -cf * st * a_z, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, dqr * st / ct, qr / c2, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -qr, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, a76, a79, 0.0],
+    ])
 
 
 def G_matrix(x: np.ndarray, rotating_frame: bool = True) -> np.ndarray:
     """G = ∂f/∂u for the noisy inputs u = (p, q, r, a_z): how sensor noise drives the state."""
-    px, py, _, vx, vy, _, phi, theta, _ = x
+    px, py, _, vx, vy, _, phi, theta, _ = x.tolist()
     cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    G = np.zeros((N_STATES, 4))
-    G[PHI, 0] = 1.0
-    G[PHI, 1], G[PHI, 2] = sf * st / ct, cf * st / ct
-    G[THETA, 1], G[THETA, 2] = cf, -sf
-    G[PSI, 1], G[PSI, 2] = sf / ct, cf / ct
-    G[VX, 3], G[VY, 3], G[VZ, 3] = cf * st, -sf, cf * ct
-    if rotating_frame:
-        for j, dw in ((1, sf / ct), (2, cf / ct)):  # ∂ψ̇/∂q, ∂ψ̇/∂r
-            G[PX, j], G[PY, j] = py * dw, -px * dw
-            G[VX, j], G[VY, j] = vy * dw, -vx * dw
-    return G
+    wq, wr = (sf / ct, cf / ct) if rotating_frame else (0.0, 0.0)  # ∂ψ̇/∂q, ∂ψ̇/∂r
+    return np.array([
+        [0.0, py * wq, py * wr, 0.0],
+        [0.0, -px * wq, -px * wr, 0.0],
+        [0.0, 0.0, 0.0, 0.0],
+        [0.0, vy * wq, vy * wr, cf * st],
+        [0.0, -vx * wq, -vx * wr, -sf],
+        [0.0, 0.0, 0.0, cf * ct],
+        [1.0, sf * st / ct, cf * st / ct, 0.0],
+        [0.0, cf, -sf, 0.0],
+        [0.0, sf / ct, cf / ct, 0.0],
+    ])
 
 
 # -- the measurements --------------------------------------------------------------------------
@@ -162,11 +161,11 @@ def c_pixels(x: np.ndarray, f_px: float) -> np.ndarray:
     dx, dy, dz = -x[PX], -x[PY], -x[PZ]
     phi, theta = x[PHI], x[THETA]
     cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    bx = ct * dx - st * dz  # d in the body: R_{v1}^b d
-    by = sf * st * dx + cf * dy + sf * ct * dz
-    bz = cf * st * dx - sf * dy + cf * ct * dz
-    # Camera: X = b_y, Y = −b_x, Z = b_z.
-    return np.array([f_px * by / bz, -f_px * bx / bz])
+    # d in the body: R_{v1}^b d, the transpose of the matrix of (20).
+    b = (ct * dx - st * dz, sf * st * dx + cf * dy + sf * ct * dz,
+         cf * st * dx - sf * dy + cf * ct * dz)
+    X, Y, Z = body_to_down_camera(b)
+    return np.array([f_px * X / Z, f_px * Y / Z])
 
 
 def c_pixels_small_angle(x: np.ndarray, f_px: float) -> np.ndarray:
