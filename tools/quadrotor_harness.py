@@ -21,6 +21,7 @@ from firmware_sim.control.successive_loops import (
     ControlEstimate,
     SuccessiveLoopController,
     SuccessiveLoopGains,
+    VisionAltitudeHold,
     design_gains,
     target_feedforward_v1,
 )
@@ -57,6 +58,7 @@ class HarnessConfig:
     feedforward: bool = True  # the robot tells V_t, u₁, u₂ (§7.6)
     rotating_frame: bool = True  # the EKF's v1-rotation terms
     gyro_lpf_hz: float = 0.0  # LPF (45) on the rates for the inner loops; 0 = none
+    altitude_source: str = "estimate"  # or "image": u_z from the patch's size, (72)
     q_position: float = 1e-4
     q_velocity: float = 1e-3
     q_attitude: float = 1e-6
@@ -67,6 +69,8 @@ class HarnessConfig:
     def __post_init__(self) -> None:
         if self.estimator not in ("ekf", "truth"):
             raise ValueError("estimator must be 'ekf' or 'truth'")
+        if self.altitude_source not in ("estimate", "image"):
+            raise ValueError("altitude_source must be 'estimate' or 'image'")
         if self.imu.period_us % self.physics_dt_us:
             raise ValueError("the IMU period must be a multiple of the physics step")
         for name, period in (("altimeter", self.altimeter.period_us),
@@ -149,6 +153,9 @@ def run(config: HarnessConfig, duration_s: float, seed: int,
     cam = DownCamera(config.camera, config.patch, r_cam)
     gains = config.gains if config.gains is not None else design_gains(prm)
     ctrl = SuccessiveLoopController(prm, gains)
+    vision_alt = VisionAltitudeHold.from_altitude_gains(gains.z, config.camera.f_px,
+                                                        config.patch.side_m)
+    last_frame_us: int | None = None
 
     tr = plant.truth()
     x_true0 = true_relative_state(tr.position_ned_m, tr.velocity_ned_m_s, tr.euler_rad, r0)
@@ -193,6 +200,9 @@ def run(config: HarnessConfig, duration_s: float, seed: int,
                 frames += 1
                 nis["pixels"].append(ekf.update_pixels(vm.eps_x_px, vm.eps_y_px))
                 nis["heading"].append(ekf.update_heading(vm.heading_rad))
+                vision_alt.frame(vm.eps_s_px, 0.0 if last_frame_us is None
+                                 else (t_us - last_frame_us) * 1e-6)
+                last_frame_us = t_us
         u_prev = (imu_s.gyro_rad_s, imu_s.accel_m_s2[2])
         ff_prev = (rs.speed_m_s, rs.turn_rate_rad_s) if config.feedforward else (0.0, 0.0)
         xh = ekf.x
@@ -212,9 +222,15 @@ def run(config: HarnessConfig, duration_s: float, seed: int,
                               float(src[6]), float(src[7]), psi_hat,
                               tuple(rates_f) if config.estimator == "ekf"
                               else tr.body_rates_rad_s)  # type: ignore[arg-type]
-        out = ctrl.update(T_out, est, setpoint(t), at_v1,
+        p_des = setpoint(t)
+        u_z = None
+        if config.altitude_source == "image":  # ε_s^d = fS/h_d, (72)
+            eps_des = config.camera.f_px * config.patch.side_m / -p_des[2]
+            u_z = vision_alt.u_z(eps_des, float(src[5]), T_out)
+        out = ctrl.update(T_out, est, p_des, at_v1,
                           rs.turn_rate_rad_s if config.feedforward else 0.0,
-                          psi_rel_des=heading_setpoint(t) if heading_setpoint else 0.0)
+                          psi_rel_des=heading_setpoint(t) if heading_setpoint else 0.0,
+                          u_z=u_z)
         plant.set_motor_commands(out.delta)
         log["t"].append(t)
         log["pos"].append(tr.position_ned_m)

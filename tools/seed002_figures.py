@@ -85,6 +85,15 @@ def steps(out: Path) -> None:
     axes[0, 0].legend()
     fig.tight_layout()
     fig.savefig(out / "seed002_steps.png", dpi=110)
+    print("1 m climb to 7 m, EKF in the loop: overshoot %, mean and RMS height error after 8 s")
+    for src in ("estimate", "image"):
+        lg = run(HarnessConfig(altitude_source=src), 12.0, seed=2,
+                 setpoint=lambda t: (0.0, 0.0, -H if t < 1.0 else -H - 1.0))
+        h = -lg.position_ned[:, 2]
+        os_, _ = _metrics(lg.t_s, h, H + 1.0)
+        e = h[lg.t_s > 8.0] - H - 1.0
+        print(f"  u_z from {src:8s}: {os_:5.2f} %  {e.mean() * 100:+.1f} cm  "
+              f"{np.sqrt(np.mean(e ** 2)) * 100:.1f} cm")
     plt.close(fig)
 
 

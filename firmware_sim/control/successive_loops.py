@@ -128,6 +128,50 @@ def target_feedforward_v1(V_t: float, u1: float, u2: float,
     return (V_t * c, -V_t * s), (c * u1 + s * a_n, -s * u1 + c * a_n)
 
 
+class VisionAltitudeHold:
+    """Altitude from the target's image size, (72): a PID on ε_s → ε_s^d, gains k̂ = fS·k.
+
+    The controller needs neither f nor S: k̂ are its gains. ε̇_s comes from a band-limited
+    differentiator of the frames' ε_s (time constant `sigma_s`), w (the vertical velocity) from
+    the estimator; the integral runs only while u_z is inside its limit and ε_s is within
+    `i_zone_rel` of ε_s^d (the altimeter loop's integration zone, relative: 0.2 m at 6 m).
+    """
+
+    def __init__(self, khat_p: float, khat_d: float, khat_i: float, limit: float,
+                 sigma_s: float = 0.1, i_zone_rel: float = 0.033) -> None:
+        self.khat = (khat_p, khat_d, khat_i)
+        self.limit = limit
+        self.sigma = sigma_s
+        self.i_zone_rel = i_zone_rel
+        self.eps: float | None = None
+        self.eps_dot = 0.0
+        self.integral = 0.0
+
+    @classmethod
+    def from_altitude_gains(cls, z: PidGains, f_px: float, side_m: float) -> VisionAltitudeHold:
+        """k̂ = fS·k of the altimeter loop's gains: the same closed loop near the setpoint."""
+        fs = f_px * side_m
+        return cls(fs * z.kp, fs * z.kd, fs * z.ki, z.limit)
+
+    def frame(self, eps_s: float, dt: float) -> None:
+        """A new measurement of ε_s, `dt` seconds after the previous one."""
+        if self.eps is not None and dt > 0:
+            a = (2 * self.sigma - dt) / (2 * self.sigma + dt)
+            self.eps_dot = a * self.eps_dot + 2.0 / (2 * self.sigma + dt) * (eps_s - self.eps)
+        self.eps = eps_s
+
+    def u_z(self, eps_s_des: float, w: float, dt: float) -> float:
+        """u_z of (72) for this control period (0 before the first frame)."""
+        if self.eps is None:
+            return 0.0
+        kp, kd, ki = self.khat
+        u = vision_altitude_uz(self.eps, self.eps_dot, eps_s_des, w, self.integral, kp, kd, ki)
+        e = eps_s_des - self.eps
+        if -self.limit < u < self.limit and abs(e) <= self.i_zone_rel * eps_s_des:
+            self.integral += e * dt
+        return max(-self.limit, min(self.limit, u))
+
+
 @dataclass(frozen=True)
 class SuccessiveLoopGains:
     """Every loop's gains, and the limits they were designed for."""
@@ -209,9 +253,10 @@ class SuccessiveLoopController:
     def update(self, dt: float, est: ControlEstimate, p_des: tuple[float, float, float],
                target_accel_v1: tuple[float, float] = (0.0, 0.0),
                psi_dot_t: float = 0.0, psi_ddot_t: float = 0.0,
-               psi_rel_des: float = 0.0) -> ControlOutput:
+               psi_rel_des: float = 0.0, u_z: float | None = None) -> ControlOutput:
         """One period of every loop; `target_accel_v1` = (m̈_x, m̈_y) and the robot's ψ̇_t, ψ̈_t
-        are the feed-forward; `psi_rel_des` the desired relative heading (0: aligned)."""
+        are the feed-forward; `psi_rel_des` the desired relative heading (0: aligned); `u_z`,
+        when given, replaces the altitude PID (e.g. `VisionAltitudeHold`, (72))."""
         prm = self.params
         g, m = prm.gravity_m_s2, prm.mass_kg
         (px, py, pz), (vx, vy, vz) = est.p_rel, est.v_rel
@@ -219,7 +264,8 @@ class SuccessiveLoopController:
         # Outer loops (63)–(65), feed-forward of §7.6.
         u_x = self.x.update(px - p_des[0], vx, dt, target_accel_v1[0])
         u_y = self.y.update(py - p_des[1], vy, dt, target_accel_v1[1])
-        u_z = self.z.update(pz - p_des[2], vz, dt)
+        if u_z is None:
+            u_z = self.z.update(pz - p_des[2], vz, dt)
         phi_c, theta_c, F = invert_virtual_inputs(u_x, u_y, u_z, phi, theta, m, g)
         tmax = self.gains.tilt_max_rad
         phi_c = max(-tmax, min(tmax, phi_c))

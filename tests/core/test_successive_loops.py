@@ -10,6 +10,7 @@ import pytest
 from firmware_sim.control.successive_loops import (
     Pid,
     PidGains,
+    VisionAltitudeHold,
     design_gains,
     dominant_damping,
     double_integrator_gains,
@@ -105,3 +106,20 @@ def test_target_feedforward_in_the_vehicle_1_frame() -> None:
     mdot, mddot = target_feedforward_v1(V, u1, u2, psi - psi_t)
     assert mdot == pytest.approx(ned_to_v1(*vel_ned, psi))
     assert mddot == pytest.approx(ned_to_v1(*acc_ned, psi))
+
+
+def test_vision_altitude_hold_differentiates_the_frames() -> None:
+    """A ramp ε_s = 40 + 2t px seen at 20 Hz: ε̇_s → 2 px/s; k̂ = fS·k of the altimeter loop."""
+    z = design_gains(HB).z
+    hold = VisionAltitudeHold.from_altitude_gains(z, 554.0, 0.5)
+    assert hold.khat == pytest.approx((277.0 * z.kp, 277.0 * z.kd, 277.0 * z.ki))
+    assert hold.u_z(46.0, 0.0, 0.005) == 0.0  # no frame yet
+    for k in range(40):
+        hold.frame(40.0 + 2.0 * 0.05 * k, 0.05)
+    assert hold.eps_dot == pytest.approx(2.0, rel=1e-6)
+    # Hovering too high (ε_s below ε_s^d, ε̇_s = 0): u_z > 0, i.e. p̈_z > 0, descend.
+    still = VisionAltitudeHold.from_altitude_gains(z, 554.0, 0.5)
+    for _ in range(5):
+        still.frame(40.0, 0.05)
+    assert still.u_z(41.0, 0.0, 0.005) == pytest.approx(277.0 * z.kp * 1.0 / 40.0 ** 2)
+    assert still.u_z(80.0, 0.0, 0.005) == z.limit  # saturated

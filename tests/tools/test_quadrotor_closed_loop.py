@@ -108,3 +108,15 @@ def test_runs_repeat_bit_for_bit() -> None:
     assert np.array_equal(a.x_hat, b.x_hat) and np.array_equal(a.position_ned, b.position_ned)
     c = run(HarnessConfig(), 1.0, seed=10, robot=circle(1.0, 5.0))
     assert not np.array_equal(a.x_hat, c.x_hat)
+
+
+def test_altitude_from_the_image_size_eq_72() -> None:
+    """u_z from ε_s alone (no altimeter in the altitude loop): a 1 m climb to 7 m."""
+    log = run(HarnessConfig(altitude_source="image"), 12.0, seed=2,
+              setpoint=lambda t: (0.0, 0.0, -H if t < 1.0 else -H - 1.0))
+    h = -log.position_ned[:, 2]
+    overshoot, _ = _response_metrics(log.t_s, h, H + 1.0, 1.0)
+    assert overshoot <= 10.0  # ~5 %: ε̇_s from 20 Hz frames lags (docs/seed002_quadrotor.md)
+    settled = log.t_s > 8.0
+    assert abs(h[settled].mean() - (H + 1.0)) < 0.05
+    assert np.sqrt(np.mean((h[settled] - H - 1.0) ** 2)) < 0.06
