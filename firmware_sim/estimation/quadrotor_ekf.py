@@ -181,6 +181,19 @@ def c_heading(x: np.ndarray) -> np.ndarray:
     return np.array([HALF_PI + x[PSI]])
 
 
+def initial_state(height_m: float, eps_x_px: float, eps_y_px: float, heading_rad: float,
+                  f_px: float) -> np.ndarray:
+    """x̂₀ from a first altimeter reading and camera frame, taking the vehicle level and still
+    (the seed starts Algorithm 2 from x̂ = 0, where the pixel model is singular: depth 0).
+
+    Level, d = −p has depth −p_z = h, so ε_x = −f p_y/h and ε_y = f p_x/h; ψ̃ = y₄ − π/2.
+    """
+    if height_m <= 0 or f_px <= 0:
+        raise ValueError("height_m and f_px must be > 0")
+    return np.array([eps_y_px * height_m / f_px, -eps_x_px * height_m / f_px, -height_m,
+                     0.0, 0.0, 0.0, 0.0, 0.0, wrap_pi(heading_rad - HALF_PI)])
+
+
 def numerical_jacobian(c, x: np.ndarray, delta: float) -> np.ndarray:
     """∂c/∂x by the seed's forward difference (c(x + Δ e_i) − c(x)) / Δ."""
     c0 = np.asarray(c(x), dtype=float)

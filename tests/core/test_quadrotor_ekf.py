@@ -15,8 +15,10 @@ from firmware_sim.estimation.quadrotor_ekf import (
     G_matrix,
     QuadrotorEKF,
     QuadrotorEkfParams,
+    c_heading,
     c_pixels,
     f,
+    initial_state,
     numerical_jacobian,
 )
 
@@ -174,3 +176,12 @@ def test_bad_parameters() -> None:
         QuadrotorEkfParams(n_substeps=0)
     with pytest.raises(ValueError, match="P0"):
         ContinuousDiscreteEKF(np.zeros(9), np.eye(8), 5)
+
+
+def test_initial_state_inverts_the_level_measurement_models() -> None:
+    x = np.array([0.7, -0.4, -6.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
+    ex, ey = c_pixels(x, F_PX)
+    x0 = initial_state(-x[2], ex, ey, float(c_heading(x)[0]), F_PX)
+    assert x0 == pytest.approx(x, abs=1e-12)
+    with pytest.raises(ValueError, match="height_m"):
+        initial_state(0.0, 0.0, 0.0, 0.0, F_PX)
