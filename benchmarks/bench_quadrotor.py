@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_quadrotor.py [--repeats 5]
 
-Prints the median over `--repeats` runs of: one plant step (midpoint rule, 1 kHz), one EKF
+Prints the median over `--repeats` runs of: one plant step (midpoint rule, 1 kHz, airborne), one EKF
 output period (N = 5 sub-steps), one pixel update (numerical Jacobian + filterpy), and the wall
 time of one simulated second of tools/quadrotor_harness (plant 1 kHz, IMU/EKF/control 200 Hz,
 altimeter and camera 20 Hz), with the machine it ran on.
@@ -45,10 +45,13 @@ def main() -> None:
     print(describe())
     p = hummingbird()
     plant = Quadrotor(p, 1000)
-    plant.reset(0, (0.0, 0.0, -5.0))
-    plant.set_motor_commands((p.hover_delta * 1.001, p.hover_delta, p.hover_delta,
-                              p.hover_delta))
-    print(f"plant step            {_median_us(plant.step, 20000, args.repeats):8.2f} µs")
+    steps = []
+    for _ in range(args.repeats):  # 5 s of a slow tumble, airborne throughout
+        plant.reset(0, (0.0, 0.0, -500.0), rates=(0.1, -0.1, 0.05))
+        plant.set_motor_commands((p.hover_delta * 1.001, p.hover_delta, p.hover_delta,
+                                  p.hover_delta))
+        steps.append(_median_us(plant.step, 5000, 1))
+    print(f"plant step            {statistics.median(steps):8.2f} µs")
     x0 = np.array([0.1, -0.1, -6.0, 0.2, 0.1, 0.0, 0.01, -0.02, 0.1])
     ekf = QuadrotorEKF(QuadrotorEkfParams(), x0, np.eye(9) * 0.01)
     print(f"EKF propagate (N = 5) {_median_us(lambda: ekf.propagate(0.005, (0.01, 0.02, 0.03), -9.8, 1.0, 0.2), 500, args.repeats):8.2f} µs")  # noqa: E501

@@ -81,7 +81,9 @@ class Quadrotor:
         d = self.params.hover_delta if hover_motors else 0.0
         self.delta = [d] * 4
         self.delta_cmd = [d] * 4
-        self.on_ground = self.x[2] >= 0.0 and not hover_motors
+        self.on_ground = False
+        if self.x[2] >= 0.0:
+            self._ground_contact(self.x)
 
     def set_motor_commands(self, delta: tuple[float, float, float, float]) -> None:
         """The four commands (δ_f, δ_r, δ_b, δ_l), saturated to [0, 1]."""
@@ -140,6 +142,9 @@ class Quadrotor:
 
     def step(self, t_us: int | None = None) -> None:
         """Advance by one fixed step dt (midpoint rule). `t_us` is accepted and ignored."""
+        if self.on_ground and self._stays_on_ground():
+            self.t_us += self.dt_us
+            return
         dt = self.dt
         h = 0.5 * dt
         x0 = self.x
@@ -151,9 +156,16 @@ class Quadrotor:
                           c3 + (a3 - c3) * lh)
         e0, e1, e2, e3 = (c0 + (a0 - c0) * lf, c1 + (a1 - c1) * lf, c2 + (a2 - c2) * lf,
                           c3 + (a3 - c3) * lf)
-        k1 = self._deriv(x0, a0, a1, a2, a3)
-        k2 = self._deriv([a + h * b for a, b in zip(x0, k1, strict=True)], m0, m1, m2, m3)
-        x = [a + dt * b for a, b in zip(x0, k2, strict=True)]
+        x00, x01, x02, x03, x04, x05, x06, x07, x08, x09, x10, x11 = x0
+        d00, d01, d02, d03, d04, d05, d06, d07, d08, d09, d10, d11 = self._deriv(
+            x0, a0, a1, a2, a3)
+        d00, d01, d02, d03, d04, d05, d06, d07, d08, d09, d10, d11 = self._deriv(
+            (x00 + h * d00, x01 + h * d01, x02 + h * d02, x03 + h * d03, x04 + h * d04,
+             x05 + h * d05, x06 + h * d06, x07 + h * d07, x08 + h * d08, x09 + h * d09,
+             x10 + h * d10, x11 + h * d11), m0, m1, m2, m3)
+        x = [x00 + dt * d00, x01 + dt * d01, x02 + dt * d02, x03 + dt * d03, x04 + dt * d04,
+             x05 + dt * d05, x06 + dt * d06, x07 + dt * d07, x08 + dt * d08, x09 + dt * d09,
+             x10 + dt * d10, x11 + dt * d11]
         self.delta = [e0, e1, e2, e3]
         if x[2] >= 0.0:
             self._ground_contact(x)
@@ -162,23 +174,35 @@ class Quadrotor:
         self.x = x
         self.t_us += self.dt_us
 
+    def _stays_on_ground(self) -> bool:
+        """Resting (level, still): the lag advances; the vehicle stays while thrust ≤ weight."""
+        lf = self._lag_full
+        d = [c + (a - c) * lf for a, c in zip(self.delta, self.delta_cmd, strict=True)]
+        p = self.params
+        if p.k1_n * sum(d) > p.mass_kg * p.gravity_m_s2:
+            return False  # lifting off: the full step integrates this period
+        self.delta = d
+        return True
+
     def _ground_contact(self, x: list[float]) -> None:
-        """At p_d ≥ 0: no sinking; with thrust below weight the vehicle rests, level."""
+        """At p_d ≥ 0: no sinking; with the thrust's upward part below weight the vehicle rests,
+        level and still."""
         p = self.params
         x[2] = 0.0
-        thrust = p.k1_n * sum(self.delta)
-        if thrust <= p.mass_kg * p.gravity_m_s2:
-            x[3:6] = [0.0, 0.0, 0.0]
-            x[6] = x[7] = 0.0
-            x[9:12] = [0.0, 0.0, 0.0]
+        cf, sf = _cos(x[6]), _sin(x[6])
+        ct, st = _cos(x[7]), _sin(x[7])
+        if p.k1_n * sum(self.delta) * cf * ct <= p.mass_kg * p.gravity_m_s2:
+            x[3] = x[4] = x[5] = x[6] = x[7] = x[9] = x[10] = x[11] = 0.0
             self.on_ground = True
             return
-        # Lifting off: only a downward NED velocity is removed.
-        R = euler_zyx_to_R(x[8], x[7], x[6])
-        v_ned = R @ x[3:6]
-        if v_ned[2] > 0.0:
-            v_ned[2] = 0.0
-            x[3:6] = (R.T @ v_ned).tolist()
+        # Lifting off: only a downward NED velocity is removed. (−sθ, sφcθ, cφcθ) is the NED
+        # down axis in body coordinates (row 3 of R_b^v).
+        dx, dy, dz = -st, sf * ct, cf * ct
+        vd = dx * x[3] + dy * x[4] + dz * x[5]
+        if vd > 0.0:
+            x[3] -= vd * dx
+            x[4] -= vd * dy
+            x[5] -= vd * dz
         self.on_ground = False
 
     # -- read-out --------------------------------------------------------------------------

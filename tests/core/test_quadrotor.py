@@ -247,6 +247,15 @@ def test_ground_contact() -> None:
     for _ in range(2000):
         q.step()
     assert q.on_ground and q.x[2] == 0.0 and q.x[6] == 0.0
+    # Touching down tilted by 30° with the thrust at 95 % of the weight: it rests, level; at
+    # rest the motor lag still runs and time advances.
+    q.reset(0, (0.0, 0.0, -0.001), euler=(math.radians(30.0), 0.0, 0.0))
+    q.set_motor_commands((0.95 * HB.hover_delta,) * 4)
+    for _ in range(300):
+        q.step()
+    assert q.on_ground and q.x[6] == 0.0 and q.x[2] == 0.0
+    assert q.delta == pytest.approx([0.95 * HB.hover_delta] * 4, rel=1e-9)
+    assert q.t_us == 300_000
 
 
 def test_pitch_singularity_raises_instead_of_nan() -> None:
