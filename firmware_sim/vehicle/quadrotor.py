@@ -5,8 +5,9 @@ State (Beard §2.1): NED position (p_n, p_e, p_d = −h), body velocity (u, v, w
 layout through the corrected mixing (`quadrotor_mixing`); optional quadratic damping (seed 001,
 (66)): b1 = d1 Q(v) v on the NED velocity, b2 = d2 Q(ω) ω on the body rates. The motor commands
 δ_i ∈ [0, 1] reach the rotors through a first-order lag (time constant τ_m; 0 = none). The
-ground is the plane p_d = 0: the vehicle cannot sink through it, and resting on it (thrust below
-weight) it stays level and still.
+ground is the plane p_d = 0: the vehicle cannot sink through it; when the upward part of its
+thrust is below its weight it comes to rest there, level and still, until the thrust exceeds
+the weight (a resting step only advances the motor lag).
 
 Integration: the explicit midpoint rule (RK2) over the step, with the lagged δ(t) evaluated
 exactly at both stages (δ(s) = δ_c + (δ_0 − δ_c) e^{−s/τ_m}); at 1 kHz its error is far below
