@@ -107,7 +107,8 @@ class Mcu2:
             self.az_cmd = rec.az_m_s2
             ax, ay, _ = self.accel_cmd
             self.accel_cmd = (ax, ay, rec.az_m_s2)
-            self.commands.set(now_us, self.accel_cmd)
+            ex, ey, _ = self.commands.current
+            self.commands.set(now_us, (ex, ey, rec.az_m_s2))
         elif isinstance(rec, FailsafeCommand) and rec.action == "disarm":
             self.set_armed(False)  # MCU1 landed: all motors off
         else:
@@ -207,7 +208,9 @@ class Mcu2:
         fy = self.mass * ay + self.kd[1] * vy
         u_x, u_y = self.body_forces(fx, fy)
         self.accel_cmd = (ax, ay, self.az_cmd)
-        self.commands.set(now_us, self.accel_cmd)
+        # The filter predicts with what the aircraft should *do*: the law's output without
+        # the trim, which only cancels a disturbance the model does not know.
+        self.commands.set(now_us, (ax - trim[0], ay - trim[1], self.az_cmd))
         if not self.armed:
             self.send_can(now_us, can_frames.altitude_frame(z, vz))
             return meas
@@ -235,7 +238,7 @@ class Mcu2:
         ax, ay = (tr.value(kp) for tr, kp in zip(self.position_trim, (g.b2, g.b4),
                                                  strict=True))
         self.accel_cmd = (ax, ay, self.az_cmd)
-        self.commands.set(now_us, self.accel_cmd)
+        self.commands.set(now_us, (0.0, 0.0, self.az_cmd))  # the trim alone: no motion
         if not self.armed:
             return
         self._apply_lateral(now_us, *self.body_forces(self.mass * ax, self.mass * ay))
