@@ -354,8 +354,13 @@ class HoverAccumulator:
         """The `hover` block of summary.json."""
         if self.n == 0:
             return {"settle_time_s": None, "rms_xy_m": math.nan, "rms_z_m": math.nan,
-                    "max_tilt_deg": math.nan, "final_position_m": [math.nan] * 3}
+                    "max_tilt_deg": math.nan, "final_position_m": [math.nan] * 3,
+                    "rms_from_s": None, "settle_window_s": self.window_s,
+                    "settle_tolerance_m": self.tol}
         s = self.win if self.win[0] else self.all
+        # Where the rms window starts: the settle window, or (a flight shorter than it) the
+        # first row — then the rms includes the initial transient (summary readers say so).
+        rms_from = self.window_s if self.win[0] else self.first_t
         if not self.ever_outside:
             settle = self.first_t
         elif self.last_outside:
@@ -364,4 +369,5 @@ class HoverAccumulator:
             settle = self.settle_candidate
         return {"settle_time_s": settle, "rms_xy_m": math.sqrt(s[1] / s[0]),
                 "rms_z_m": math.sqrt(s[2] / s[0]), "max_tilt_deg": self.max_tilt_deg,
-                "final_position_m": list(self.final or ())}
+                "final_position_m": list(self.final or ()), "rms_from_s": rms_from,
+                "settle_window_s": self.window_s, "settle_tolerance_m": self.tol}

@@ -9,13 +9,18 @@ manner of the paper's Figs. 7–10 (`tools/flight_plots.py`).
 from __future__ import annotations
 
 import json
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from tools.hover_figures import hover_note
 from tools.timing_report import STAGES
+
+PIPED_WIDTH = 200  # columns of the tables when the output is not a terminal
 
 
 def _f(v: float | None, fmt: str = ".3f") -> str:
@@ -38,15 +43,25 @@ def load(dir_: Path) -> tuple[dict, dict]:
     return summary, timing
 
 
+def _ended(summary: dict) -> str:
+    ended = summary.get("ended", "completed")
+    if ended == "completed":
+        return ""
+    how = summary.get("interrupted_by")
+    return f" · ENDED {ended.upper()}" + (f" ({how})" if how else "")
+
+
 def tables(summary: dict, timing: dict) -> list[Table]:
-    """The report as rich tables."""
+    """The report as rich tables (any mode's session directory, also an interrupted one)."""
     h = summary["hover"]
     t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
-               f"{summary['sim_time_s']:.1f} s · {summary['position_source']}")
+               f"{summary['sim_time_s']:.1f} s · {summary['position_source']}"
+               + _ended(summary), caption=hover_note(h) or None)
     for c in ("rms_xy mm", "rms_z mm", "max tilt °", "settle s", "real-time ×"):
         t0.add_column(c, justify="right")
     t0.add_row(_f(h["rms_xy_m"] * 1e3, ".1f"), _f(h["rms_z_m"] * 1e3, ".1f"),
-               _f(h["max_tilt_deg"], ".2f"), _f(h["settle_time_s"], ".2f"),
+               _f(h["max_tilt_deg"], ".2f"),
+               "never" if h["settle_time_s"] is None else _f(h["settle_time_s"], ".2f"),
                _f(summary["real_time_factor"], ".1f"))
     t1 = Table(title=f"tasks ({timing['clock']} clock)")
     for c in ("task", "computer", "period µs", "rate Hz", "rate err ppm", "rel.err p50 µs",
@@ -80,13 +95,26 @@ def tables(summary: dict, timing: dict) -> list[Table]:
     d = e2e["total"]
     t3.add_row("[bold]total[/bold]", str(d["n"]), _f(d["mean"]), _f(d["p50"]), _f(d["p99"]),
                _f(d["max"]))
-    t4 = Table(title="computers' clocks")
-    for c in ("computer", "offset µs", "drift ppm (configured)", "drift ppm (measured)"):
-        t4.add_column(c, justify="right" if c != "computer" else "left")
-    for name, c in timing["computers"].items():
-        t4.add_row(name, str(c["configured_offset_us"]), _f(c["configured_drift_ppm"], ".1f"),
-                   _f(c["measured_drift_ppm"], ".1f"))
-    return [t0, t1, t2, t3, t4]
+    return [t0, t1, t2, t3, clocks_table(timing["computers"])]
+
+
+def clocks_table(computers: dict) -> Table:
+    """The computers' clocks: the MCUs' configured offset and drift against what their task
+    rates show; the ground PC's clock and, in realtime, the offset TIMESYNC measured."""
+    t = Table(title="computers' clocks")
+    for c in ("computer", "clock", "offset µs", "drift ppm (configured)",
+              "drift ppm (measured)", "TIMESYNC offset µs", "TIMESYNC error µs"):
+        t.add_column(c, justify="right" if c not in ("computer", "clock") else "left")
+    for name, c in computers.items():
+        ts = c.get("timesync") or {}
+        offset = c.get("configured_offset_us", c.get("true_offset_us"))
+        t.add_row(name, c.get("clock", "session view"),
+                  "—" if offset is None else _f(float(offset), ".0f"),
+                  _f(c.get("configured_drift_ppm"), ".1f"),
+                  _f(c.get("measured_drift_ppm"), ".1f"),
+                  _f(ts.get("offset_us_median"), ".0f"),
+                  _f(c.get("timesync_error_us"), ".0f"))
+    return t
 
 
 def plots(dir_: Path) -> list[Path]:
@@ -107,7 +135,7 @@ def plots(dir_: Path) -> list[Path]:
         for ax, k in zip(axes[:, 0], rel, strict=True):
             ax.hist(s[k], bins=50)
             ax.set_title(k.split("/", 1)[1], fontsize=9)
-            ax.set_xlabel("release error |start − deadline| (µs)")
+            ax.set_xlabel("release error: start − deadline (µs, signed)")
             ax.set_ylabel("releases")
         fig.tight_layout()
         written.append(dir_ / "release_error.png")
@@ -186,8 +214,15 @@ def partial_tables(info: dict) -> list[Table]:
     return out
 
 
+def wide_console() -> Console:
+    """A console for tables: the terminal's width, but never rich's 80 columns when piped
+    into a file or another program (the task table is ~150 wide); COLUMNS still wins."""
+    piped = not sys.stdout.isatty() and "COLUMNS" not in os.environ
+    return Console(width=PIPED_WIDTH if piped else None)
+
+
 def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list[Path]:
-    con = console or Console()
+    con = console or wide_console()
     if not (dir_ / "summary.json").exists() and (dir_ / "truth.csv").exists():
         # A killed session: report what its (durable) logs hold instead of failing.
         from tools.config import load_config

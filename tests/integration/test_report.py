@@ -48,6 +48,33 @@ def test_plots_are_written_and_non_empty(session_dir):
         assert float(img.std()) > 5.0, name  # not blank
 
 
+@pytest.fixture(scope="module", params=["lockstep", "realtime"])
+def two_process_dir(request, tmp_path_factory) -> Path:
+    """What `sitl run --mode lockstep|realtime` writes (its timing.json has a ground_pc
+    clock entry of another shape than the MCUs')."""
+    out = tmp_path_factory.mktemp(request.param)
+    r = subprocess.run([sys.executable, "-m", "tools.sitl_cli", "run", "--mode", request.param,
+                        "--duration", "2.5", "--out", str(out), "--no-status", "--gcs", ""],
+                       cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_report_with_plots_works_on_two_process_sessions(two_process_dir):
+    """Every mode's directory reports, with --plots, and the tables are not cut at 80
+    columns when piped."""
+    r = subprocess.run([sys.executable, "-m", "tools.sitl_cli", "report", str(two_process_dir),
+                        "--plots"], cwd=ROOT, capture_output=True, text=True, timeout=180,
+                       env={"PATH": "/usr/bin:/bin"})
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stdout + r.stderr
+    assert "ground_pc" in r.stdout and "lateral_loop" in r.stdout
+    assert "exec mean µs" in r.stdout  # a column name cut at 80 columns reads "exec…"
+    assert max(len(line) for line in r.stdout.splitlines()) > 80
+    for name in ("release_error.png", "flight_position.png", "flight_pwm.png"):
+        assert (two_process_dir / name).stat().st_size > 5000, name
+
+
 def test_report_on_a_non_session_directory_exits_2(tmp_path):
     r = subprocess.run([sys.executable, "-m", "tools.sitl_cli", "report", str(tmp_path)],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)

@@ -16,7 +16,7 @@ from protocol.stats import (
     decode_log_bins,
     encode_log_bins,
 )
-from tools.hover_figures import hover_figures
+from tools.hover_figures import hover_figures, hover_note
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -75,6 +75,18 @@ def test_hover_accumulator_matches_the_array_figures() -> None:
     for k in ("rms_xy_m", "rms_z_m", "max_tilt_deg"):
         assert got[k] == pytest.approx(want[k], rel=1e-12), k
     assert got["final_position_m"] == want["final_position_m"]
+    for k in ("rms_from_s", "settle_window_s", "settle_tolerance_m"):
+        assert got[k] == want[k], k
+    # Shorter than the settle window: the rms is over the whole flight, and says so.
+    short = HoverAccumulator((0.0, 1.4, 0.6), 10.0, 0.05)
+    for i in range(300):
+        short.add(float(t[i]), pos[i], euler[i, 1], euler[i, 2])
+    f = short.figures()
+    assert f["rms_from_s"] == 0.0 and f == hover_figures(t[:300], pos[:300], euler[:300],
+                                                          (0.0, 1.4, 0.6), 10.0, 0.05) | {
+        k: f[k] for k in ("rms_xy_m", "rms_z_m", "max_tilt_deg")}
+    assert "shorter than the 10 s settle window" in hover_note(f)
+    assert hover_note(got) == ""
 
 
 def test_log_bins_keep_0_1_percent_over_any_range_in_few_bins() -> None:
