@@ -1,10 +1,13 @@
-"""Failsafe events: what the vehicle detected, when, and what it did about it.
+"""Failsafe events: what the vehicle detected, when, and what it did about it — and the
+commands it obeyed.
 
 Each MCU reports a state change of one of its failsafes (vision stale, IMU stale, modem
 lost, …) through an `EventSink` callable; the vehicle stamps it with *session* time and keeps
 it here, so `summary.json` `events[]` can list them and tests can measure reaction times
 (event time − the cause's onset). `detection_latency_s` is how long the input had been
 missing or bad when the failsafe fired (e.g. the age of the last fix), where that is defined.
+Every accepted command that changes the vehicle's state (arm, disarm, land, a setpoint, a
+parameter) is an event too, of cause "command" (`EventLog.command`).
 """
 
 from __future__ import annotations
@@ -25,13 +28,17 @@ class FailsafeEvent:
     cause: str  # e.g. "vision_stale", "vision_recovered", "imu_stale", "modem_lost"
     action: str  # e.g. "hold", "descend", "servo", "disarm"
     detection_latency_s: float | None = None
+    detail: dict | None = None  # a command's: what changed, and who sent it
 
     def to_json(self) -> dict:
-        """The summary.json form: {time_s, source, cause, action[, detection_latency_s]}."""
+        """The summary.json form: {time_s, source, cause, action[, detection_latency_s]
+        [, detail]}."""
         d: dict = {"time_s": self.t_us / 1e6, "source": self.source, "cause": self.cause,
                    "action": self.action}
         if self.detection_latency_s is not None:
             d["detection_latency_s"] = self.detection_latency_s
+        if self.detail is not None:
+            d["detail"] = self.detail
         return d
 
 
@@ -52,6 +59,14 @@ class EventLog:
             if self.listener is not None:
                 self.listener(ev)
         return report
+
+    def command(self, source: str, action: str, detail: dict) -> None:
+        """An accepted command that changed the vehicle's state (cause "command"; action
+        "arm", "disarm", "land", "setpoint" or "param_set"; `detail` what changed and the
+        sender). Not a failsafe: the listener is not told (the GCS has its COMMAND_ACK or
+        PARAM_VALUE)."""
+        self.events.append(FailsafeEvent(self.now_us(), source, "command", action, None,
+                                         detail))
 
     def to_json(self) -> list[dict]:
         """All events, as summary.json `events[]`."""

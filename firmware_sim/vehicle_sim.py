@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_sim.events import EventLog, FailsafeEvent
 from firmware_sim.faults import in_windows, windows_us
+from firmware_sim.health import VehicleHealth
 from firmware_sim.imu_frame import ImuScales, encode
 from firmware_sim.mavlink_commands import CommandHandler
 from firmware_sim.mavlink_params import ParamServer, ParamTable
@@ -59,7 +60,6 @@ from protocol.scheduler import (
 )
 from protocol.stats import FoldingFloats, FoldingRows, HoverAccumulator
 from protocol.telemetry_records import (
-    Heartbeat,
     LocalPosition,
     MotorOutputs,
     StatusText,
@@ -245,9 +245,13 @@ class VehicleSim:
         self.params2.subscribe(lambda name, value: self.mcu2.apply_params(self.params2))
         self.param_servers = [(ParamServer(self.params1, VEHICLE_SYSID, MCU1_COMPID), self.mav1),
                               (ParamServer(self.params2, VEHICLE_SYSID, MCU2_COMPID), self.mav2)]
+        # What a GCS sees of the vehicle's health, mode and landed state (SYS_STATUS, …).
+        self.health = VehicleHealth(self.mcu1, self.mcu2, self.link_monitor, self.radio,
+                                    cfg.session.position_source)
         self.commands = CommandHandler(VEHICLE_SYSID, MCU1_COMPID, on_arm=self._on_arm,
-                                       on_land=self.mcu1.land, on_setpoint=self._on_setpoint,
-                                       armed=True)
+                                       on_land=self._on_land, on_setpoint=self._on_setpoint,
+                                       armed=True, can_arm=self.health.can_arm)
+        self._sender = ""  # "sysid:compid" of the uplink message being handled (events)
         # Bounded: the oldest entries fold into statistics (protocol.stats) in long sessions.
         self.vision_errors = FoldingFloats()  # m; percentiles to 0.1 % once folded
         self._fixes_flushed_us = 0
@@ -448,6 +452,7 @@ class VehicleSim:
             if silence is not None:
                 self._radio_event("modem_restored", "resume", silence)
             kind = msg.get_type()
+            self._sender = f"{msg.get_srcSystem()}:{msg.get_srcComponent()}"
             self.uplink_counts[kind] = self.uplink_counts.get(kind, 0) + 1
             if kind == "VISION_POSITION_ESTIMATE":
                 try:
@@ -471,9 +476,12 @@ class VehicleSim:
                 if reply is not None:
                     self._downlink(now, self.mav2, mm.timesync_to_msg(reply))
             elif kind.startswith("PARAM_"):
-                for server, mav in self.param_servers:
+                for (server, mav), source in zip(self.param_servers, ("mcu1", "mcu2"),
+                                                 strict=True):
+                    before = server.table.as_dict()
                     for reply in server.handle(msg):
                         self._downlink(now, mav, reply)
+                    self._command_event(source, "param_set", before, server.table)
             elif kind in ("COMMAND_LONG", "SET_POSITION_TARGET_LOCAL_NED"):
                 for reply in self.commands.handle(msg):
                     self._downlink(now, self.mav1, reply)
@@ -481,6 +489,18 @@ class VehicleSim:
     def _on_arm(self, armed: bool) -> None:
         self.mcu1.set_armed(armed)
         self.mcu2.set_armed(armed)
+        self.events.command("mcu1", "arm" if armed else "disarm", {"from": self._sender})
+
+    def _on_land(self) -> None:
+        if not self.mcu1.landing:
+            self.events.command("mcu1", "land", {"from": self._sender})
+        self.mcu1.land()
+
+    def _command_event(self, source: str, action: str, before: dict, *tables: Any) -> None:
+        """summary.json events[]: the parameters an accepted command changed, if any."""
+        changed = {n: v for t in tables for n, v in t.as_dict().items() if before.get(n) != v}
+        if changed:
+            self.events.command(source, action, {**changed, "from": self._sender})
 
     def _on_setpoint(self, target: Any) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: the new setpoint becomes the SP_* parameters, so
@@ -493,8 +513,10 @@ class VehicleSim:
             reason = table.check(name, v)
             if reason:
                 raise ValueError(f"{name}: {reason}")
+        before = {**self.params1.as_dict(), **self.params2.as_dict()}
         for name, v in values.items():
             (self.params2 if name in self.params2 else self.params1).set(name, v)
+        self._command_event("mcu1", "setpoint", before, self.params1, self.params2)
 
     @staticmethod
     def _on_time(task: Any, local_us: int) -> bool:
@@ -520,6 +542,8 @@ class VehicleSim:
 
     def _event_downlink(self, ev: FailsafeEvent) -> None:
         """Each failsafe event as a STATUSTEXT (a GCS shows it; modem.tlog keeps it)."""
+        if ev.cause == "command":
+            return  # acknowledged by COMMAND_ACK / PARAM_VALUE already
         text = f"FS {ev.cause}: {ev.action}"[:50]
         mav = self.mav1 if ev.source == "mcu1" else self.mav2
         self._downlink(ev.t_us, mav, mm.status_text_to_msg(StatusText("warning", text)))
@@ -534,8 +558,9 @@ class VehicleSim:
 
     def _telemetry(self, t_us: int) -> None:
         """10 Hz downlink: ATTITUDE every tick, LOCAL_POSITION_NED at 5 Hz, SERVO_OUTPUT_RAW
-        at 2 Hz, HEARTBEAT of both MCUs at 1 Hz — about 1 kB/s, a fifth of a 57 600-baud
-        modem."""
+        at 2 Hz, HEARTBEAT of both MCUs, SYS_STATUS and EXTENDED_SYS_STATE at 1 Hz (the
+        latter two also at once when the health changes) — about 1 kB/s, a fifth of a
+        57 600-baud modem."""
         k = self._telemetry_tick
         self._telemetry_tick += 1
         est = self.mcu1.estimator
@@ -550,10 +575,12 @@ class VehicleSim:
             self._downlink(t_us, self.mav1, mm.motor_outputs_to_msg(
                 MotorOutputs(t_us, tuple(self.plant.pwm))))
         if k % 10 == 0:
-            armed = self.mcu1.armed
-            hb = Heartbeat("octorotor", armed=armed, state="active" if armed else "standby")
+            hb = self.health.heartbeat()  # armed, MAV_STATE, flight mode (firmware_sim/health)
             self._downlink(t_us, self.mav1, mm.heartbeat_to_msg(hb))
             self._downlink(t_us, self.mav2, mm.heartbeat_to_msg(hb))
+        # SYS_STATUS + EXTENDED_SYS_STATE (MCU1, the autopilot): 1 Hz and on a change.
+        for rec in self.health.messages(self.mcu1_clock.local_us(t_us), k % 10 == 0):
+            self._downlink(t_us, self.mav1, mm.record_to_msg(rec))
 
     def flush_logs(self) -> None:
         """Hand every log's buffered records to the OS (truth.csv, fixes.csv, modem.tlog)."""

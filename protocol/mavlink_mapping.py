@@ -43,6 +43,7 @@ from protocol.records import AttitudeEstimate, ImuSample, PositionMeasurement
 from protocol.telemetry_records import (
     CommandAck,
     CommandLong,
+    ExtendedSysState,
     Heartbeat,
     LocalPosition,
     MotorOutputs,
@@ -100,7 +101,24 @@ _ENUMS = {
     "MAV_SYS_STATUS_SENSOR": _enum_tables(
         "MAV_SYS_STATUS_SENSOR", ("MAV_SYS_STATUS_SENSOR_", "MAV_SYS_STATUS_")
     ),
+    "MAV_LANDED_STATE": _enum_tables("MAV_LANDED_STATE", ("MAV_LANDED_STATE_",)),
+    "MAV_VTOL_STATE": _enum_tables("MAV_VTOL_STATE", ("MAV_VTOL_STATE_",)),
 }
+
+_STAB = mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
+_GUIDED = mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+#: The vehicle's flight modes: name → (HEARTBEAT custom_mode, standard base_mode flags).
+#: The numbers are ArduCopter's, because pymavlink's `mavutil.mode_string_v10` (and so
+#: MAVProxy) names a multirotor's custom_mode from ArduCopter's table whatever the
+#: `autopilot` field says; QGroundControl's generic plugin shows "Custom:0x<n>" instead.
+#: guided = servoing on vision to the (GCS-settable) setpoint; alt_hold = attitude and
+#: altitude held, no lateral control (vision failsafe hold); land = descending to disarm.
+FLIGHT_MODES: dict[str, tuple[int, int]] = {
+    "guided": (4, _STAB | _GUIDED),
+    "alt_hold": (2, _STAB),
+    "land": (9, _STAB | _GUIDED),
+}
+_FLIGHT_MODE_NAMES = {number: name for name, (number, _) in FLIGHT_MODES.items()}
 
 
 def _enum_value(enum: str, name: str) -> int:
@@ -379,39 +397,51 @@ def msg_to_motor_outputs(
 
 
 # ------------------------------------------------------------------------------------------
-# HEARTBEAT, SYS_STATUS, TIMESYNC
+# HEARTBEAT, SYS_STATUS, EXTENDED_SYS_STATE, TIMESYNC
 
 
 def heartbeat_to_msg(rec: Heartbeat) -> mavlink2.MAVLink_heartbeat_message:
     """Heartbeat → HEARTBEAT.
 
-    A vehicle announces MAV_AUTOPILOT_GENERIC with CUSTOM_MODE_ENABLED (custom_mode is the
-    project's flight phase number) plus SAFETY_ARMED when armed; a GCS announces
-    MAV_AUTOPILOT_INVALID, as QGroundControl and MAVProxy do.
+    A vehicle announces MAV_AUTOPILOT_GENERIC with CUSTOM_MODE_ENABLED plus SAFETY_ARMED
+    when armed; its `flight_mode` (`FLIGHT_MODES`) sets custom_mode and the standard
+    STABILIZE/GUIDED flags. A GCS announces MAV_AUTOPILOT_INVALID, as QGroundControl and
+    MAVProxy do.
     """
     mav_type = _enum_value("MAV_TYPE", rec.vehicle_type)
     is_gcs = mav_type == mavlink2.MAV_TYPE_GCS
     base_mode = 0 if is_gcs else mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    custom_mode = rec.custom_mode
+    if rec.flight_mode:
+        try:
+            custom_mode, flags = FLIGHT_MODES[rec.flight_mode]
+        except KeyError:
+            raise ValueError(f"{rec.flight_mode!r} is not a flight mode; known: "
+                             f"{sorted(FLIGHT_MODES)}") from None
+        base_mode |= flags
     if rec.armed:
         base_mode |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
     return mavlink2.MAVLink_heartbeat_message(
         type=mav_type,
         autopilot=mavlink2.MAV_AUTOPILOT_INVALID if is_gcs else mavlink2.MAV_AUTOPILOT_GENERIC,
         base_mode=base_mode,
-        custom_mode=_int_in(rec.custom_mode, 0, _U32 - 1, "custom_mode"),
+        custom_mode=_int_in(custom_mode, 0, _U32 - 1, "custom_mode"),
         system_status=_enum_value("MAV_STATE", rec.state),
         mavlink_version=3,
     )
 
 
 def msg_to_heartbeat(msg: Message) -> Heartbeat:
-    """HEARTBEAT → Heartbeat (armed from the SAFETY_ARMED flag)."""
+    """HEARTBEAT → Heartbeat (armed from the SAFETY_ARMED flag; `flight_mode` named from
+    `FLIGHT_MODES` when CUSTOM_MODE_ENABLED is set and the number is one of ours, else "")."""
     _expect(msg, "HEARTBEAT")
+    custom = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
     return Heartbeat(
         vehicle_type=_enum_name("MAV_TYPE", msg.type),
         armed=bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
         state=_enum_name("MAV_STATE", msg.system_status),
         custom_mode=int(msg.custom_mode),
+        flight_mode=_FLIGHT_MODE_NAMES.get(int(msg.custom_mode), "") if custom else "",
     )
 
 
@@ -456,6 +486,23 @@ def msg_to_system_status(msg: Message) -> SystemStatus:
         drop_rate_comm=msg.drop_rate_comm / 10_000.0,
         errors_comm=int(msg.errors_comm),
     )
+
+
+def extended_sys_state_to_msg(
+    rec: ExtendedSysState,
+) -> mavlink2.MAVLink_extended_sys_state_message:
+    """ExtendedSysState → EXTENDED_SYS_STATE."""
+    return mavlink2.MAVLink_extended_sys_state_message(
+        vtol_state=_enum_value("MAV_VTOL_STATE", rec.vtol_state),
+        landed_state=_enum_value("MAV_LANDED_STATE", rec.landed_state),
+    )
+
+
+def msg_to_extended_sys_state(msg: Message) -> ExtendedSysState:
+    """EXTENDED_SYS_STATE → ExtendedSysState."""
+    _expect(msg, "EXTENDED_SYS_STATE")
+    return ExtendedSysState(landed_state=_enum_name("MAV_LANDED_STATE", msg.landed_state),
+                            vtol_state=_enum_name("MAV_VTOL_STATE", msg.vtol_state))
 
 
 def timesync_to_msg(rec: TimeSync) -> mavlink2.MAVLink_timesync_message:
@@ -852,6 +899,7 @@ _TO_MSG = {
     MotorOutputs: motor_outputs_to_msg,
     Heartbeat: heartbeat_to_msg,
     SystemStatus: system_status_to_msg,
+    ExtendedSysState: extended_sys_state_to_msg,
     TimeSync: timesync_to_msg,
     CommandLong: command_long_to_msg,
     CommandAck: command_ack_to_msg,
@@ -871,6 +919,7 @@ _FROM_MSG = {
     "SERVO_OUTPUT_RAW": msg_to_motor_outputs,
     "HEARTBEAT": msg_to_heartbeat,
     "SYS_STATUS": msg_to_system_status,
+    "EXTENDED_SYS_STATE": msg_to_extended_sys_state,
     "TIMESYNC": msg_to_timesync,
     "COMMAND_LONG": msg_to_command_long,
     "COMMAND_ACK": msg_to_command_ack,

@@ -37,16 +37,19 @@ class MotorOutputs:
 
 @dataclass(frozen=True, slots=True)
 class Heartbeat:
-    """Who a node is and whether it is armed — HEARTBEAT.
+    """Who a node is, whether it is armed and what it is doing — HEARTBEAT.
 
     `vehicle_type` is a MAV_TYPE name (``"octorotor"``, ``"quadrotor"``, ``"gcs"``…);
-    `state` a MAV_STATE name (``"standby"``, ``"active"``, ``"critical"``…).
+    `state` a MAV_STATE name (``"standby"``, ``"active"``, ``"critical"``…). `flight_mode`
+    (a vehicle's) is one of `mavlink_mapping.FLIGHT_MODES` (``"guided"``, ``"alt_hold"``,
+    ``"land"``); when given it decides `custom_mode`, otherwise `custom_mode` travels as is.
     """
 
     vehicle_type: str
     armed: bool = False
     state: str = "standby"
     custom_mode: int = 0
+    flight_mode: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,6 +68,19 @@ class SystemStatus:
     battery_remaining_pct: int | None = None
     drop_rate_comm: float = 0.0  # fraction of packets dropped, 0..1
     errors_comm: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ExtendedSysState:
+    """Whether the vehicle is on the ground, in the air or landing — EXTENDED_SYS_STATE.
+
+    `landed_state` is a MAV_LANDED_STATE name (``"on_ground"``, ``"in_air"``,
+    ``"landing"``, ``"takeoff"``, ``"undefined"``); `vtol_state` a MAV_VTOL_STATE name
+    (``"undefined"`` for a multirotor that is not a VTOL).
+    """
+
+    landed_state: str
+    vtol_state: str = "undefined"
 
 
 @dataclass(frozen=True, slots=True)

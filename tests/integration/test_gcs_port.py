@@ -64,6 +64,28 @@ def test_gcs_sees_an_octorotor_streaming_attitude(session_and_gcs):
     assert n >= 10, f"only {n} ATTITUDE messages in 2 s (expected ~20)"
 
 
+def test_gcs_sees_a_healthy_armable_vehicle_its_mode_and_landed_state(session_and_gcs):
+    """What MAVSDK/MAVProxy/QGroundControl read: SYS_STATUS sensor bits (gyro, accel, mag
+    "calibrated"; PREARM_CHECK = armable), the flight mode, EXTENDED_SYS_STATE."""
+    gcs, _ = session_and_gcs
+    st = _recv(gcs, "SYS_STATUS", 10, lambda m: m.get_srcSystem() == 1
+               and m.onboard_control_sensors_health
+               & mavutil.mavlink.MAV_SYS_STATUS_SENSOR_VISION_POSITION)
+    assert st is not None, "no SYS_STATUS with a healthy vision position"
+    for bit in (mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO,
+                mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+                mavutil.mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG,
+                mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK):
+        assert st.onboard_control_sensors_present & bit
+        assert st.onboard_control_sensors_enabled & bit
+        assert st.onboard_control_sensors_health & bit
+    assert st.voltage_battery == 0xFFFF and st.battery_remaining == -1  # no battery model
+    ext = _recv(gcs, "EXTENDED_SYS_STATE", 5)
+    assert ext is not None and ext.landed_state == mavutil.mavlink.MAV_LANDED_STATE_IN_AIR
+    assert _recv(gcs, "HEARTBEAT", 5, lambda m: m.get_srcSystem() == 1) is not None
+    assert gcs.flightmode == "GUIDED" and gcs.motors_armed()
+
+
 def test_parameter_list_is_complete_and_param_set_takes_effect(session_and_gcs):
     gcs, _ = session_and_gcs
     gcs.mav.param_request_list_send(1, 0)
@@ -107,3 +129,17 @@ def test_disarm_is_acknowledged_and_reported(session_and_gcs):
     gcs.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)  # no such command
     ack = _recv(gcs, "COMMAND_ACK", 10, lambda m: m.command == 31999)
     assert ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_accepted_commands_are_events_in_the_summary(session_and_gcs):
+    """The PARAM_SET and the disarm above, with their sender; the unsupported command is
+    not (it changed nothing)."""
+    _, result = session_and_gcs
+    deadline = time.monotonic() + 90
+    while "summary" not in result and "error" not in result and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert "error" not in result, result.get("error")
+    commands = [(e["action"], e["detail"]) for e in result["summary"]["events"]
+                if e["cause"] == "command"]
+    assert commands == [("param_set", {"SP_X": pytest.approx(0.25), "from": "250:190"}),
+                        ("disarm", {"from": "250:190"})]

@@ -14,6 +14,7 @@ from protocol.records import AttitudeEstimate, ImuSample, LateralCommand, Positi
 from protocol.telemetry_records import (
     CommandAck,
     CommandLong,
+    ExtendedSysState,
     Heartbeat,
     LocalPosition,
     MotorOutputs,
@@ -207,6 +208,36 @@ def test_gcs_heartbeat_and_disarmed_vehicle() -> None:
         mm.heartbeat_to_msg(Heartbeat("hovercraft-of-eels"))
 
 
+def test_flight_mode_is_named_as_pymavlink_and_mavproxy_name_it() -> None:
+    """custom_mode uses ArduCopter's numbers: mavutil.mode_string_v10 (what MAVProxy shows)
+    names an octorotor's custom mode from that table whatever the autopilot field says."""
+    from pymavlink import mavutil
+
+    for mode, shown in (("guided", "GUIDED"), ("alt_hold", "ALT_HOLD"), ("land", "LAND")):
+        msg = wire(mm.heartbeat_to_msg(Heartbeat("octorotor", armed=True, state="active",
+                                                 flight_mode=mode)))
+        assert msg.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        assert msg.base_mode & mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
+        assert mavutil.mode_string_v10(msg) == shown
+        back = mm.msg_to_heartbeat(msg)
+        assert back.flight_mode == mode and back.custom_mode == mm.FLIGHT_MODES[mode][0]
+    assert mm.msg_to_heartbeat(wire(mm.heartbeat_to_msg(Heartbeat("gcs")))).flight_mode == ""
+    with pytest.raises(ValueError, match="flight mode"):
+        mm.heartbeat_to_msg(Heartbeat("octorotor", flight_mode="acro"))
+
+
+def test_extended_sys_state_landed_states() -> None:
+    for state, value in (("on_ground", mavlink2.MAV_LANDED_STATE_ON_GROUND),
+                         ("in_air", mavlink2.MAV_LANDED_STATE_IN_AIR),
+                         ("landing", mavlink2.MAV_LANDED_STATE_LANDING)):
+        msg = wire(mm.extended_sys_state_to_msg(ExtendedSysState(state)))
+        assert msg.landed_state == value
+        assert msg.vtol_state == mavlink2.MAV_VTOL_STATE_UNDEFINED
+        assert mm.msg_to_extended_sys_state(msg) == ExtendedSysState(state)
+    with pytest.raises(ValueError, match="MAV_LANDED_STATE"):
+        mm.extended_sys_state_to_msg(ExtendedSysState("floating"))
+
+
 def test_sys_status_units_and_unknown_markers() -> None:
     present = mm.sensor_mask("3d_gyro", "3d_accel", "3d_mag", "vision_position")
     rec = SystemStatus(
@@ -384,6 +415,7 @@ def test_every_record_type_maps_both_ways_through_dispatch() -> None:
         MotorOutputs(5, (1000,) * 8),
         Heartbeat("octorotor"),
         SystemStatus(),
+        ExtendedSysState("in_air"),
         TimeSync(0, 6),
         mm.arm_disarm_command(1, arm=True),
         CommandAck(400, "accepted"),
