@@ -30,7 +30,9 @@ import numpy as np
 from firmware_sim.render_worker import RenderProcess
 from firmware_sim.vehicle_sim import VehicleSim
 from protocol.clock import SimClock, WallClock, s_to_us
+from protocol.frame_port import FramePort
 from protocol.scheduler import Scheduler
+from protocol.shutdown import StopRequest
 from protocol.stereo_calibration import StereoCalibration
 from protocol.transports import open_transport
 from protocol.video_link import encode_end, encode_frame, read_record
@@ -46,7 +48,7 @@ class VehicleProcess:
     """Runs one session of the vehicle side against a ground station on sockets."""
 
     def __init__(self, cfg: Any, mode: str, out: Path, radio: str, ground: str,
-                 video_port_listener: socket.socket, truth: str = "",
+                 video_port_listener: socket.socket | None, truth: str = "",
                  signing_key: bytes | None = None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, not {mode!r}")
@@ -55,8 +57,13 @@ class VehicleProcess:
         self.out = out
         self.clock = SimClock() if mode == "lockstep" else WallClock(autostart=False)
         self.sched = Scheduler(self.clock)
-        self.rx = open_transport(radio)
-        self.tx = open_transport(ground)
+        # The modem: UDP datagrams as sitl wires it (`ground` the downlink's address), or one
+        # two-way connection — a serial radio's byte stream is cut into frames (FramePort).
+        self.port = FramePort.open(radio, ground)
+        self.rx = self.port.rx
+        if mode == "lockstep" and not self.port.is_datagram:
+            raise ValueError("--radio: lockstep needs a datagram (UDP) modem: it counts the "
+                             "station's datagrams per frame")
         self.listener = video_port_listener
         self.video: socket.socket | None = None
         self.seq = 0
@@ -77,23 +84,34 @@ class VehicleProcess:
             else None
 
     # -- sockets ---------------------------------------------------------------------------
-    def accept_ground_station(self, timeout_s: float = 30.0) -> None:
-        self.listener.settimeout(timeout_s)
-        conn, _ = self.listener.accept()
+    def accept_ground_station(self, timeout_s: float = 30.0,
+                              stop: StopRequest | None = None) -> bool:
+        """Wait for the station's video connection; False if a stop came first."""
+        deadline = time.monotonic() + timeout_s
+        self.listener.settimeout(0.2)
+        while True:
+            if stop is not None and stop.requested:
+                return False
+            try:
+                conn, _ = self.listener.accept()
+                break
+            except TimeoutError:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no ground station connected to the video port "
+                                       f"within {timeout_s:.0f} s") from None
+        self.listener.settimeout(None)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         conn.settimeout(LOCKSTEP_TIMEOUT_S)
         self.video = conn
+        return True
 
     def _downlink(self, t_us: int, frame: bytes) -> None:
-        self.tx.write(frame)
+        self.port.write(frame)
 
     def _wait_radio(self, timeout_s: float) -> None:
-        """Wait up to `timeout_s` for uplink datagrams; hand each to the radio on arrival."""
-        if timeout_s > 0:
-            ready, _, _ = select.select([self.rx], [], [], timeout_s)
-            if not ready:
-                return
-        while (d := self.rx.read_datagram()) is not None:  # type: ignore[attr-defined]
+        """Wait up to `timeout_s` for uplink frames; hand each to the radio on arrival."""
+        self.port.wait(timeout_s)
+        for d in self.port.read_frames():
             self.vehicle.radio_receive(self.clock.now_us(), d)
 
     def start_camera_process(self) -> None:
@@ -135,17 +153,27 @@ class VehicleProcess:
 
 
 def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
-                video_listener: socket.socket, summary_fn: Any,
+                video_listener: socket.socket | None, summary_fn: Any,
                 timing_fn: Any = None, truth: str = "",
-                signing_key: bytes | None = None) -> dict:
-    """Accept the station, fly the session, write summary.json; return it."""
+                signing_key: bytes | None = None, stop: StopRequest | None = None) -> dict:
+    """Accept the station, fly the session, write summary.json; return it.
+
+    `stop` (SIGINT/SIGTERM, `protocol.shutdown`): the flight ends at the next event, the
+    camera process is stopped, the logs closed, and the summary says ``"ended":
+    "interrupted"`` with the time reached. A ground station that goes away while stopping
+    (it was told too) is not an error then."""
+    stop = stop or StopRequest()
     vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener, truth, signing_key)
     if signing_key is None:
         print("vehicle: WARNING: MAVLink signing is OFF: uplink commands are not "
               "authenticated (--signing-key FILE on both sides)", file=sys.stderr, flush=True)
-    if vp.vehicle.position_source == "stereo":
-        vp.accept_ground_station()
-        if mode == "realtime":
+    stop.on_stop(vp.sched.stop)
+    if vp.listener is None:
+        # No simulated cameras served (`--video-port 0`): the fixes come from a real rig's
+        # ground station; the camera task only keeps its bookkeeping, nothing is rendered.
+        vp.vehicle.exposure_sink = lambda *a: None
+    elif vp.vehicle.position_source == "stereo":
+        if vp.accept_ground_station(stop=stop) and mode == "realtime":
             vp.start_camera_process()
     if isinstance(vp.clock, WallClock):
         # Everything built so far lives for the whole session: out of the cyclic garbage
@@ -160,7 +188,11 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
               "µs", file=sys.stderr, flush=True)
     wall0 = time.perf_counter()
     try:
-        vp.sched.run_until(s_to_us(cfg.session.duration_s))
+        if not stop.requested:
+            vp.sched.run_until(s_to_us(cfg.session.duration_s))
+    except (LockstepError, OSError):
+        if not stop.requested:  # the station went away because it was told to stop too
+            raise
     finally:
         if vp.camera is not None:
             camera_stats = vp.camera.close()
@@ -172,7 +204,9 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
                 pass
             vp.video.close()
         vp.vehicle.close()
-    summary = summary_fn(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0)
+        vp.port.close()
+    summary = summary_fn(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0,
+                         ended=stop.summary_block(cfg.session.duration_s))
     summary["frames_sent"] = vp.frames_sent
     if vp.camera is not None:
         summary["camera_process"] = vp.camera.stats
@@ -185,6 +219,8 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
     with open(out / "summary.json", "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=2)
         f.write("\n")
-    print(f"vehicle: {mode} session done, {summary['sim_time_s']:.1f} s simulated",
+    how = f"interrupted ({stop.reason})" if stop.requested else "done"
+    print(f"vehicle: {mode} session {how}, {summary['sim_time_s']:.1f} s of "
+          f"{cfg.session.duration_s:g} s simulated; {out / 'summary.json'} written",
           file=sys.stderr, flush=True)
     return summary

@@ -52,6 +52,14 @@ def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
     With `listener` (the vehicle's video port), a ground station that goes away does not end
     the camera: frames are dropped (`dropped`) until a new station connects, which is then
     served (`reconnects`) and sent the END record when the session is over."""
+    import signal
+
+    from protocol.shutdown import die_with_parent
+
+    # The vehicle process stops the cameras (a None request); a Ctrl-C at its terminal is
+    # its to handle, and if it dies, so does this process (no orphan holding the video port).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(os.getppid())
     from firmware_sim.vehicle.stereo_rig import StereoRig
     from firmware_sim.vehicle_sim import child_rng
     from protocol.video_link import encode_end, encode_frame

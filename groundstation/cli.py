@@ -254,7 +254,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = argparse.ArgumentParser(
-        prog=PROG, description="Ground station of the eight-rotor stereo SITL (seed 000).")
+        prog=PROG, description="Ground station of the eight-rotor stereo rig: vision, "
+        "calibration, the ground PC's process.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("locate", help="locate the aircraft from one stereo pair of images")
@@ -280,20 +281,45 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--mount-from", help="copy the camera mount R_BL, T_BL from this file")
     c.set_defaults(func=cmd_calibrate)
 
-    r = sub.add_parser("run", help="serve a two-process session (video in, MAVLink up/down)")
+    r = sub.add_parser(
+        "run", help="the ground PC: stereo frames in, fixes up the modem, a GCS port",
+        description="Frames from the simulator (--video), two cameras or video files "
+        "(--cameras) or recorded pairs (--pairs); the modem on any connection string "
+        "(--modem, e.g. a serial radio /dev/ttyUSB0,57600).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     r.add_argument("--calibration", required=True, help="stereo calibration (OpenCV YAML)")
-    r.add_argument("--video", required=True, help="vehicle video stream HOST:PORT (TCP)")
-    r.add_argument("--downlink", required=True, help="telemetry in, e.g. udpin:127.0.0.1:P")
-    r.add_argument("--uplink", required=True, help="modem out, e.g. udpout:127.0.0.1:P")
-    r.add_argument("--lockstep", action="store_true", help="answer each frame with DONE")
+    src = r.add_mutually_exclusive_group(required=True)
+    src.add_argument("--video", metavar="HOST:PORT",
+                     help="frames from the vehicle simulator's video stream (TCP)")
+    src.add_argument("--cameras", metavar="LEFT,RIGHT",
+                     help="frames from two cameras: indices (0,1), device paths "
+                          "(/dev/video0,/dev/video2) or two video files (paced at --fps)")
+    src.add_argument("--pairs", metavar="DIR",
+                     help="frames from recorded pairs: left_*/right_* images or a "
+                          "--record-frames recording (paced at --fps)")
+    r.add_argument("--fps", type=_positive_float, default=1e6 / 55_000,
+                   help="pace of --pairs and video files (the paper's cameras: 55 ms)")
+    r.add_argument("--modem", metavar="CONN",
+                   help="the modem, one two-way connection: a serial radio "
+                        "(/dev/ttyUSB0,57600), udpout:HOST:PORT, tcp:HOST:PORT, ...")
+    r.add_argument("--downlink", metavar="CONN",
+                   help="telemetry in, e.g. udpin:127.0.0.1:P (with --uplink, instead of "
+                        "--modem: how sitl wires it)")
+    r.add_argument("--uplink", metavar="CONN", help="modem out, e.g. udpout:127.0.0.1:P")
+    r.add_argument("--lockstep", action="store_true",
+                   help="answer each simulator frame with DONE (sitl --mode lockstep)")
     r.add_argument("--config", help="session TOML; only its [vision] table is read")
     r.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="vision.KEY=VALUE", help="override one [vision] value")
     r.add_argument("--out", help="directory for groundstation.json and status.json")
+    r.add_argument("--duration", type=_positive_float, metavar="S",
+                   help="stop after S seconds (default: at the end of the frames)")
+    r.add_argument("--status", action=argparse.BooleanOptionalAction, default=None,
+                   help="live status view (default: when stdout is a terminal)")
     r.add_argument("--host-delay-ms", type=float, default=0.0,
                    help="test knob: sleep this long per frame (a slow ground PC)")
     r.add_argument("--gcs", default="udpout:127.0.0.1:14550",
-                   help="MAVLink router port for a GCS ('' = none; default %(default)s)")
+                   help="MAVLink router port for a GCS ('' = none)")
     r.add_argument("--record-frames", metavar="DIR",
                    help="keep every pair received, with the station's fixes, in DIR")
     r.add_argument("--signing-key", metavar="FILE",
@@ -315,13 +341,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """The ground-station process of a lockstep or realtime session."""
+    """The ground-station process: validate everything, then serve until the frames end,
+    `--duration` passes or a signal stops it (exit 130/143 then)."""
     from groundstation.config import VisionParams
-    from groundstation.run_loop import run_station
+    from groundstation.frame_feed import camera_specs, open_local_feed
+    from groundstation.run_loop import host_clock_us, run_station
     from protocol.config import ConfigError, apply_overrides, build, load_toml
+    from protocol.frame_port import FramePort
     from protocol.plausibility import PlausibilityLimits
+    from protocol.shutdown import StopRequest, die_with_parent
     from protocol.signing import SigningKeyError, load_key_file
 
+    stop = StopRequest()
+    stop.install()
+    die_with_parent()
     try:
         table = load_toml(args.config) if args.config else {}
         table = apply_overrides(table, [o for o in args.overrides
@@ -338,31 +371,82 @@ def cmd_run(args: argparse.Namespace) -> int:
         calib = load_calibration(args.calibration)
     except CalibrationError as exc:
         raise UsageError(str(exc)) from None
-    host, _, port = args.video.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise UsageError(f"--video must be HOST:PORT, not {args.video!r}")
+    video = None
+    if args.video is not None:
+        host, _, port = args.video.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise UsageError(f"--video must be HOST:PORT, not {args.video!r}")
+        video = (host, int(port))
+    elif args.lockstep:
+        raise UsageError("--lockstep needs the simulator's frames (--video)")
+    if args.cameras is not None:
+        try:
+            camera_specs(args.cameras)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    if args.pairs is not None and not Path(args.pairs).is_dir():
+        raise UsageError(f"--pairs: {args.pairs} is not a directory")
     if not (math.isfinite(args.host_delay_ms) and args.host_delay_ms >= 0):
         raise UsageError(f"--host-delay-ms must be a finite number ≥ 0, not {args.host_delay_ms}")
-    # Refuse a bad port before starting anything (malformed, in use, unknown host).
+    if args.modem and (args.downlink or args.uplink):
+        raise UsageError("--modem is one two-way connection: give it, or --downlink with "
+                         "--uplink, not both")
+    if not args.modem and not (args.downlink and args.uplink):
+        raise UsageError("the modem is missing: --modem CONN (e.g. /dev/ttyUSB0,57600 or "
+                         "udpout:HOST:PORT), or --downlink with --uplink")
+    # Refuse a bad port before starting anything (malformed, in use, unknown host, no device).
     from protocol.transports import probe_transport
 
-    for flag, conn in (("--downlink", args.downlink), ("--uplink", args.uplink),
-                       ("--gcs", args.gcs)):
+    for flag, conn in (("--modem", args.modem), ("--downlink", args.downlink),
+                       ("--uplink", args.uplink), ("--gcs", args.gcs)):
         if conn:
             try:
                 probe_transport(conn, flag)
             except ValueError as exc:
                 raise UsageError(str(exc)) from None
     out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} exists and is not a directory")
+    feed = None
+    if video is None:
+        from groundstation.frame_source import FrameSourceError
+
+        try:
+            feed = open_local_feed(args.cameras, args.pairs, calib.image_size, host_clock_us,
+                                   args.fps)
+        except (FrameSourceError, ValueError) as exc:
+            raise UsageError(str(exc)) from None
     if out is not None:
-        if out.exists() and not out.is_dir():
-            raise UsageError(f"--out: {out} exists and is not a directory")
         out.mkdir(parents=True, exist_ok=True)
-    run_station(calib, params, (host, int(port)), args.downlink, args.uplink, args.lockstep, out,
-                gcs=args.gcs, host_delay_ms=args.host_delay_ms,
-                record_frames=Path(args.record_frames) if args.record_frames else None,
-                limits=limits, signing_key=key)
-    return 0
+        for stale in ("status.json", "groundstation.json"):  # a rerun starts clean
+            (out / stale).unlink(missing_ok=True)
+    modem = FramePort.open(args.modem) if args.modem else \
+        FramePort.open(args.downlink, args.uplink)
+    show = args.status if args.status is not None else sys.stdout.isatty()
+    live = None
+    if show:
+        from rich.live import Live
+
+        from groundstation.status_view import render
+
+        what = "simulator" if video else ("cameras" if args.cameras else "pairs")
+        live = Live(render(None, f"ground station ({what})"), refresh_per_second=4)
+        live.start()
+    try:
+        report = run_station(
+            calib, params, video, modem, args.lockstep, out, gcs=args.gcs,
+            host_delay_ms=args.host_delay_ms,
+            record_frames=Path(args.record_frames) if args.record_frames else None,
+            limits=limits, signing_key=key, local_feed=feed, stop=stop,
+            duration_s=args.duration,
+            live=None if live is None else (
+                lambda snap: live.update(render(snap, "ground station"))))
+    finally:
+        if live is not None:
+            live.stop()
+    if report.get("frame_source_error"):
+        return 1
+    return stop.exit_status
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

@@ -70,7 +70,8 @@ class FileFrameSource:
 
     Construct from two equal-length path lists, or with `from_directory(dir)`, which pairs
     left_<key>.png with right_<key>.png (any image extension; keys sorted, numerically when they
-    are numbers).
+    are numbers) — or, in a `sitl run --record-frames` recording, NNNNNN_<exposure_us>_L.png
+    with its _R.png (in recorded order).
     """
 
     def __init__(
@@ -98,6 +99,7 @@ class FileFrameSource:
             raise FrameSourceError(f"not a directory: {d}")
         exts = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm"}
         pat = re.compile(r"^(left|right)_(.+)$")
+        recorded = re.compile(r"^(\d+)_\d+_(L|R)$")  # groundstation/frame_record.py
         found: dict[str, dict[str, Path]] = {}
         for f in d.iterdir():
             if f.suffix.lower() not in exts:
@@ -105,11 +107,15 @@ class FileFrameSource:
             m = pat.match(f.stem)
             if m:
                 found.setdefault(m.group(2), {})[m.group(1)] = f
+            elif m := recorded.match(f.stem):
+                side = "left" if m.group(2) == "L" else "right"
+                found.setdefault(m.group(1), {})[side] = f
         unpaired = sorted(k for k, v in found.items() if len(v) != 2)
         if unpaired:
             raise FrameSourceError(f"{d}: no matching left/right image for key(s) {unpaired}")
         if not found:
-            raise FrameSourceError(f"{d}: no left_*/right_* images")
+            raise FrameSourceError(f"{d}: no left_*/right_* images (nor a recording's "
+                                   "NNNNNN_<exposure>_L/_R pairs)")
 
         def sort_key(k: str) -> tuple[int, float, str]:
             try:
@@ -143,7 +149,9 @@ class CameraFrameSource:
 
     Both cameras are grabbed first and decoded afterwards (grab/retrieve), so the two
     exposures are as close together as the drivers allow. `clock_us` is the session clock
-    (e.g. WallClock().now_us); by default a monotonic µs counter.
+    (e.g. WallClock().now_us); by default a monotonic µs counter. `indices` are what
+    cv2.VideoCapture opens: device indices, device paths or video files; with `end_at_eof`
+    (files) the iteration ends at the first pair that cannot be grabbed instead of raising.
     """
 
     def __init__(
@@ -152,10 +160,12 @@ class CameraFrameSource:
         width: int = 320,
         height: int = 240,
         clock_us: Callable[[], int] | None = None,
+        end_at_eof: bool = False,
     ) -> None:
         import time
 
         self._clock = clock_us if clock_us is not None else (lambda: time.monotonic_ns() // 1000)
+        self.end_at_eof = end_at_eof
         self._caps: list[cv2.VideoCapture] = []
         for idx in indices:
             cap = _open_quietly(idx)
@@ -172,7 +182,9 @@ class CameraFrameSource:
     def __iter__(self) -> Iterator[StereoFrame]:
         while True:
             t_us = int(self._clock())
-            if not all(cap.grab() for cap in self._caps):
+            if not all([cap.grab() for cap in self._caps]):  # both, even if one fails
+                if self.end_at_eof:
+                    return
                 raise FrameSourceError("a camera stopped delivering frames")
             imgs = []
             for cap in self._caps:

@@ -1,73 +1,74 @@
-"""`groundstation run`: the ground-station process of a two-process session.
+"""`groundstation run`: the ground PC as a process — frames in, fixes up the modem, a GCS port.
 
-Connects to the vehicle's video stream (TCP), receives telemetry on its modem port (UDP) and
-sends VISION_POSITION_ESTIMATE and its HEARTBEAT up the modem. In lockstep it answers each
-frame with a DONE record on the video stream after sending that frame's datagrams, so the
-vehicle (owner of simulated time) knows exactly what the station sent for it. At the end it
-writes `groundstation.json` (vision figures and what it saw of the telemetry).
+Frames come from the simulator's video stream, from two cameras (or video files) on this
+PC, or from a directory of recorded pairs (`groundstation.frame_feed`); the modem is any
+connection string — UDP as `sitl` wires it, or a serial radio (`/dev/ttyUSB0,57600`), whose
+byte stream is cut into whole frames (`protocol.frame_port`). Each pair goes through vision
+and its VISION_POSITION_ESTIMATE (stamped with the exposure, on the vehicle's clock) and the
+station's HEARTBEAT go up; telemetry coming down feeds the status and is forwarded to the
+GCS port. In lockstep it answers each simulator frame with a DONE record after sending that
+frame's datagrams, so the vehicle (owner of simulated time) knows exactly what the station
+sent for it. At the end it writes `groundstation.json` (vision figures, what it saw of the
+telemetry, how it ended).
+
+SIGINT/SIGTERM (`protocol.shutdown`) end the loop: the report is written with ``"ended":
+"interrupted"`` and the process exits 130/143; started by `sitl`, it also stops when `sitl`
+dies.
 """
 
 from __future__ import annotations
 
 import json
 import select
-import socket
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from groundstation.config import VisionParams
+from groundstation.frame_feed import LocalFrameFeed, SimVideoFeed
 from groundstation.frame_record import FrameRecorder
 from groundstation.station import GroundStation
+from protocol.frame_port import POLL_S, FramePort
 from protocol.plausibility import PlausibilityLimits
+from protocol.shutdown import StopRequest
 from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
 from protocol.transports import open_transport
-from protocol.video_link import (
-    VideoFrame,
-    VideoStreamDecoder,
-    encode_done,
-    read_record_resync,
-)
+from protocol.video_link import VideoStreamDecoder
 
 SIGNING_OFF_WARNING = ("MAVLink signing is OFF: the vehicle acts on uplink commands from "
                        "anyone who can reach its modem (start both sides with --signing-key)")
+STATUS_PERIOD_S = 0.5
 
 
-def connect_video(host: str, port: int, timeout_s: float = 30.0) -> socket.socket:
-    """Connect to the vehicle's video stream, retrying while the vehicle starts."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            s = socket.create_connection((host, port), timeout=2.0)
-            s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            s.settimeout(None)
-            return s
-        except OSError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.05)
-
-
-def _write_status(path: Path, station: GroundStation, t0: float, gcs_in: int,
-                  gcs_out: int, uplink: int) -> None:
+def status_snapshot(station: GroundStation, gcs_in: int, gcs_out: int,
+                    uplink: int) -> dict:
+    """What status.json holds (and the live view shows)."""
     st = station.status
     v = station.vision
-    snap = {
-        "wall_s": time.perf_counter() - t0, "frames": v.frames, "located": v.located,
+    return {
+        "session_s": None if st.session_us is None else st.session_us / 1e6,
+        "frames": v.frames, "located": v.located, "fps": st.fps(),
         "last_fix_m": st.last_fix, "attitude_rad": st.attitude, "position_m": st.position,
-        "servo_pwm": list(st.servo_pwm), "armed": st.armed,
+        "servo_pwm": list(st.servo_pwm), "armed": st.armed, "flight_mode": st.flight_mode,
+        "state": st.state, "landed_state": st.landed_state,
+        "sensors_unhealthy": list(st.sensors_unhealthy),
         "vehicle_heartbeats": st.vehicle_heartbeats,
         "downlink_messages": sum(st.downlink_messages.values()),
         "downlink_bad_frames": station.downlink.bad_frames,
         "downlink_lost": station.downlink.lost,
         "uplink_datagrams": uplink, "gcs_in": gcs_in, "gcs_out": gcs_out,
+        "fixes_unsynced": station.fixes_unsynced,
         "processing_ms": station.results[-1].cpu_ms if station.results else None,
         "signing": station.ingress.signing,
         "rejected": sum(station.ingress.report()["rejected"].values()),
     }
+
+
+def _write_status(path: Path, snap: dict) -> None:
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(snap))
     tmp.replace(path)
@@ -83,57 +84,83 @@ def _timesync_report(samples: list[tuple[int, int]]) -> dict:
             "rtt_us_median": float(np.median(a[:, 1]))}
 
 
-def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str, int],
-                downlink: str, uplink: str, lockstep: bool, out: Path | None,
-                target: TargetGeometry | None = None, gcs: str = "",
+def host_clock_us() -> int:
+    """The ground PC's clock: host monotonic µs."""
+    return time.monotonic_ns() // 1000
+
+
+def run_station(calib: StereoCalibration, params: VisionParams,
+                video: tuple[str, int] | None, modem: FramePort, lockstep: bool,
+                out: Path | None, target: TargetGeometry | None = None, gcs: str = "",
                 host_delay_ms: float = 0.0, record_frames: Path | None = None,
                 limits: PlausibilityLimits | None = None,
-                signing_key: bytes | None = None) -> dict:
+                signing_key: bytes | None = None, local_feed: Any = None,
+                stop: StopRequest | None = None, duration_s: float | None = None,
+                live: Any = None) -> dict:
     """Serve one session; returns (and writes) the station's report.
 
-    `gcs` (e.g. "udpout:127.0.0.1:14550") is a MAVLink router port for QGroundControl or
-    MAVProxy: every downlink datagram is forwarded there unchanged and everything a GCS sends
-    goes up the modem (in lockstep, with the next frame's datagrams, so simulated time still
-    decides when it arrives). `host_delay_ms` makes the station artificially slow (a sleep
-    per frame) — for the speed-invariance test: in lockstep the flight must not change.
-    `record_frames`: a directory to keep every pair received in, with the station's fixes
-    (`groundstation.frame_record`; written on a thread, so answers are not delayed).
-    `limits`, `signing_key`: see `GroundStation`; what the GCS sends is framed and checked
-    first and only valid frames go up (`groundstation.ingress`). Without a key, a warning
-    goes to the log and the status view.
+    Frames: `video` (HOST, PORT) of the simulator's stream, or `local_feed`, a
+    `LocalFrameFeed` built by the caller (cameras or files; started here). `modem`: the
+    ground end of the modem. `gcs` (e.g. "udpout:127.0.0.1:14550") is a MAVLink router
+    port for QGroundControl or MAVProxy: every downlink frame is forwarded there unchanged
+    and everything a GCS sends goes up the modem (in lockstep, with the next frame's
+    datagrams, so simulated time still decides when it arrives). `host_delay_ms` makes the
+    station artificially slow (a sleep per frame) — for the speed-invariance test: in
+    lockstep the flight must not change. `record_frames`: a directory to keep every pair
+    received in, with the station's fixes (`groundstation.frame_record`; written on a
+    thread, so answers are not delayed). `limits`, `signing_key`: see `GroundStation`; what
+    the GCS sends is framed and checked first and only valid frames go up
+    (`groundstation.ingress`). Without a key, a warning goes to the log and the status view.
+    `stop`: SIGINT/SIGTERM end the loop; `duration_s` ends it after that long;
+    `live(snapshot)` is called with each status snapshot (the live view).
     """
-    clock = None if lockstep else (lambda: time.monotonic_ns() // 1000)
+    stop = stop or StopRequest()
+    local = local_feed is not None
+    clock = None if lockstep else host_clock_us
     station = GroundStation(calib, target or TargetGeometry(), params, clock, limits,
-                            signing_key)
+                            signing_key, ground_clock_frames=local)
     if signing_key is None:
         print(f"groundstation: WARNING: {SIGNING_OFF_WARNING}", file=sys.stderr, flush=True)
-    decoder = VideoStreamDecoder(station.ingress.video, calib.image_size)
-    pending_video: list = []
     if record_frames is not None:
         station.recorder = FrameRecorder(record_frames, station.vision.inlier_threshold_px,
                                          calib.image_size)
-    rx = open_transport(downlink)
-    tx = open_transport(uplink)
     gcs_t = open_transport(gcs) if gcs else None
-    sock = connect_video(*video)
+    feed: Any = local_feed
+    if not local:
+        assert video is not None
+        decoder = VideoStreamDecoder(station.ingress.video, calib.image_size)
+        feed = SimVideoFeed.connect(*video, decoder,
+                                    lambda: station.ingress.video.reject("unsupported"),
+                                    stopped=lambda: stop.requested)
     uplink_datagrams = gcs_in = gcs_out = 0
     pending_gcs: list[bytes] = []
     t0 = time.perf_counter()
     next_status = 0.0
-    waitables = [sock, rx] + ([gcs_t] if gcs_t is not None else [])
+    ended = "interrupted"
+    feed_error = None
+    modem_fd = modem.fileno()
     try:
-        while True:
-            ready, _, _ = select.select(waitables, [], [], 0.5)
-            if out is not None and time.perf_counter() >= next_status:
-                next_status = time.perf_counter() + 0.5
-                _write_status(out / "status.json", station, t0, gcs_in, gcs_out,
-                              uplink_datagrams)
-            if rx in ready:
-                while (d := rx.read_datagram()) is not None:  # type: ignore[attr-defined]
-                    station.on_downlink(d)
-                    if gcs_t is not None:
-                        gcs_t.write(d)
-                        gcs_out += 1
+        while feed is not None and not stop.requested:
+            if duration_s is not None and time.perf_counter() - t0 >= duration_s:
+                ended = "completed"
+                break
+            waitables = [feed] + ([modem_fd] if modem_fd is not None else []) + \
+                ([gcs_t] if gcs_t is not None else [])
+            timeout = 0.0 if feed.ready() else STATUS_PERIOD_S if modem_fd is not None \
+                else POLL_S
+            ready, _, _ = select.select(waitables, [], [], timeout)
+            if time.perf_counter() >= next_status:
+                next_status = time.perf_counter() + STATUS_PERIOD_S
+                snap = status_snapshot(station, gcs_in, gcs_out, uplink_datagrams)
+                if out is not None:
+                    _write_status(out / "status.json", snap)
+                if live is not None:
+                    live(snap)
+            for d in modem.read_frames():
+                station.on_downlink(d)
+                if gcs_t is not None:
+                    gcs_t.write(d)
+                    gcs_out += 1
             if gcs_t is not None and gcs_t in ready:
                 while (d := gcs_t.read_datagram()) is not None:  # type: ignore[attr-defined]
                     gcs_in += 1
@@ -141,52 +168,70 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
                         if lockstep:
                             pending_gcs.append(f)
                         else:
-                            tx.write(f)
+                            modem.write(f)
                             uplink_datagrams += 1
-            if sock not in ready and not pending_video:
+            if feed not in ready and not feed.ready():
                 continue
-            rec = read_record_resync(sock, decoder, pending_video)
-            if rec is None:
+            frames = feed.poll()
+            if None in frames:
+                frames = frames[:frames.index(None)]
+                ended = "completed"
+                feed_error = getattr(feed, "error", None)
+            for rec in frames:
+                if host_delay_ms > 0:
+                    time.sleep(host_delay_ms / 1000.0)
+                datagrams = station.on_frame(rec.exposure_us, rec.left, rec.right) \
+                    + pending_gcs
+                pending_gcs = []
+                for d in datagrams:
+                    modem.write(d)
+                uplink_datagrams += len(datagrams)
+                if lockstep:
+                    feed.done(rec.seq, len(datagrams))
+            if ended == "completed":
                 break
-            if not isinstance(rec, VideoFrame):  # a DONE from the vehicle: not ours to take
-                station.ingress.video.reject("unsupported")
-                continue
-            if host_delay_ms > 0:
-                time.sleep(host_delay_ms / 1000.0)
-            datagrams = station.on_frame(rec.exposure_us, rec.left, rec.right) + pending_gcs
-            pending_gcs = []
-            for d in datagrams:
-                tx.write(d)
-            uplink_datagrams += len(datagrams)
-            if lockstep:
-                sock.sendall(encode_done(rec.seq, len(datagrams)))
     finally:
-        sock.close()
-        rx.close()
-        tx.close()
+        if feed is not None:
+            feed.close()
+        modem.close()
         if gcs_t is not None:
             gcs_t.close()
         if station.recorder is not None:
             station.recorder.close()
+    if feed is None:
+        ended = "interrupted"  # stopped before the vehicle's video port answered
+    if out is not None:  # the last state, not the one half a second before the end
+        _write_status(out / "status.json",
+                      status_snapshot(station, gcs_in, gcs_out, uplink_datagrams))
     cpu = station.cpu_ms.figures() if station.cpu_ms.count else {"p50": 0.0, "p99": 0.0}
     v = station.vision
     report = {
+        "ended": ended,
+        **({"interrupted_by": stop.reason} if stop.requested else {}),
+        **({"frame_source_error": feed_error} if feed_error else {}),
         "frames": v.frames,
         "located": v.located,
         "not_found": dict(v.not_found),
         "processing_ms": {"median": cpu["p50"], "p99": cpu["p99"]},
         "uplink_datagrams": uplink_datagrams,
+        "fixes_unsynced": station.fixes_unsynced,
         "downlink_messages": dict(station.status.downlink_messages),
         "vehicle_heartbeats": station.status.vehicle_heartbeats,
         "timesync": _timesync_report(station.timesync),
         "gcs_in": gcs_in,
         "gcs_out": gcs_out,
+        "modem": modem.stats(),
         "wall_time_s": time.perf_counter() - t0,
         **station.ingress.report(),
     }
+    if isinstance(feed, LocalFrameFeed):
+        report["frames_dropped_slow"] = feed.dropped
     if out is not None:
         with open(out / "groundstation.json", "w", encoding="utf-8") as f:
             json.dump(report, f, indent=2)
             f.write("\n")
-    print(f"groundstation: {v.frames} frames, {v.located} located", file=sys.stderr, flush=True)
+    how = f"interrupted ({stop.reason})" if stop.requested else ended
+    print(f"groundstation: {how}: {v.frames} frames, {v.located} located"
+          + (f"; frame source: {feed_error}" if feed_error else ""),
+          file=sys.stderr, flush=True)
     return report

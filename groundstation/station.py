@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -51,6 +51,22 @@ class StationStatus:
     vehicle_heartbeats: int = 0
     downlink_messages: dict[str, int] = field(default_factory=dict)
     last_fix: tuple[float, float, float] | None = None
+    # The vehicle's session time (µs) as last seen: its telemetry stamps, a simulator frame's
+    # exposure. The live view's clock — not the station's uptime, which counts start-up.
+    session_us: int | None = None
+    flight_mode: str = ""
+    state: str = ""
+    landed_state: str = ""
+    sensors_unhealthy: tuple[str, ...] = ()  # SYS_STATUS: present and enabled, not healthy
+    # Exposure stamps of the latest pairs (the view's FPS: the camera's rate, not start-up's).
+    recent_exposures_us: deque = field(default_factory=lambda: deque(maxlen=19))
+
+    def fps(self) -> float | None:
+        """Frames per second over the latest pairs' exposure stamps."""
+        e = self.recent_exposures_us
+        if len(e) < 2 or e[-1] <= e[0]:
+            return None
+        return (len(e) - 1) * 1e6 / (e[-1] - e[0])
 
 
 class GroundStation:
@@ -59,13 +75,16 @@ class GroundStation:
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
                  params: VisionParams, clock_us: Callable[[], int] | None = None,
                  limits: PlausibilityLimits | None = None,
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None, ground_clock_frames: bool = False) -> None:
         """`clock_us` (realtime only): the ground PC's own clock; with it the station
         measures its offset to the vehicle by TIMESYNC (a request with every HEARTBEAT).
         Lockstep and in-process stations have no clock of their own: everything they send
         depends on frames only. `limits`: what telemetry it believes
         (`protocol.plausibility`); `signing_key` (32 bytes): sign every uplink frame and
-        verify the GCS's (`groundstation.ingress`)."""
+        verify the GCS's (`groundstation.ingress`). `ground_clock_frames` (cameras or files
+        on this PC, stamped on `clock_us`): each fix is re-stamped on the vehicle's clock with
+        the offset TIMESYNC measured — until the first answer no fix goes up
+        (`fixes_unsynced`) and a TIMESYNC request rides on every third pair."""
         self.params = params
         self.vision = VisionProcessor(calib, target, params.inlier_threshold(),
                                       attitude_prior_std_rad=math.radians(
@@ -90,6 +109,18 @@ class GroundStation:
         self.timesync: list[tuple[int, int]] = []  # (offset µs vehicle − ground, rtt µs)
         # `sitl run --record-frames`: every pair received, with its fix (frame_record.py).
         self.recorder: FrameRecorder | None = None
+        if ground_clock_frames and clock_us is None:
+            raise ValueError("frames on the ground PC's clock need the station's clock_us")
+        self.ground_clock_frames = ground_clock_frames
+        self.fixes_unsynced = 0
+
+    def vehicle_time_us(self, ground_us: int) -> int | None:
+        """A ground-clock instant on the vehicle's (MCU2's) clock: the TIMESYNC offset of the
+        exchange with the shortest round trip among the latest 8 (None before any)."""
+        if not self.timesync:
+            return None
+        offset, _ = min(self.timesync[-8:], key=lambda s: s[1])
+        return int(ground_us + offset)
 
     def on_frame(self, exposure_us: int, left: np.ndarray, right: np.ndarray) -> list[bytes]:
         """Process one stereo pair; return the uplink datagrams it causes (in send order)."""
@@ -108,15 +139,30 @@ class GroundStation:
                                  m.yaw_rad if m else None, res.reason,
                                  self.status.attitude if prior is not None else None)
         out: list[bytes] = []
-        if res.measurement is not None:
-            self.status.last_fix = res.measurement.position_m
-            out.append(bytes(mm.vision_position_to_msg(res.measurement).pack(self.mav)))
+        st = self.status
+        vehicle_us = exposure_us
+        if self.ground_clock_frames:
+            vehicle_us = self.vehicle_time_us(exposure_us)
+        if vehicle_us is not None:
+            st.session_us = max(st.session_us or 0, vehicle_us)
+        st.recent_exposures_us.append(exposure_us)
+        meas = res.measurement
+        if meas is not None:
+            st.last_fix = meas.position_m
+            if vehicle_us is None:
+                self.fixes_unsynced += 1  # no clock offset yet: the stamp would be wrong
+            else:
+                if vehicle_us != exposure_us:
+                    meas = replace(meas, exposure_us=vehicle_us)
+                out.append(bytes(mm.vision_position_to_msg(meas).pack(self.mav)))
         if self.frames % HEARTBEAT_EVERY_FRAMES == 1:
             out.append(bytes(mm.heartbeat_to_msg(Heartbeat("gcs", state="active"))
                              .pack(self.mav)))
-            if self.clock_us is not None:
-                req = mm.timesync_request(self.clock_us())
-                out.append(bytes(mm.timesync_to_msg(req).pack(self.mav)))
+        if self.clock_us is not None and (
+                self.frames % HEARTBEAT_EVERY_FRAMES == 1
+                or (self.ground_clock_frames and not self.timesync and self.frames % 3 == 1)):
+            req = mm.timesync_request(self.clock_us())
+            out.append(bytes(mm.timesync_to_msg(req).pack(self.mav)))
         return out
 
     def on_downlink(self, frame: bytes) -> None:
@@ -126,7 +172,9 @@ class GroundStation:
             kind = msg.get_type()
             st.downlink_messages[kind] = st.downlink_messages.get(kind, 0) + 1
             if kind == "ATTITUDE":
-                st.attitude = mm.msg_to_attitude(msg).euler_rad
+                att = mm.msg_to_attitude(msg)
+                st.attitude = att.euler_rad
+                st.session_us = max(st.session_us or 0, att.t_us)
             elif kind == "LOCAL_POSITION_NED":
                 st.position = mm.msg_to_local_position(msg).position_m
             elif kind == "SERVO_OUTPUT_RAW":
@@ -138,4 +186,12 @@ class GroundStation:
             elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 hb = mm.msg_to_heartbeat(msg)
                 st.armed = hb.armed
+                st.flight_mode = hb.flight_mode or f"custom {hb.custom_mode}"
+                st.state = hb.state
                 st.vehicle_heartbeats += 1
+            elif kind == "SYS_STATUS":
+                ss = mm.msg_to_system_status(msg)
+                bad = ss.sensors_present & ss.sensors_enabled & ~ss.sensors_health
+                st.sensors_unhealthy = mm.sensor_names(bad)
+            elif kind == "EXTENDED_SYS_STATE":
+                st.landed_state = mm.msg_to_extended_sys_state(msg).landed_state

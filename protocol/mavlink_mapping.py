@@ -141,6 +141,13 @@ def sensor_mask(*names: str) -> int:
     return mask
 
 
+def sensor_names(mask: int) -> tuple[str, ...]:
+    """The short MAV_SYS_STATUS_SENSOR names of the bits set in `mask` (inverse of
+    `sensor_mask`), lowest bit first."""
+    return tuple(name for value, name in sorted(_ENUMS["MAV_SYS_STATUS_SENSOR"][1].items())
+                 if value & mask and value & (value - 1) == 0)
+
+
 def command_name(command: int) -> str:
     """Short lower-case MAV_CMD name of a command number (``400`` → ``component_arm_disarm``)."""
     return _enum_name("MAV_CMD", command)

@@ -427,6 +427,11 @@ class SerialTransport(_BaseTransport):
         self.bytes_read += len(data)
         return data
 
+    def fileno(self) -> int:
+        """The device's descriptor, for select(); AttributeError for URLs that have none
+        (``loop://``: poll those)."""
+        return self._ser.fileno()
+
     def close(self) -> None:
         if not self.closed:
             self._ser.close()
@@ -458,6 +463,10 @@ class PtyMasterTransport(_BaseTransport):
                 return
             self.bytes_written += n
             view = view[n:]
+
+    def fileno(self) -> int:
+        """The master descriptor, for select()."""
+        return self._master
 
     def read(self, max_bytes: int = 65536) -> bytes:
         self._check_open()

@@ -87,3 +87,16 @@ def partial_report(dir_: Path, setpoint: tuple[float, float, float] | None = Non
     if tlog_path.exists():
         out["modem_tlog"] = tlog_contents(tlog_path)
     return out
+
+
+def last_truth_time_s(path: Path) -> float:
+    """The session time of the last complete truth.csv row (0.0 without any)."""
+    try:
+        text, _ = complete_lines(path)
+    except OSError:
+        return 0.0
+    lines = text.splitlines()
+    try:
+        return float(lines[-1].split(",", 1)[0]) if len(lines) > 1 else 0.0
+    except ValueError:
+        return 0.0

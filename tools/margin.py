@@ -190,7 +190,8 @@ def describe(e: Evaluation, bounds: dict[str, float]) -> str:
 def add_parser(sub: Any) -> None:
     """The `margin` subcommand of `sitl`."""
     p = sub.add_parser("margin", help="bisect the largest parameter value that keeps the "
-                                      "hover within bounds")
+                                      "hover within bounds",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--param", required=True, metavar="SECTION.KEY", help="the parameter")
     p.add_argument("--range", required=True, metavar="LO,HI", help="search interval")
     p.add_argument("--bounds", action="append", default=[], metavar="FIGURE=LIMIT,...",

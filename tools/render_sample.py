@@ -4,6 +4,13 @@
         [--pixel-noise 0] [--image-noise 0] [--seed 1]
     groundstation locate --left DIR/left.png --right DIR/right.png \
         --calibration DIR/calibration.yaml
+    python -m tools.render_sample --out DIR --frames 90     # + DIR/left.avi, DIR/right.avi
+    groundstation run --calibration DIR/calibration.yaml --cameras DIR/left.avi,DIR/right.avi \
+        --modem udpout:127.0.0.1:14560 --duration 5
+
+With `--frames N` it also writes two lossless videos (FFV1 in AVI, what cv2.VideoCapture
+reads) of N pairs, 55 ms apart, with the aircraft swaying ±2 cm along x and y about the given
+position: the input of `groundstation run --cameras` without a rig.
 
 It lives in tools/ because it needs the simulator's renderer (firmware_sim), which the ground
 station itself must never import.
@@ -40,7 +47,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--pixel-noise", type=float, default=0.0, help="vertex noise σ (px)")
     ap.add_argument("--image-noise", type=float, default=0.0, help="sensor noise σ (grey)")
     ap.add_argument("--seed", type=int, default=1, help="random seed")
+    ap.add_argument("--frames", type=int, default=1,
+                    help="with N > 1, also DIR/left.avi and DIR/right.avi of N pairs")
     args = ap.parse_args(argv)
+    if args.frames < 1:
+        print("render_sample: error: --frames must be ≥ 1", file=sys.stderr)
+        return 2
 
     try:
         rig = StereoRig.paper_default(RenderOptions(pixel_noise_px=args.pixel_noise,
@@ -61,11 +73,35 @@ def main(argv: Sequence[str] | None = None) -> int:
              "roll_deg": args.roll_deg, "vertices_left_px": r.left_true_px.tolist(),
              "vertices_right_px": r.right_true_px.tolist()}
     (out / "truth.json").write_text(json.dumps(truth, indent=2), encoding="utf-8")
+    if args.frames > 1:
+        _videos(out, rig, R, p, args.frames, np.random.default_rng(args.seed + 1))
     print(f"wrote {out / 'left.png'}, {out / 'right.png'}, {out / 'calibration.yaml'}, "
           f"{out / 'truth.json'}")
     print(f"try: groundstation locate --left {out / 'left.png'} --right {out / 'right.png'} "
           f"--calibration {out / 'calibration.yaml'}")
     return 0
+
+
+def _videos(out: Path, rig: StereoRig, R: np.ndarray, p: np.ndarray, n: int,
+            rng: np.random.Generator) -> None:
+    """DIR/left.avi, DIR/right.avi: `n` pairs at the camera's 55 ms, a ±2 cm sway."""
+    w, h = rig.left.width, rig.left.height
+    fourcc = cv2.VideoWriter_fourcc(*"FFV1")  # lossless: vision sees what was rendered
+    writers = [cv2.VideoWriter(str(out / f"{side}.avi"), fourcc, 1e6 / 55_000, (w, h))
+               for side in ("left", "right")]
+    if not all(wr.isOpened() for wr in writers):
+        raise RuntimeError("OpenCV cannot write FFV1 video here")
+    try:
+        for k in range(n):
+            phase = 2 * math.pi * k / 36  # one sway every ~2 s
+            pos = p + np.array([0.02 * math.sin(phase), 0.02 * math.cos(phase), 0.0])
+            left, right = rig.render_pair(R, pos, rng)
+            writers[0].write(left)
+            writers[1].write(right)
+    finally:
+        for wr in writers:
+            wr.release()
+    print(f"wrote {out / 'left.avi'}, {out / 'right.avi'} ({n} pairs)")
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from groundstation.station import GroundStation
 from groundstation.vision.calibration import save_calibration
 from protocol.clock import SimClock, s_to_us
 from protocol.scheduler import Scheduler
+from protocol.shutdown import StopRequest
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
 from tools.timing_report import build_timing, records_rate_hz, timing_samples
@@ -111,15 +112,22 @@ class InProcessSession:
             self.station.on_downlink(frame)
 
     # -- running ---------------------------------------------------------------------------
-    def run(self) -> dict:
-        """Fly the scenario; write the session directory; return the summary."""
+    def run(self, stop: StopRequest | None = None) -> dict:
+        """Fly the scenario; write the session directory; return the summary.
+
+        `stop` (SIGINT/SIGTERM, `protocol.shutdown`): end at the next event instead of the
+        configured duration; the summary then says ``"ended": "interrupted"`` and the time
+        reached."""
         wall0 = time.perf_counter()
+        if stop is not None:
+            stop.on_stop(self.sched.stop)
         try:
             self.sched.run_until(s_to_us(self.cfg.session.duration_s))
         finally:
             self.vehicle.close()
             if self.station is not None and self.station.recorder is not None:
                 self.station.recorder.close()
+        self.ended = (stop or StopRequest()).summary_block(self.cfg.session.duration_s)
         summary = self.summary(time.perf_counter() - wall0)
         if self.out:
             with open(self.out / "summary.json", "w", encoding="utf-8") as f:
@@ -130,7 +138,8 @@ class InProcessSession:
 
     def summary(self, wall_s: float) -> dict:
         report = station_report(self.station) if self.station is not None else None
-        return build_summary(self.mode, self.cfg, self.vehicle, self.sched, wall_s, report)
+        return build_summary(self.mode, self.cfg, self.vehicle, self.sched, wall_s, report,
+                             ended=getattr(self, "ended", None))
 
 
 def write_timing(out: Path, mode: str, cfg: SessionConfig, vehicle: VehicleSim,
@@ -175,8 +184,11 @@ def rejection_blocks(vehicle: VehicleSim, station: dict | None = None) -> dict:
 
 
 def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Scheduler,
-                  wall_s: float, station: dict | None = None) -> dict:
-    """summary.json for any mode, from the vehicle's records and the station's report."""
+                  wall_s: float, station: dict | None = None, ended: dict | None = None) -> dict:
+    """summary.json for any mode, from the vehicle's records and the station's report.
+
+    `ended`: how the session ended (`StopRequest.summary_block`: "completed" or
+    "interrupted", by what, and the planned duration; `sim_time_s` is the time reached)."""
     # Session time flown = the plant's own time: on a wall clock the clock reads a little
     # more by the time the summary is built.
     sim = vehicle.plant.t_us / 1e6
@@ -192,6 +204,7 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
         "sim_time_s": sim,
         "wall_time_s": wall_s,
         "real_time_factor": sim / wall_s if wall_s > 0 else math.inf,
+        **(ended or {"ended": "completed", "planned_duration_s": cfg.session.duration_s}),
         "setpoint_m": list(cfg.scenario.setpoint_m),
         "position_source": vehicle.position_source,
         "hover": hover,

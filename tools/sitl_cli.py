@@ -5,12 +5,15 @@
     sitl margin --param KEY --range LO,HI [--bounds FIG=LIMIT,...]     (tools/margin.py)
 
 A bad configuration (unknown key, wrong type, out-of-range value) or a bad flag exits with
-status 2 and a message naming the key, and starts nothing.
+status 2 and a message naming the key, and starts nothing. SIGINT (Ctrl-C) or SIGTERM ends a
+session cleanly: every process of it stops, the logs and summary.json (``"ended":
+"interrupted"``, the time reached) are written, one line says so, exit 130 / 143.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -24,10 +27,13 @@ class ArgumentError(ValueError):
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="fly one session and write its directory")
+    defaults = argparse.ArgumentDefaultsHelpFormatter
+    run = sub.add_parser("run", help="fly one session and write its directory",
+                         formatter_class=defaults)
     run.add_argument("--mode", choices=["inprocess", "lockstep", "realtime"], default="inprocess")
-    run.add_argument("--duration", type=float, help="seconds of flight (session.duration_s)")
-    run.add_argument("--seed", type=int, help="random seed (session.seed)")
+    run.add_argument("--duration", type=float,
+                     help="seconds of flight (default: session.duration_s, 30)")
+    run.add_argument("--seed", type=int, help="random seed (default: session.seed, 7)")
     run.add_argument("--out", default="runs/latest", help="session directory to write")
     run.add_argument("--config", help="TOML file (default: embedded paper defaults)")
     run.add_argument("--gcs", default="udpout:127.0.0.1:14550",
@@ -46,7 +52,8 @@ def _parser() -> argparse.ArgumentParser:
                           "file (SHA-256, as MAVProxy) or 'hex:' + 64 digits")
     sub.add_parser("fuzz", add_help=False,
                    help="hostile input at a realtime session (tools/fuzz.py; sitl fuzz -h)")
-    rep = sub.add_parser("report", help="print a session's figures; --plots writes PNGs")
+    rep = sub.add_parser("report", help="print a session's figures; --plots writes PNGs",
+                         formatter_class=defaults)
     rep.add_argument("dir", help="session directory")
     rep.add_argument("--plots", action="store_true", help="write timing histograms (PNG)")
     from tools import margin, sweep
@@ -57,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _print_summary(s: dict, out: str) -> None:
+    from tools.hover_figures import hover_note
+    from tools.session_dir import written_files
+
     h = s["hover"]
     r = s["rates_hz"]
     settle = "never" if h["settle_time_s"] is None else f"{h['settle_time_s']:.2f} s"
@@ -67,15 +77,23 @@ def _print_summary(s: dict, out: str) -> None:
              if s["position_source"] == "ideal" else ""))
     print(f"hover about {s['setpoint_m']} m: settle {settle}, rms_xy {h['rms_xy_m']*1000:.1f} mm,"
           f" rms_z {h['rms_z_m']*1000:.1f} mm, max tilt {h['max_tilt_deg']:.2f} deg")
+    if note := hover_note(h):
+        print(f"  ({note})")
     print("final position: [" + ", ".join(f"{v:.3f}" for v in h["final_position_m"]) + "] m")
     print(f"rates: physics {r['physics']:.1f} Hz, imu {r['imu']:.3f} Hz, attitude loop "
           f"{r['attitude_loop']:.3f} Hz, lateral loop {r['lateral_loop']:.3f} Hz")
-    print(f"written: {out}/summary.json, {out}/truth.csv")
+    print(f"written: {out}/ " + ", ".join(written_files(Path(out))))
+    print(f"next: sitl report {out} --plots")
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from protocol.shutdown import StopRequest
     from tools.config import load_config
     from tools.session import InProcessSession
+    from tools.session_dir import clear_session_dir
+
+    stop = StopRequest()
+    stop.install()  # SIGINT/SIGTERM: end the session cleanly (protocol/shutdown.py)
 
     overrides = list(args.overrides)
     if args.duration is not None:
@@ -111,8 +129,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("sitl: warning: MAVLink signing is OFF (--signing-key FILE to turn it on)",
               file=sys.stderr)
     if args.mode == "inprocess":
+        out.mkdir(parents=True, exist_ok=True)
+        clear_session_dir(out)  # a rerun into the same directory starts clean
         summary = InProcessSession(cfg, args.out, record_frames=args.record_frames,
-                                   signing_key=key).run()
+                                   signing_key=key).run(stop)
     else:
         from tools.two_process import SessionFailed, run_two_process
 
@@ -127,10 +147,19 @@ def cmd_run(args: argparse.Namespace) -> int:
                                       station_args=["--record-frames",
                                                     str(Path(args.out) / "frames")]
                                       if args.record_frames else None,
-                                      signing_key=args.signing_key or "")
+                                      signing_key=args.signing_key or "", stop=stop)
         except SessionFailed as e:
             print(f"sitl: session failed: {e}", file=sys.stderr)
             return 1
+    if summary.get("ended") == "interrupted":
+        print(f"sitl: {args.mode} session interrupted ({summary.get('interrupted_by')}) at "
+              f"{summary.get('sim_time_s') or 0.0:.1f} s of {cfg.session.duration_s:g} s; "
+              f"{args.out}/ holds it (sitl report {args.out})", file=sys.stderr)
+        if stop.requested:
+            return stop.exit_status
+        from protocol.shutdown import exit_status
+
+        return exit_status(signal.SIGTERM)  # a child was stopped by a signal of its own
     _print_summary(summary, args.out)
     return 0
 
@@ -142,6 +171,22 @@ def main(argv: list[str] | None = None) -> int:
 
         return fuzz_main(raw[1:])
     args = _parser().parse_args(argv)
+    got: list[int] = []
+    if args.command != "run":  # `run` stops its session cleanly itself (cmd_run)
+
+        def interrupt(signum: int, frame: object) -> None:
+            got.append(signum)
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, interrupt)
+    try:
+        return _dispatch(args)
+    except KeyboardInterrupt:  # Ctrl-C / SIGTERM outside a session (sweep, margin, report)
+        print(f"sitl {args.command}: interrupted", file=sys.stderr)
+        return 128 + (got[0] if got else signal.SIGINT)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     try:
         if args.command == "run":
             return cmd_run(args)

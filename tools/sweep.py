@@ -193,7 +193,7 @@ def run_sweep(axes: list[GridAxis], seeds: int, duration_s: float | None, out: P
     out.mkdir(parents=True, exist_ok=True)
     keys = [a.key for a in axes]
     wall0 = time.perf_counter()
-    rows = evaluate(specs, client, progress, label=f"sweep {out.name}")
+    rows = evaluate(specs, client, progress, label=f"sweep {out}")
     wall = time.perf_counter() - wall0
     workers = len(client.nthreads()) if client is not None else 1
     write_runs(out / "runs.csv", rows, columns(keys))
@@ -223,7 +223,8 @@ def run_sweep(axes: list[GridAxis], seeds: int, duration_s: float | None, out: P
 
 def add_parser(sub: Any) -> None:
     """The `sweep` subcommand of `sitl`."""
-    p = sub.add_parser("sweep", help="in-process sessions over a grid × seeds, on dask")
+    p = sub.add_parser("sweep", help="in-process sessions over a grid × seeds, on dask",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--grid", action="append", default=[], required=True,
                    metavar="SECTION.KEY=V1,V2,...", help="a swept key and its values")
     p.add_argument("--seeds", type=int, default=1, help="seeds per grid point (session.seed + k)")
@@ -236,7 +237,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: cores)")
     p.add_argument("--keep-runs", action="store_true",
                    help="write each run's session directory to DIR/runs/<id>/")
-    p.add_argument("--no-progress", dest="progress", action="store_false")
+    p.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bar")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

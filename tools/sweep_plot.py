@@ -1,7 +1,8 @@
 """The sweep plot: a hover figure against the first grid key, one line per other-key value.
 
-Each point is the median over seeds, the band spans min–max over seeds; crashed runs are left
-out of the statistics, counted in the legend and marked × along the bottom (one row per line).
+Each point is the median over seeds, the band spans min–max over seeds; crashed runs have no
+figure, so they are left out of the statistics, counted in the legend and marked by a dotted
+vertical line at their parameter value (never by a point at a y they did not reach).
 Two panels: rms_xy (mm) and max tilt (deg).
 """
 
@@ -52,7 +53,7 @@ def plot_sweep(rows: list[dict[str, Any]], keys: list[str], path: Path,
                     pts.append((xpos[x], np.median(good), min(good), max(good)))
             name = ", ".join(f"{k}={v}" for k, v in zip(others, line_key, strict=True)) or "all"
             if crashed:
-                name += f" ({crashed} crashed)"
+                name += f" ({crashed} crashed: dotted)"
             colour = f"C{i % 10}"
             if pts:
                 p = np.array(pts)
@@ -60,9 +61,8 @@ def plot_sweep(rows: list[dict[str, Any]], keys: list[str], path: Path,
                 ax.fill_between(p[:, 0], p[:, 2], p[:, 3], color=colour, alpha=0.2)
             else:
                 ax.plot([], [], "o-", color=colour, label=name)
-            if crash_x:  # crashed runs: an x at their parameter value, one row per line
-                ax.plot(crash_x, [0.03 + 0.04 * i] * len(crash_x), "x", color=colour,
-                        markersize=8, mew=2, transform=ax.get_xaxis_transform())
+            for x in crash_x:  # crashed: no value to draw, only where (dotted line)
+                ax.axvline(x, color=colour, linestyle=":", linewidth=1.5, alpha=0.8)
         ax.set_xlabel(xkey)
         ax.set_ylabel(label + " (median, min–max over seeds)")
         if not numeric:

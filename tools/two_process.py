@@ -5,13 +5,15 @@ processes on loopback ports — MAVLink over UDP for the modem, TCP for the vide
 each process's output in `DIR/<name>.log`. A child that exits non-zero ends the session: the
 other is stopped and the exit status says which one failed. The vehicle writes
 `summary.json`, `truth.csv` and `modem.tlog`; the station `groundstation.json`, merged here
-into the summary's `vision` block.
+into the summary's `vision` block. SIGINT/SIGTERM end the session cleanly (see
+`run_two_process`).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -20,6 +22,13 @@ from pathlib import Path
 
 from firmware_sim.vehicle.stereo_rig import StereoRig
 from groundstation.vision.calibration import save_calibration
+from protocol.shutdown import StopRequest, exit_status, supervised_env
+from tools.session_dir import clear_session_dir
+
+#: Exit statuses of a child that ended cleanly on SIGINT / SIGTERM.
+INTERRUPTED = (exit_status(signal.SIGINT), exit_status(signal.SIGTERM))
+#: How long the children get to end their sides after a stop (then they are killed).
+STOP_GRACE_S = 20.0
 
 
 class SessionFailed(RuntimeError):
@@ -37,7 +46,8 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
                     timeout_s: float = 3600.0, gcs: str = "udpout:127.0.0.1:14550",
                     show_status: bool = False, duration_s: float = 0.0,
                     station_args: list[str] | None = None, truth: str = "",
-                    signing_key: str = "", ports: dict[str, int] | None = None) -> dict:
+                    signing_key: str = "", ports: dict[str, int] | None = None,
+                    stop: StopRequest | None = None) -> dict:
     """Run one session; returns the merged summary; raises SessionFailed naming the child.
 
     `signing_key`: a key file (protocol/signing.py) given to both processes: the station
@@ -45,10 +55,17 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     ``rejected``/``ingress`` blocks merge both sides' ledgers (protocol/rejections.py).
     `ports`, if given, is filled with the loopback ports chosen ("radio": the vehicle's
     modem uplink, "ground": the station's downlink, "video") — for `tools/fuzz.py`.
+
+    `stop` (SIGINT/SIGTERM to `sitl`, `protocol.shutdown`): both children are given the
+    signal, each ends its side cleanly (logs flushed, its summary written), and the merged
+    summary says ``"ended": "interrupted"`` with the time reached. A child that ends by a
+    signal sent to it alone (exit 130/143) interrupts the session the same way. The children
+    run in process groups of their own (a Ctrl-C reaches `sitl`, which tells them in order)
+    and stop by themselves if `sitl` dies, even by SIGKILL.
     """
+    stop = stop or StopRequest()
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("summary.json", "groundstation.json"):
-        (out / stale).unlink(missing_ok=True)
+    clear_session_dir(out)  # a rerun into the same directory starts clean
     p_radio = free_port(socket.SOCK_DGRAM)
     p_ground = free_port(socket.SOCK_DGRAM)
     if ports is not None:
@@ -61,7 +78,8 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     py = sys.executable
     gs_cmd = [py, "-m", "groundstation.cli", "run", "--calibration", str(calib),
               "--video", f"127.0.0.1:{p_video}", "--downlink", f"udpin:127.0.0.1:{p_ground}",
-              "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out), "--gcs", gcs] + \
+              "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out), "--gcs", gcs,
+              "--no-status"] + \
         (["--lockstep"] if mode == "lockstep" else []) + common + list(station_args or [])
     veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
                "--radio", f"udpin:127.0.0.1:{p_radio}",
@@ -77,36 +95,57 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     if show_status:
         from rich.live import Live
 
-        from tools.status_view import read_status, render
+        from groundstation.status_view import read_status, render
 
         live = Live(render(None, mode, duration_s), refresh_per_second=4)
         live.start()
+    interrupted_by: str | None = None
+    failure: str | None = None
     try:
         # Unbuffered child output: DIR/<name>.log holds every line at once, also after a kill.
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        procs["vehicle"] = subprocess.Popen(veh_cmd, stdout=logs["vehicle"],
-                                            stderr=subprocess.STDOUT, env=env)
-        procs["groundstation"] = subprocess.Popen(gs_cmd, stdout=logs["groundstation"],
-                                                  stderr=subprocess.STDOUT, env=env)
+        env = supervised_env({**os.environ, "PYTHONUNBUFFERED": "1"})
+        for name, cmd in (("vehicle", veh_cmd), ("groundstation", gs_cmd)):
+            procs[name] = subprocess.Popen(cmd, stdout=logs[name], stderr=subprocess.STDOUT,
+                                           env=env, process_group=0)
         deadline = time.monotonic() + timeout_s
+        told = False
         while True:
+            if stop.requested and not told:
+                told = True
+                interrupted_by = stop.reason
+                _signal_all(procs, stop.signum or signal.SIGTERM)
+                deadline = min(deadline, time.monotonic() + STOP_GRACE_S)
             codes = {n: p.poll() for n, p in procs.items()}
-            failed = [n for n, c in codes.items() if c not in (None, 0)]
-            if failed:
+            signalled = [n for n, c in codes.items() if c in INTERRUPTED or (
+                told and c is not None and c < 0)]
+            failed = [n for n, c in codes.items()
+                      if c not in (None, 0) and n not in signalled]
+            if failed and not told:
                 n = failed[0]
-                raise SessionFailed(f"the {n} process exited with status {codes[n]} "
-                                    f"(see {out / (n + '.log')})")
-            if codes["vehicle"] == 0:
+                failure = (f"the {n} process exited with status {codes[n]} "
+                           f"(see {out / (n + '.log')})")
+                break
+            if signalled and not told:  # someone stopped one child: stop the session
+                n = signalled[0]
+                told = True
+                interrupted_by = f"the {n} process was interrupted " \
+                    f"(exit {codes[n]})"
+                _signal_all(procs, signal.SIGTERM)
+                deadline = min(deadline, time.monotonic() + STOP_GRACE_S)
+            if all(c is not None for c in codes.values()):
+                break
+            if codes["vehicle"] == 0 and not told:
                 try:
                     procs["groundstation"].wait(timeout=30)
                 except subprocess.TimeoutExpired:
-                    raise SessionFailed("the groundstation process did not stop after the "
-                                        "vehicle ended the session") from None
-                if procs["groundstation"].returncode != 0:
-                    continue
-                break
+                    failure = ("the groundstation process did not stop after the vehicle "
+                               "ended the session")
+                    break
+                continue
             if time.monotonic() > deadline:
-                raise SessionFailed(f"session exceeded {timeout_s:.0f} s")
+                if not told:
+                    failure = f"session exceeded {timeout_s:.0f} s"
+                break
             if live is not None:
                 live.update(render(read_status(out / "status.json"), mode, duration_s))
             time.sleep(0.05)
@@ -120,35 +159,68 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
                     p.wait(timeout=5)
                 except subprocess.TimeoutExpired:
                     p.kill()
+                    p.wait(timeout=5)
         for f in logs.values():
             f.close()
-    summary = json.loads((out / "summary.json").read_text())
-    gs_file = out / "groundstation.json"
-    if gs_file.exists():
-        gs = json.loads(gs_file.read_text())
-        v = summary.setdefault("vision", {})
-        for k in ("frames", "located", "not_found", "processing_ms"):
-            v[k] = gs.get(k)
-        summary["groundstation"] = gs
-        rejected = dict(summary.get("rejected", {}))
-        rejected.update(gs.get("rejected", {}))
-        summary["rejected"] = dict(sorted(rejected.items()))
-        summary.setdefault("ingress", {}).update(gs.get("ingress", {}))
-        ts = gs.get("timesync", {})
-        timing_file = out / "timing.json"
-        if timing_file.exists():
-            timing = json.loads(timing_file.read_text())
-            ground = {"clock": "host monotonic" if mode == "realtime" else "session (lockstep)",
-                      "timesync": ts}
-            epoch = summary.get("wall_clock_epoch_monotonic_us")
-            if epoch is not None and ts.get("samples"):
-                mcu2_offset = timing["computers"]["mcu2"]["configured_offset_us"]
-                true = mcu2_offset - epoch  # MCU2 clock − ground PC clock
-                ground["true_offset_us"] = true
-                ground["timesync_error_us"] = ts["offset_us_median"] - true
-            timing["computers"]["ground_pc"] = ground
-            timing_file.write_text(json.dumps(timing, indent=2) + "\n")
+    if failure is not None:
+        raise SessionFailed(failure)
+    summary = _merge(out, mode)
+    if interrupted_by is not None:
+        summary["ended"] = "interrupted"
+        summary["interrupted_by"] = interrupted_by
     with open(out / "summary.json", "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=2)
         f.write("\n")
+    return summary
+
+
+def _signal_all(procs: dict[str, subprocess.Popen], signum: int) -> None:
+    """Pass a stop signal on to every child still running (each ends its side cleanly)."""
+    for p in procs.values():
+        if p.poll() is None:
+            try:
+                p.send_signal(signum)
+            except ProcessLookupError:
+                pass
+
+
+def _merge(out: Path, mode: str) -> dict:
+    """The vehicle's summary.json with the station's report merged in (and its clock in
+    timing.json); a stub that says so when the vehicle wrote none (stopped during start-up)."""
+    try:
+        summary = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        from tools.logs import last_truth_time_s
+
+        summary = {"mode": mode, "incomplete": True, "ended": "interrupted",
+                   "sim_time_s": last_truth_time_s(out / "truth.csv")}
+    gs_file = out / "groundstation.json"
+    if not gs_file.exists():
+        return summary
+    gs = json.loads(gs_file.read_text())
+    if summary.get("incomplete"):
+        summary["groundstation"] = gs
+        return summary
+    v = summary.setdefault("vision", {})
+    for k in ("frames", "located", "not_found", "processing_ms"):
+        v[k] = gs.get(k)
+    summary["groundstation"] = gs
+    rejected = dict(summary.get("rejected", {}))
+    rejected.update(gs.get("rejected", {}))
+    summary["rejected"] = dict(sorted(rejected.items()))
+    summary.setdefault("ingress", {}).update(gs.get("ingress", {}))
+    ts = gs.get("timesync", {})
+    timing_file = out / "timing.json"
+    if timing_file.exists():
+        timing = json.loads(timing_file.read_text())
+        ground = {"clock": "host monotonic" if mode == "realtime" else "session (lockstep)",
+                  "timesync": ts}
+        epoch = summary.get("wall_clock_epoch_monotonic_us")
+        if epoch is not None and ts.get("samples"):
+            mcu2_offset = timing["computers"]["mcu2"]["configured_offset_us"]
+            true = mcu2_offset - epoch  # MCU2 clock − ground PC clock
+            ground["true_offset_us"] = true
+            ground["timesync_error_us"] = ts["offset_us_median"] - true
+        timing["computers"]["ground_pc"] = ground
+        timing_file.write_text(json.dumps(timing, indent=2) + "\n")
     return summary

@@ -1,8 +1,13 @@
 """The live one-screen status of a running session (rich), from the station's status.json.
 
 The ground-station process writes `status.json` twice a second (what it knows of the vehicle
-from telemetry and what its vision is doing); the supervisor shows it here. A file keeps the
-view out of the station's hot loop and works for any number of viewers.
+from telemetry and what its vision is doing); `sitl run` shows it here, and so does
+`groundstation run --status` on its own. A file keeps the view out of the station's hot loop
+and works for any number of viewers.
+
+The clock is the vehicle's session time (its telemetry and the simulator's frame stamps),
+not how long the station has been up: start-up does not count, and the view ends at the
+session's duration. FPS is over the latest ~19 pairs' exposure stamps (the camera's rate).
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ def read_status(path: Path) -> dict | None:
         return None
 
 
-def render(status: dict | None, mode: str, duration_s: float, signing: bool = False) -> Table:
+def render(status: dict | None, mode: str, duration_s: float | None = None,
+           signing: bool = False) -> Table:
     """One table: session, link quality, rates, latency, position, attitude, armed state."""
     t = Table(title=f"octo-sitl {mode} session", show_header=False, expand=False)
     t.add_column("what", style="bold")
@@ -35,18 +41,27 @@ def render(status: dict | None, mode: str, duration_s: float, signing: bool = Fa
     if status is None:
         t.add_row("status", "waiting for the ground station…")
         return t
-    wall = status.get("wall_s") or 0.0
-    frames = status.get("frames", 0)
-    located = status.get("located", 0)
-    fps = frames / wall if wall > 0 else 0.0
-    t.add_row("time", f"{wall:6.1f} s of {duration_s:.0f} s")
-    t.add_row("vision", f"{located}/{frames} frames located, {fps:4.1f} FPS, "
+    session = status.get("session_s")
+    of = f" of {duration_s:g} s" if duration_s else ""
+    t.add_row("time", "—" + of if session is None else f"{session:6.1f} s{of}")
+    fps = status.get("fps")
+    t.add_row("vision", f"{status.get('located', 0)}/{status.get('frames', 0)} frames located, "
+              + ("—" if fps is None else f"{fps:5.2f}") + " FPS, "
               f"last {status.get('processing_ms') or 0:.1f} ms")
+    if status.get("fixes_unsynced"):
+        t.add_row("fixes held", f"{status['fixes_unsynced']} (no TIMESYNC answer yet: the "
+                  "vehicle's clock is unknown)")
     t.add_row("fix (vision)", _fmt_vec(status.get("last_fix_m"), unit=" m"))
     t.add_row("position (MCU2)", _fmt_vec(status.get("position_m"), unit=" m"))
     att = status.get("attitude_rad")
     t.add_row("attitude ψ θ φ", _fmt_vec(att, 180 / math.pi, "°") if att else "—")
-    t.add_row("armed", "ARMED" if status.get("armed") else "disarmed")
+    mode_text = status.get("flight_mode") or "—"
+    landed = status.get("landed_state")
+    t.add_row("armed", ("ARMED" if status.get("armed") else "disarmed") + f", mode {mode_text}"
+              + (f", {landed.replace('_', ' ')}" if landed else ""))
+    bad = status.get("sensors_unhealthy") or []
+    t.add_row("health", "[red]unhealthy: " + ", ".join(bad) + "[/red]" if bad else
+              "all sensors healthy" if status.get("vehicle_heartbeats") else "—")
     t.add_row("downlink", f"{status.get('downlink_messages', 0)} msgs, "
               f"{status.get('downlink_lost', 0)} lost, "
               f"{status.get('downlink_bad_frames', 0)} bad")
