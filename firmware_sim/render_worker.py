@@ -60,8 +60,8 @@ def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
     # its to handle, and if it dies, so does this process (no orphan holding the video port).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(os.getppid())
+    from firmware_sim.rng import child_rng
     from firmware_sim.vehicle.stereo_rig import StereoRig
-    from firmware_sim.vehicle_sim import child_rng
     from protocol.video_link import encode_end, encode_frame
 
     try:  # the cameras yield the CPU to the MCU programs when the host is short of cores

@@ -18,7 +18,6 @@ firmware_sim does not import tools.
 from __future__ import annotations
 
 import math
-import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.mcu1.program import Mcu1
 from firmware_sim.mcu2.link_monitor import LinkMonitor
 from firmware_sim.mcu2.program import Mcu2
+from firmware_sim.rng import child_rng  # noqa: F401 - re-exported: sessions import it here
 from firmware_sim.vehicle.dynamics import Aircraft
 from firmware_sim.vehicle.ideal_position_sensor import IdealPositionSensor
 from firmware_sim.vehicle.imu import Imu
@@ -83,11 +83,6 @@ STALL_US = 10_000
 TELEMETRY_PERIOD_US = 100_000
 #: Every log file is flushed to the OS at least this often (session µs).
 LOG_FLUSH_PERIOD_US = 100_000
-
-
-def child_rng(seed: int, name: str) -> np.random.Generator:
-    """An independent, reproducible random stream per named source."""
-    return np.random.default_rng([int(seed), zlib.crc32(name.encode())])
 
 
 def _end_to_end_series(rows: np.ndarray) -> list[np.ndarray]:

@@ -48,6 +48,7 @@ from groundstation.vision.calibration import (
 )
 from groundstation.vision.detection import detect_target_vertices
 from groundstation.vision.stereo_pipeline import locate_from_points
+from protocol.cli_format import DefaultsHelpFormatter
 from protocol.target import TargetGeometry
 
 PROG = "groundstation"
@@ -258,7 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
         "calibration, the ground PC's process.")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("locate", help="locate the aircraft from one stereo pair of images")
+    p = sub.add_parser("locate", help="locate the aircraft from one stereo pair of images",
+                       formatter_class=DefaultsHelpFormatter)
     p.add_argument("--left", required=True, help="left camera image")
     p.add_argument("--right", required=True, help="right camera image")
     p.add_argument("--calibration", required=True, help="stereo calibration (OpenCV YAML)")
@@ -272,7 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "inlier threshold (default 0.6 px)")
     p.set_defaults(func=cmd_locate)
 
-    c = sub.add_parser("calibrate", help="stereo calibration from chessboard image pairs")
+    c = sub.add_parser("calibrate", help="stereo calibration from chessboard image pairs",
+                       formatter_class=DefaultsHelpFormatter)
     c.add_argument("--pairs", required=True, help="directory of left_*.png / right_*.png")
     c.add_argument("--pattern", required=True, type=_parse_pattern,
                    help="inner corners COLSxROWS, e.g. 9x6")
@@ -286,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Frames from the simulator (--video), two cameras or video files "
         "(--cameras) or recorded pairs (--pairs); the modem on any connection string "
         "(--modem, e.g. a serial radio /dev/ttyUSB0,57600).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     r.add_argument("--calibration", required=True, help="stereo calibration (OpenCV YAML)")
     src = r.add_mutually_exclusive_group(required=True)
     src.add_argument("--video", metavar="HOST:PORT",
@@ -327,7 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "'hex:' + 64 digits; sign the uplink, verify the GCS's frames")
     r.set_defaults(func=cmd_run)
 
-    rp = sub.add_parser("replay", help="run a recorded session's frames through vision again")
+    rp = sub.add_parser("replay", help="run a recorded session's frames through vision again",
+                       formatter_class=DefaultsHelpFormatter)
     rp.add_argument("dir", help="session directory recorded with `sitl run --record-frames`")
     rp.add_argument("--calibration", help="stereo calibration (default DIR/calibration.yaml)")
     rinl = rp.add_mutually_exclusive_group()
@@ -343,18 +347,26 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_run(args: argparse.Namespace) -> int:
     """The ground-station process: validate everything, then serve until the frames end,
     `--duration` passes or a signal stops it (exit 130/143 then)."""
+    from protocol.shutdown import StopRequest, die_with_parent
+
+    stop = StopRequest()
+    stop.install()
+    die_with_parent()
+    try:
+        return _serve(args, stop)
+    finally:
+        stop.restore()
+
+
+def _serve(args: argparse.Namespace, stop: Any) -> int:
     from groundstation.config import VisionParams
     from groundstation.frame_feed import camera_specs, open_local_feed
     from groundstation.run_loop import host_clock_us, run_station
     from protocol.config import ConfigError, apply_overrides, build, load_toml
     from protocol.frame_port import FramePort
     from protocol.plausibility import PlausibilityLimits
-    from protocol.shutdown import StopRequest, die_with_parent
     from protocol.signing import SigningKeyError, load_key_file
 
-    stop = StopRequest()
-    stop.install()
-    die_with_parent()
     try:
         table = load_toml(args.config) if args.config else {}
         table = apply_overrides(table, [o for o in args.overrides

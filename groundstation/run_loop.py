@@ -198,8 +198,8 @@ def run_station(calib: StereoCalibration, params: VisionParams,
             gcs_t.close()
         if station.recorder is not None:
             station.recorder.close()
-    if feed is None:
-        ended = "interrupted"  # stopped before the vehicle's video port answered
+    if feed is None or stop.requested:
+        ended = "interrupted"  # (also when the signal came while the END was read)
     if out is not None:  # the last state, not the one half a second before the end
         _write_status(out / "status.json",
                       status_snapshot(station, gcs_in, gcs_out, uplink_datagrams))

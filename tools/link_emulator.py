@@ -46,17 +46,18 @@ import dataclasses
 import heapq
 import json
 import select
-import signal
 import sys
 import threading
 from collections import Counter, deque
 from pathlib import Path
 from typing import Any, TextIO
 
+from protocol.cli_format import DefaultsHelpFormatter
 from protocol.clock import US_PER_S, WallClock, s_to_us
 from protocol.config import ConfigError, apply_overrides, build, load_toml
 from protocol.link import PRESETS, Channel, Link, LinkConfig
 from protocol.mavlink_endpoint import MavlinkEndpoint
+from protocol.shutdown import StopRequest
 from protocol.transports import Transport, open_transport
 
 PROG = "link-emulator"
@@ -556,20 +557,21 @@ def _parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Proxy UDP MAVLink between two endpoints through the link model "
                     "(A->B = up, B->A = down).",
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("--a", required=True, metavar="CONN",
                    help="side A, e.g. udpin:127.0.0.1:14560 (the GCS sends here)")
     p.add_argument("--b", required=True, metavar="CONN",
                    help="side B, e.g. udpout:127.0.0.1:14561 (the vehicle listens there)")
     p.add_argument("--preset", default="ideal", choices=sorted(PRESETS),
-                   help="base link model of both directions (default: ideal)")
+                   help="base link model of both directions")
     p.add_argument("--config", metavar="FILE.toml",
                    help="TOML with [up] and [down] LinkConfig tables overriding the preset")
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="up|down.KEY=VALUE", help="override one LinkConfig key (repeatable)")
     p.add_argument("--half-duplex", action="store_true",
                    help="both directions share one channel (bytes queue behind each other)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the link models (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the link models")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     p.add_argument("--max-in-flight", type=int, default=DEFAULT_MAX_IN_FLIGHT, metavar="N",
                    help="datagrams waiting per direction beyond which new ones are dropped "
@@ -608,8 +610,9 @@ def build_emulator(argv: list[str] | None = None, out: TextIO | None = None
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point: 0 after a clean stop, 2 on bad arguments/config (a port in use or
-    an unknown host included), 1 on other OS errors."""
+    """Console entry point: 0 after `--duration`, 130/143 after SIGINT/SIGTERM (statistics
+    written, with "ended": "interrupted"), 2 on bad arguments/config (a port in use or an
+    unknown host included), 1 on other OS errors."""
     try:
         emu, args = build_emulator(argv, out=sys.stdout)
     except ConfigError as e:
@@ -621,25 +624,27 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         print(f"{PROG}: cannot open transport: {e}", file=sys.stderr)
         return 1
-    previous: dict[int, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda *_: emu.stop())
+    stop = StopRequest()
+    stop.on_stop(emu.stop)
+    stop.install()
     try:
         if emu.out is not None:
             print(emu.banner(), file=emu.out, flush=True)
         stats = emu.run(args.duration)
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        stop.restore()
         emu.close()
+    stats = {"ended": "interrupted" if stop.requested else "completed",
+             **({"interrupted_by": stop.reason} if stop.requested else {}), **stats}
     if emu.out is not None:
         print(emu.summary_line(), file=emu.out, flush=True)
     if args.stats_json:
         path = Path(args.stats_json)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(stats, indent=2) + "\n")
-    return 0
+    if stop.requested:
+        print(f"{PROG}: interrupted ({stop.reason})", file=sys.stderr, flush=True)
+    return stop.exit_status
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from protocol.cli_format import DefaultsHelpFormatter
 from protocol.config import ConfigError
 from tools.sweep_run import FIGURES, HOST_DEPENDENT, RunSpec
 
@@ -191,7 +192,7 @@ def add_parser(sub: Any) -> None:
     """The `margin` subcommand of `sitl`."""
     p = sub.add_parser("margin", help="bisect the largest parameter value that keeps the "
                                       "hover within bounds",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsHelpFormatter)
     p.add_argument("--param", required=True, metavar="SECTION.KEY", help="the parameter")
     p.add_argument("--range", required=True, metavar="LO,HI", help="search interval")
     p.add_argument("--bounds", action="append", default=[], metavar="FIGURE=LIMIT,...",

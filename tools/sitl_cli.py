@@ -16,7 +16,9 @@ import argparse
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
+from protocol.cli_format import DefaultsHelpFormatter
 from protocol.config import ConfigError
 
 
@@ -27,13 +29,17 @@ class ArgumentError(ValueError):
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
-    defaults = argparse.ArgumentDefaultsHelpFormatter
+    defaults = DefaultsHelpFormatter
     run = sub.add_parser("run", help="fly one session and write its directory",
                          formatter_class=defaults)
-    run.add_argument("--mode", choices=["inprocess", "lockstep", "realtime"], default="inprocess")
+    run.add_argument("--mode", choices=["inprocess", "lockstep", "realtime"], default="inprocess",
+                     help="one process on SimClock; vehicle + ground station on the vehicle's "
+                          "SimClock; both on the wall clock")
     run.add_argument("--duration", type=float,
-                     help="seconds of flight (default: session.duration_s, 30)")
-    run.add_argument("--seed", type=int, help="random seed (default: session.seed, 7)")
+                     help="seconds of flight (default: session.duration_s; 30 in "
+                          "configs/paper.toml)")
+    run.add_argument("--seed", type=int,
+                     help="random seed (default: session.seed; 7 in configs/paper.toml)")
     run.add_argument("--out", default="runs/latest", help="session directory to write")
     run.add_argument("--config", help="TOML file (default: embedded paper defaults)")
     run.add_argument("--gcs", default="udpout:127.0.0.1:14550",
@@ -88,12 +94,18 @@ def _print_summary(s: dict, out: str) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from protocol.shutdown import StopRequest
-    from tools.config import load_config
-    from tools.session import InProcessSession
-    from tools.session_dir import clear_session_dir
 
     stop = StopRequest()
     stop.install()  # SIGINT/SIGTERM: end the session cleanly (protocol/shutdown.py)
+    try:
+        return _run(args, stop)
+    finally:
+        stop.restore()
+
+
+def _run(args: argparse.Namespace, stop: Any) -> int:
+    from tools.config import load_config
+    from tools.session_dir import clear_session_dir
 
     overrides = list(args.overrides)
     if args.duration is not None:
@@ -129,6 +141,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("sitl: warning: MAVLink signing is OFF (--signing-key FILE to turn it on)",
               file=sys.stderr)
     if args.mode == "inprocess":
+        from tools.session import InProcessSession  # the whole vehicle: not for a supervisor
+
         out.mkdir(parents=True, exist_ok=True)
         clear_session_dir(out)  # a rerun into the same directory starts clean
         summary = InProcessSession(cfg, args.out, record_frames=args.record_frames,

@@ -34,6 +34,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from protocol.cli_format import DefaultsHelpFormatter
 from tools.sweep_grid import GridAxis, grid_points, parse_grid
 from tools.sweep_run import FIGURES, RunSpec, crashed_row, run_one
 
@@ -224,7 +225,7 @@ def run_sweep(axes: list[GridAxis], seeds: int, duration_s: float | None, out: P
 def add_parser(sub: Any) -> None:
     """The `sweep` subcommand of `sitl`."""
     p = sub.add_parser("sweep", help="in-process sessions over a grid × seeds, on dask",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsHelpFormatter)
     p.add_argument("--grid", action="append", default=[], required=True,
                    metavar="SECTION.KEY=V1,V2,...", help="a swept key and its values")
     p.add_argument("--seeds", type=int, default=1, help="seeds per grid point (session.seed + k)")

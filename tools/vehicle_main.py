@@ -17,7 +17,9 @@ import argparse
 import socket
 import sys
 from pathlib import Path
+from typing import Any
 
+from protocol.cli_format import DefaultsHelpFormatter
 from protocol.config import ConfigError
 
 
@@ -27,8 +29,15 @@ def main(argv: list[str] | None = None) -> int:
     stop = StopRequest()
     stop.install()  # first: a signal during start-up is a clean stop too
     die_with_parent()
+    try:
+        return _main(argv, stop)
+    finally:
+        stop.restore()
+
+
+def _main(argv: list[str] | None, stop: Any) -> int:
     ap = argparse.ArgumentParser(prog="firmware-sim", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--mode", choices=["lockstep", "realtime"], required=True)
     ap.add_argument("--radio", required=True,
                     help="MCU2's radio: uplink in (udpin:HOST:PORT), or with no --ground a "

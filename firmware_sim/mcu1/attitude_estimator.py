@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from protocol.frames import wrap_pi
 from protocol.records import ImuSample
@@ -87,6 +86,10 @@ class AttitudeEstimator:
         self.p = params
         self.g = gravity
         self.field_yaw = field_yaw_rad
+        # Imported here: filterpy pulls in scipy.stats (≈ 1.5 s), which a process that only
+        # reads the configuration (`sitl`'s supervisor) should not pay for.
+        from filterpy.kalman import KalmanFilter
+
         kf = KalmanFilter(dim_x=6, dim_z=3)
         kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])
         kf.P = np.diag([0.1, 0.1, 0.1] + [params.initial_bias_std_rad_s**2] * 3)

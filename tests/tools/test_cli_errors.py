@@ -205,6 +205,17 @@ def _station(*extra: str) -> Callable[[Path, dict], list[str]]:
     return argv
 
 
+def _station_local(*extra: str, modem: tuple[str, ...] = ("--modem", "loop://")
+                   ) -> Callable[[Path, dict], list[str]]:
+    """`groundstation run` with a frame source of this PC (no --video)."""
+    def argv(out: Path, ctx: dict) -> list[str]:
+        full = _station()(out, ctx)
+        calib = full[full.index("--calibration") + 1]
+        return ["run", "--calibration", calib, "--gcs", "", *modem,
+                *[a.format(**ctx) for a in extra], "--out", str(out)]
+    return argv
+
+
 STATION_CASES = [
     ("bad-vision-key", _station("--set", "vision.nope=1"), "vision.nope"),
     ("bad-vision-value", _station("--set", "vision.processing_ms=nan"),
@@ -218,6 +229,19 @@ STATION_CASES = [
     ("negative-host-delay", _station("--host-delay-ms", "-1"), "--host-delay-ms"),
     ("nan-host-delay", _station("--host-delay-ms", "nan"), "--host-delay-ms"),
     ("missing-calibration", _station("--calibration", "{tmp}/nope.yaml"), "nope.yaml"),
+    ("two-frame-sources", _station("--cameras", "0,1"), "--cameras"),
+    ("one-camera", _station_local("--cameras", "0"), "--cameras"),
+    ("no-such-video-file", _station_local("--cameras", "{tmp}/l.avi,{tmp}/r.avi"),
+     "l.avi"),
+    ("camera-and-file", _station_local("--cameras", "0,{invalid}"), "--cameras"),
+    ("pairs-not-a-directory", _station_local("--pairs", "{file}"), "--pairs"),
+    ("no-modem", _station_local("--pairs", "{dir}", modem=()), "modem"),
+    ("modem-and-downlink", _station_local("--pairs", "{dir}", modem=(
+        "--modem", "loop://", "--downlink", "udpin:127.0.0.1:0")), "--modem"),
+    ("modem-no-device", _station_local("--pairs", "{dir}", modem=(
+        "--modem", "/dev/ttyNOSUCH9,57600")), "--modem"),
+    ("lockstep-without-video", _station_local("--pairs", "{dir}", "--lockstep"),
+     "--lockstep"),
 ]
 
 

@@ -393,11 +393,12 @@ def test_console_script_proxies_and_writes_stats_on_sigterm(tmp_path: Path) -> N
                 sock_a.sendto(f, ("127.0.0.1", int(m.group(1))))
             assert receive(sock_b, len(frames)) == frames
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=DEADLINE_S) == 0
+        assert proc.wait(timeout=DEADLINE_S) == 143  # 128 + SIGTERM, as a shell reports it
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     stats = json.loads(stats_path.read_text())
+    assert stats["ended"] == "interrupted" and stats["interrupted_by"] == "SIGTERM"
     assert stats["up"]["datagrams_out"] == len(frames)
     assert stats["up"]["mavlink_in"]["by_type"]["HEARTBEAT"] == 3

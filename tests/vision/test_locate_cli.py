@@ -333,3 +333,39 @@ def test_callable_frame_source() -> None:
 def test_camera_frame_source_reports_missing_cameras() -> None:
     with pytest.raises(FrameSourceError, match="cannot open camera 97"):
         CameraFrameSource(indices=(97, 98))
+
+
+def test_file_frame_source_reads_a_record_frames_recording(tmp_path: Path) -> None:
+    """The layout `sitl run --record-frames` writes (groundstation/frame_record.py), in
+    recorded order — so a recording feeds `groundstation run --pairs` and `calibrate`."""
+    from groundstation.frame_record import frame_names
+
+    for index, exposure in ((2, 110_000), (0, 0), (1, 55_000)):
+        img = np.full((24, 32, 3), index, np.uint8)
+        left, right = frame_names(index, exposure)
+        cv2.imwrite(str(tmp_path / left), img)
+        cv2.imwrite(str(tmp_path / right), img + 10)
+    frames = list(FileFrameSource.from_directory(tmp_path))
+    assert [int(f.left[0, 0, 0]) for f in frames] == [0, 1, 2]
+    assert all(int(f.right[0, 0, 0]) == int(f.left[0, 0, 0]) + 10 for f in frames)
+
+
+def test_camera_frame_source_reads_two_video_files(tmp_path: Path) -> None:
+    """Video files open like cameras (cv2.VideoCapture); with end_at_eof the last frame
+    ends the iteration instead of an error."""
+    paths = [tmp_path / "l.avi", tmp_path / "r.avi"]
+    writers = [cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*"FFV1"), 18.0, (32, 24))
+               for p in paths]
+    for k in range(4):
+        for i, w in enumerate(writers):
+            w.write(np.full((24, 32, 3), 10 * k + i, np.uint8))
+    for w in writers:
+        w.release()
+    clock = iter(range(0, 10_000, 100))
+    src = CameraFrameSource((str(paths[0]), str(paths[1])), clock_us=lambda: next(clock),
+                            end_at_eof=True)
+    frames = list(src)
+    src.close()
+    assert [int(f.left[0, 0, 0]) for f in frames] == [0, 10, 20, 30]  # lossless FFV1
+    assert [int(f.right[0, 0, 0]) for f in frames] == [1, 11, 21, 31]
+    assert [f.exposure_us for f in frames] == [0, 100, 200, 300]  # stamped at each grab
