@@ -127,9 +127,9 @@ def test_a_killed_realtime_session_leaves_its_logs_up_to_the_kill(tmp_path, caps
     assert sup.returncode == 1 and "session failed" in err, err
     kill_s = (kill_us - epoch_us) / 1e6
     last = read_logs(out)
-    with capsys.disabled():
-        print(f"\nkilled at session {kill_s:.3f} s; last record lags it by "
-              + ", ".join(f"{k} {1e3 * (kill_s - v):.0f} ms" for k, v in last.items()))
+    # Shown with -s or on a failure, not in the middle of the progress dots.
+    print(f"\nkilled at session {kill_s:.3f} s; last record lags it by "
+          + ", ".join(f"{k} {1e3 * (kill_s - v):.0f} ms" for k, v in last.items()))
     for name, t in last.items():
         assert kill_s - FLUSH_S - MARGIN_S <= t <= kill_s + 0.01, (name, t, kill_s)
     assert not (out / "summary.json").exists()
