@@ -7,6 +7,12 @@
     groundstation calibrate --pairs DIR --pattern 9x6 --square 0.025 --out C.yaml
         Stereo calibration from chessboard pairs DIR/left_*.png, DIR/right_*.png; prints the
         RMS reprojection error.
+    groundstation run --calibration C.yaml (--video HOST:PORT | --cameras L,R | --pairs DIR)
+                      (--modem CONN | --downlink CONN --uplink CONN) [--gcs CONN] [--out DIR]
+        The ground PC as a process: frames from the simulator, two cameras (or video files)
+        or recorded pairs; fixes up the modem (any connection string, e.g. a serial radio
+        /dev/ttyUSB0,57600), telemetry to a GCS port (groundstation/run_loop.py). SIGINT /
+        SIGTERM stop it cleanly (exit 130 / 143).
     groundstation replay DIR [--calibration C.yaml] [--vertex-noise PX | --inlier-threshold PX]
                          [--out FILE]
         Run the pairs a session recorded (`sitl run --record-frames`) through vision again;
@@ -16,10 +22,11 @@
 A sample input to try `locate` at once: `python -m tools.render_sample --out DIR` (it needs the
 simulator, so it lives in tools/, not here: the ground station imports only `protocol`).
 
-Exit status: 0 success; 1 target not found / not located / calibration failed (one line on
-stderr says which image and why); 2 unusable input (missing or corrupt image, mismatched image
-sizes, image size not the calibration's, calibration file with a missing or bad key, bad target
-file, bad arguments); 3 an internal error. Never a traceback.
+Exit status: 0 success; 1 target not found / not located / calibration failed / a camera
+stopped delivering (one line on stderr says which image and why); 2 unusable input (missing
+or corrupt image, mismatched image sizes, image size not the calibration's, calibration file
+with a missing or bad key, bad target file, bad arguments); 3 an internal error; 130 / 143
+`run` stopped by SIGINT / SIGTERM. Never a traceback.
 """
 
 from __future__ import annotations

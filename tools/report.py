@@ -178,7 +178,7 @@ def plots(dir_: Path) -> list[Path]:
 
 def partial_tables(info: dict) -> list[Table]:
     """What an unfinished (killed) session left, as rich tables (see tools/logs.py)."""
-    t0 = Table(title="INCOMPLETE session: no summary.json (it did not end cleanly)",
+    t0 = Table(title="INCOMPLETE session: no complete summary.json (it did not end cleanly)",
                caption=f"{info['dir']}: what its logs hold")
     for c in ("log", "records", "covers", "note"):
         t0.add_column(c)
@@ -221,10 +221,21 @@ def wide_console() -> Console:
     return Console(width=PIPED_WIDTH if piped else None)
 
 
+def _unfinished(dir_: Path) -> bool:
+    """No summary.json (killed), or only the supervisor's stub of one, but a truth.csv."""
+    if not (dir_ / "truth.csv").exists():
+        return False
+    try:
+        return "hover" not in json.loads((dir_ / "summary.json").read_text())
+    except (FileNotFoundError, ValueError):
+        return True
+
+
 def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list[Path]:
     con = console or wide_console()
-    if not (dir_ / "summary.json").exists() and (dir_ / "truth.csv").exists():
-        # A killed session: report what its (durable) logs hold instead of failing.
+    if _unfinished(dir_):
+        # A killed session (or one stopped before the vehicle wrote its summary): report
+        # what its (durable) logs hold instead of failing.
         from tools.config import load_config
         from tools.logs import partial_report
 

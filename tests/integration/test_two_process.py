@@ -39,6 +39,20 @@ def test_lockstep_paper_hover_meets_the_bounds(lockstep_30s):
         assert (out / name).exists(), name
     assert s["links"]["modem_up"]["delivered"] > 500
     assert s["latency_ms"]["modem"]["p50"] > 0
+    # The live view's clock is session time (not the station's uptime, which counts its
+    # start-up), and its FPS the cameras' 1/55 ms.
+    from groundstation.status_view import read_status, render
+
+    st = read_status(out / "status.json")
+    assert 29.8 <= st["session_s"] <= 30.0 and st["fps"] == pytest.approx(1e6 / 55_000, rel=1e-3)
+    assert st["flight_mode"] == "guided" and st["landed_state"] == "in_air"
+    from rich.console import Console
+
+    con = Console(width=120, record=True)
+    con.print(render(st, "lockstep", 30.0))
+    view = con.export_text()
+    assert "30.0 s of 30 s" in view or "29.9 s of 30 s" in view
+    assert "18.18 FPS" in view and "mode guided" in view
 
 
 def test_lockstep_and_inprocess_give_bit_identical_modem_tlogs(tmp_path):
