@@ -57,8 +57,11 @@ def render(status: dict | None, mode: str, duration_s: float | None = None,
     t.add_row("attitude ψ θ φ", _fmt_vec(att, 180 / math.pi, "°") if att else "—")
     mode_text = status.get("flight_mode") or "—"
     landed = status.get("landed_state")
-    t.add_row("armed", ("ARMED" if status.get("armed") else "disarmed") + f", mode {mode_text}"
-              + (f", {landed.replace('_', ' ')}" if landed else ""))
+    if status.get("vehicle_heartbeats"):
+        t.add_row("armed", ("ARMED" if status.get("armed") else "disarmed")
+                  + f", mode {mode_text}" + (f", {landed.replace('_', ' ')}" if landed else ""))
+    else:
+        t.add_row("armed", "— (no vehicle heartbeat yet)")
     bad = status.get("sensors_unhealthy") or []
     t.add_row("health", "[red]unhealthy: " + ", ".join(bad) + "[/red]" if bad else
               "all sensors healthy" if status.get("vehicle_heartbeats") else "—")
