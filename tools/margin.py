@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from protocol.cli_format import DefaultsHelpFormatter
 from protocol.config import ConfigError
 from tools.sweep_run import FIGURES, HOST_DEPENDENT, RunSpec
 
@@ -203,7 +204,8 @@ def describe(e: Evaluation, bounds: dict[str, float]) -> str:
 def add_parser(sub: Any) -> None:
     """The `margin` subcommand of `sitl`."""
     p = sub.add_parser("margin", help="bisect the largest parameter value that keeps the "
-                                      "hover within bounds")
+                                      "hover within bounds",
+                       formatter_class=DefaultsHelpFormatter)
     p.add_argument("--param", required=True, metavar="SECTION.KEY", help="the parameter")
     p.add_argument("--range", required=True, metavar="LO,HI", help="search interval")
     p.add_argument("--criterion", choices=CRITERIA, default="performance",
