@@ -152,3 +152,24 @@ class FailsafeParams:
             raise ValueError("vision_descend_s must be > vision_stale_s")
         if self.watchdog_period_us <= 0:
             raise ValueError("watchdog_period_us must be > 0")
+
+
+@dataclass(frozen=True)
+class DownlinkParams:
+    """The `[downlink]` section: the vehicle radio's transmit queue
+    (firmware_sim/downlink_scheduler.py, firmware_sim/telemetry_plan.py).
+
+    telemetry_share     the most of the modem's capacity the periodic telemetry streams may
+                        plan for (worst-case frame sizes); streams are thinned to fit it
+    reply_queue_frames  answers to the GCS (COMMAND_ACK, PARAM_VALUE, …) that may wait for
+                        the wire; one more is dropped (counted; the GCS asks again)
+    """
+
+    telemetry_share: float = 0.5
+    reply_queue_frames: int = 64
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.telemetry_share <= 1.0:
+            raise ValueError("telemetry_share must be in (0, 1]")
+        if self.reply_queue_frames < 1:
+            raise ValueError("reply_queue_frames must be ≥ 1")

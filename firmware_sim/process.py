@@ -7,11 +7,18 @@
 Two clocks:
 - `lockstep`: the vehicle owns simulated time (`SimClock`). At each frame's modelled arrival
   it sends the frame, then waits for the ground station's DONE record and exactly the
-  datagrams it announced; they enter the modem model at arrival + the modelled processing
-  time. So the flight, and the vehicle-side modem tlog, are the same bit for bit as in-process,
-  however slow or paused the host or the ground station is.
-- `realtime`: `WallClock`; frames go out as they arrive, uplink datagrams are read by a 1 kHz
-  radio task and enter the modem model when they are received.
+  datagrams it announced; each enters the modem model at the start time the station's modem
+  sender gave it (arrival + the modelled processing time, or later if the wire was busy). At
+  the DONE's `next_us` (the sender still holds frames) the vehicle sends a TICK with the
+  session time and takes the DONE that answers it the same way. So the flight, and the
+  vehicle-side modem tlog, are the same bit for bit as in-process, however slow or paused
+  the host or the ground station is.
+- `realtime`: `WallClock`; frames go out as they arrive, uplink datagrams enter the modem
+  model when they are received (the scheduler waits on the radio's socket).
+
+The radio is paired with the ground station's radio: `radio_peer` (HOST:PORT, the source of
+the station's uplink datagrams) tells its datagrams from those of any other transmitter on
+the channel, which have their own airtime and buffer (`VehicleSim.radio_receive`).
 """
 
 from __future__ import annotations
@@ -30,10 +37,11 @@ import numpy as np
 from firmware_sim.render_worker import RenderProcess
 from firmware_sim.vehicle_sim import VehicleSim
 from protocol.clock import SimClock, WallClock, s_to_us
+from protocol.modem_sender import WakeTimer
 from protocol.scheduler import Scheduler
 from protocol.stereo_calibration import StereoCalibration
 from protocol.transports import open_transport
-from protocol.video_link import encode_end, encode_frame, read_record
+from protocol.video_link import Done, encode_end, encode_frame, encode_tick, read_record
 
 LOCKSTEP_TIMEOUT_S = 60.0
 
@@ -47,7 +55,9 @@ class VehicleProcess:
 
     def __init__(self, cfg: Any, mode: str, out: Path, radio: str, ground: str,
                  video_port_listener: socket.socket, truth: str = "",
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None, radio_peer: str = "") -> None:
+        """`radio_peer`: HOST:PORT the paired ground radio (the station) sends from; ""
+        takes every sender as the paired one."""
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, not {mode!r}")
         self.cfg = cfg
@@ -71,6 +81,9 @@ class VehicleProcess:
             # socket between deadlines (Scheduler.io_wait) instead of a polling task.
             self.sched.io_wait = self._wait_radio
         self.camera: RenderProcess | None = None
+        self.radio_peer = _host_port(radio_peer) if radio_peer else None
+        # Lockstep: the station's modem sender wants the time again at this session µs.
+        self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
 
     def calibration(self) -> StereoCalibration | None:
         return self.vehicle.rig.calibration() if self.vehicle.position_source == "stereo" \
@@ -87,6 +100,13 @@ class VehicleProcess:
     def _downlink(self, t_us: int, frame: bytes) -> None:
         self.tx.write(frame)
 
+    def _paired(self) -> bool:
+        """Did the datagram just read come from the paired ground radio?"""
+        if self.radio_peer is None:
+            return True
+        sender = getattr(self.rx, "last_sender", None)
+        return sender is not None and tuple(sender[:2]) == self.radio_peer
+
     def _wait_radio(self, timeout_s: float) -> None:
         """Wait up to `timeout_s` for uplink datagrams; hand each to the radio on arrival."""
         if timeout_s > 0:
@@ -94,7 +114,7 @@ class VehicleProcess:
             if not ready:
                 return
         while (d := self.rx.read_datagram()) is not None:  # type: ignore[attr-defined]
-            self.vehicle.radio_receive(self.clock.now_us(), d)
+            self.vehicle.radio_receive(self.clock.now_us(), d, self._paired())
 
     def start_camera_process(self) -> None:
         """Realtime: render in a separate process (firmware_sim.render_worker)."""
@@ -110,36 +130,60 @@ class VehicleProcess:
         self.seq += 1
         self.video.sendall(encode_frame(self.seq, exposure_us, arrival_us, left, right))
         self.frames_sent += 1
-        if self.mode != "lockstep":
-            return
-        # Lockstep: simulated time stands still until the station has answered this frame.
-        while True:
-            rec = read_record(self.video)
-            if isinstance(rec, tuple) and rec[0] == self.seq:
-                n = rec[1]
-                break
-            raise LockstepError(f"expected DONE for frame {self.seq}, got {rec!r}")
-        send_at = arrival_us + int(round(self.cfg.vision.processing_ms * 1000))
+        if self.mode == "lockstep":
+            self._lockstep_answer()
+
+    def _uplink_tick(self, t_us: int) -> None:
+        """Lockstep: tell the station it is `t_us` and take what its sender starts."""
+        assert self.video is not None
+        self.seq += 1
+        self.video.sendall(encode_tick(self.seq, t_us))
+        self._lockstep_answer()
+
+    def _lockstep_answer(self) -> None:
+        """Simulated time stands still until the station has answered record `seq`: its
+        DONE, then exactly the datagrams it announced, each into the modem model at the
+        start time its sender gave."""
+        assert self.video is not None
+        rec = read_record(self.video)
+        if not (isinstance(rec, Done) and rec.seq == self.seq):
+            raise LockstepError(f"expected DONE for record {self.seq}, got {rec!r}")
+        now = self.clock.now_us()
+        if any(t < now for t in rec.starts_us):
+            raise LockstepError(f"record {self.seq}: a datagram starts before {now} µs")
         deadline = time.monotonic() + LOCKSTEP_TIMEOUT_S
+        n = len(rec.starts_us)
         got = 0
         while got < n:
             d = self.rx.read_datagram()  # type: ignore[attr-defined]
             if d is None:
                 left_s = deadline - time.monotonic()
                 if left_s <= 0:
-                    raise LockstepError(f"frame {self.seq}: {got} of {n} datagrams arrived")
+                    raise LockstepError(f"record {self.seq}: {got} of {n} datagrams arrived")
                 select.select([self.rx], [], [], min(left_s, 0.5))
                 continue
-            self.vehicle.radio_receive(send_at, d)
+            if not self._paired():  # another transmitter: not one of the station's
+                self.vehicle.radio_receive(now, d, paired=False)
+                continue
+            self.vehicle.radio_receive(rec.starts_us[got], d)
             got += 1
+        self._uplink_wake.request(rec.next_us)
+
+
+def _host_port(s: str) -> tuple[str, int]:
+    host, _, port = s.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"expected HOST:PORT, not {s!r}")
+    return host, int(port)
 
 
 def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
                 video_listener: socket.socket, summary_fn: Any,
                 timing_fn: Any = None, truth: str = "",
-                signing_key: bytes | None = None) -> dict:
+                signing_key: bytes | None = None, radio_peer: str = "") -> dict:
     """Accept the station, fly the session, write summary.json; return it."""
-    vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener, truth, signing_key)
+    vp = VehicleProcess(cfg, mode, out, radio, ground, video_listener, truth, signing_key,
+                        radio_peer)
     if signing_key is None:
         print("vehicle: WARNING: MAVLink signing is OFF: uplink commands are not "
               "authenticated (--signing-key FILE on both sides)", file=sys.stderr, flush=True)

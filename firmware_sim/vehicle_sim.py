@@ -9,7 +9,12 @@ stamped with session µs: downlink frames when they leave, uplink frames when th
 
 The vehicle never knows how the ground station is reached: frames go to `frame_sink`,
 downlink bytes to `downlink_sink`, and uplink bytes come in through `radio_receive`. The
-session wires these to an in-process ground station or to sockets.
+session wires these to an in-process ground station or to sockets. The radio is paired with
+the ground station's radio (`modem_up`, whose transmit queue the station paces); frames from
+any other transmitter on the channel (`radio_receive(..., paired=False)`) have their own
+airtime and transmit buffer (`modem_up_unpaired`) and their own ledger. What the radio sends
+down is queued by class in `downlink_queue` (`firmware_sim.downlink_scheduler`), at the
+telemetry rates `telemetry_plan` fitted to the modem.
 
 `cfg` is the session's configuration tree (`tools.config.SessionConfig`), used by attribute:
 firmware_sim does not import tools.
@@ -26,6 +31,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from firmware_sim.downlink_scheduler import DownlinkScheduler
 from firmware_sim.events import EventLog, FailsafeEvent
 from firmware_sim.faults import in_windows, windows_us
 from firmware_sim.imu_frame import ImuScales, encode
@@ -35,6 +41,7 @@ from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.mcu1.program import Mcu1
 from firmware_sim.mcu2.link_monitor import LinkMonitor
 from firmware_sim.mcu2.program import Mcu2
+from firmware_sim.telemetry_plan import telemetry_plan
 from firmware_sim.vehicle.dynamics import Aircraft
 from firmware_sim.vehicle.ideal_position_sensor import IdealPositionSensor
 from firmware_sim.vehicle.imu import Imu
@@ -45,6 +52,8 @@ from protocol import signing as mavsign
 from protocol.clock import ClockView, SimClock
 from protocol.link import Channel, Link, LinkConfig
 from protocol.mavlink_endpoint import MavlinkEndpoint
+from protocol.modem_sender import WakeTimer
+from protocol.modem_traffic import MCU1_COMPID, MCU2_COMPID, VEHICLE_SYSID
 from protocol.plausibility import check_uplink
 from protocol.records import AttitudeEstimate, PositionMeasurement
 from protocol.rejections import IngressLedger, Rejected
@@ -69,9 +78,8 @@ from protocol.tlog import TlogWriter
 from protocol.transports import InMemoryPair
 from protocol.wire import CanWire, SerialWire
 
-VEHICLE_SYSID = 1
-MCU1_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1: attitude/altitude controller
-MCU2_COMPID = 2  # the lateral controller, owner of the radio
+# VEHICLE_SYSID = 1; MCU1_COMPID = 1 (MAV_COMP_ID_AUTOPILOT1: attitude/altitude controller);
+# MCU2_COMPID = 2 (the lateral controller, owner of the radio): protocol/modem_traffic.py.
 
 TRUTH_COLUMNS = ["t_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "psi_rad",
                  "theta_rad", "phi_rad", "p_rad_s", "q_rad_s", "r_rad_s"] + [
@@ -216,6 +224,12 @@ class VehicleSim:
         # The radio on MCU2: the vehicle's end of the modem.
         self.modem_up = self._link("modem_up", cfg.modem)
         self.modem_down = self._link("modem_down", cfg.modem)
+        # Another transmitter heard on the channel: its own airtime and transmit buffer.
+        self.modem_up_unpaired = self._link("modem_up_unpaired", cfg.modem, Channel())
+        self.downlink_queue = DownlinkScheduler(cfg.modem, cfg.downlink)
+        self._downlink_wake = WakeTimer(s, self._downlink_tick)
+        self.telemetry_plan = telemetry_plan(cfg.modem.baud, cfg.modem.bits_per_byte,
+                                             cfg.downlink.telemetry_share)
         self.tlog = TlogWriter(self.out / "modem.tlog") if self.out else None
         # The fixes MCU2 received (what the paper's Fig. 8 plots), flushed like truth.csv.
         self.fixes_csv = open(self.out / "fixes.csv", "w", encoding="ascii") if self.out \
@@ -234,6 +248,7 @@ class VehicleSim:
         self.uplink_counts: dict[str, int] = {}
         # Every uplink input judged once: accepted, or rejected by cause (summary rejected{}).
         self.uplink_ledger = IngressLedger("modem_up")
+        self.unpaired_ledger = IngressLedger("modem_up_unpaired")
         self.uplink_internal_errors = 0
         # Parameters (each MCU owns its own) and commands (MCU1 is the autopilot component).
         yaw_d = math.radians(sc.setpoint_yaw_deg)
@@ -410,39 +425,44 @@ class VehicleSim:
         self.truth_sink(bytes(mm.truth_to_msg(rec).pack(self.mav_truth)))
 
     # -- the radio -------------------------------------------------------------------------
-    def radio_receive(self, send_us: int, frame: bytes) -> None:
-        """Uplink: a datagram the ground station sent at `send_us` enters the modem model."""
-        for t in self.modem_up.send(send_us, len(frame)):
-            self.sched.at(t, self._uplink_guarded, frame, send_us, priority=PRIO_DELIVERY)
+    def radio_receive(self, send_us: int, frame: bytes, paired: bool = True) -> None:
+        """Uplink: a datagram sent at `send_us` enters the modem model — from the paired
+        ground radio (the station, which paces its sends to the wire), or, `paired=False`,
+        from another transmitter on the channel (own airtime, own buffer, own ledger)."""
+        link = self.modem_up if paired else self.modem_up_unpaired
+        for t in link.send(send_us, len(frame)):
+            self.sched.at(t, self._uplink_guarded, frame, send_us, paired,
+                          priority=PRIO_DELIVERY)
 
-    def _uplink_guarded(self, frame: bytes, send_us: int = 0) -> None:
+    def _uplink_guarded(self, frame: bytes, send_us: int = 0, paired: bool = True) -> None:
         """Hostile input must never stop the vehicle: a handler that still raises on a
         message that passed the checks is counted (`uplink_internal_errors`), not fatal."""
         try:
-            self._uplink_arrives(frame, send_us)
+            self._uplink_arrives(frame, send_us, paired)
         except Exception:  # noqa: BLE001 - counted and reported in summary.json
             self.uplink_internal_errors += 1
 
-    def _uplink_plausible(self, msg: Any, now_us: int) -> bool:
+    def _uplink_plausible(self, msg: Any, now_us: int, ledger: IngressLedger) -> bool:
         """Source, target and plausibility checks (`protocol.plausibility`), counted."""
         try:
             check_uplink(msg, now_us, self.cfg.plausibility, VEHICLE_SYSID,
                          (MCU1_COMPID, MCU2_COMPID))
         except Rejected as rej:
-            self.uplink_ledger.reject(rej.cause)
+            ledger.reject(rej.cause)
             return False
-        self.uplink_ledger.accept()
+        ledger.accept()
         return True
 
-    def _uplink_arrives(self, frame: bytes, send_us: int = 0) -> None:
+    def _uplink_arrives(self, frame: bytes, send_us: int = 0, paired: bool = True) -> None:
         now = self.clock.now_us()
+        ledger = self.uplink_ledger if paired else self.unpaired_ledger
         if self.tlog is not None:
             self.tlog.write(now, frame)
         msgs = self.radio.feed(frame, end_of_datagram=True)
         if not msgs:  # nothing decodable: one rejection, for the datagram's first failure
-            self.uplink_ledger.reject(self.radio.last_datagram_cause or "junk")
+            ledger.reject(self.radio.last_datagram_cause or "junk")
         for msg in msgs:
-            if not self._uplink_plausible(msg, now):
+            if not self._uplink_plausible(msg, now, ledger):
                 continue
             silence = self.link_monitor.on_message(now)
             if silence is not None:
@@ -525,31 +545,43 @@ class VehicleSim:
         self._downlink(ev.t_us, mav, mm.status_text_to_msg(StatusText("warning", text)))
 
     def _downlink(self, t_us: int, mav: mavlink2.MAVLink, msg: Any) -> None:
-        frame = bytes(msg.pack(mav))
-        if self.tlog is not None:
-            self.tlog.write(t_us, frame)
-        for t in self.modem_down.send(t_us, len(frame)):
-            if self.downlink_sink is not None:
-                self.sched.at(t, self.downlink_sink, t, frame, priority=PRIO_DELIVERY)
+        """Queue one message for the modem (`downlink_queue` decides when it starts)."""
+        self.downlink_queue.offer(t_us, bytes(msg.pack(mav)), msg.get_type(), mav.srcComponent)
+        self._downlink_release()
+
+    def _downlink_tick(self, t_us: int) -> None:
+        self.downlink_queue.advance(t_us)
+        self._downlink_release()
+
+    def _downlink_release(self) -> None:
+        """Frames the queue released: logged as they leave, into the modem model."""
+        for t_us, frame in self.downlink_queue.take():
+            if self.tlog is not None:
+                self.tlog.write(t_us, frame)
+            for t in self.modem_down.send(t_us, len(frame)):
+                if self.downlink_sink is not None:
+                    self.sched.at(t, self.downlink_sink, t, frame, priority=PRIO_DELIVERY)
+        self._downlink_wake.request(self.downlink_queue.next_release_us())
 
     def _telemetry(self, t_us: int) -> None:
-        """10 Hz downlink: ATTITUDE every tick, LOCAL_POSITION_NED at 5 Hz, SERVO_OUTPUT_RAW
-        at 2 Hz, HEARTBEAT of both MCUs at 1 Hz — about 1 kB/s, a fifth of a 57 600-baud
-        modem."""
+        """10 Hz downlink tick: each stream every n-th tick (`telemetry_plan`: by default
+        ATTITUDE 10 Hz, LOCAL_POSITION_NED 5 Hz, SERVO_OUTPUT_RAW 2 Hz and both MCUs'
+        HEARTBEATs 1 Hz — 740 bytes/s at most, thinned on a slower modem)."""
         k = self._telemetry_tick
         self._telemetry_tick += 1
+        every = self.telemetry_plan.every
         est = self.mcu1.estimator
-        if est.initialised:
+        if est.initialised and k % every["ATTITUDE"] == 0:
             att = AttitudeEstimate(t_us, est.euler, est.euler_rates)
             self._downlink(t_us, self.mav1, mm.attitude_to_msg(att))
-        if k % 2 == 0 and self.mcu2.last_estimate is not None:
+        if k % every["LOCAL_POSITION_NED"] == 0 and self.mcu2.last_estimate is not None:
             e = self.mcu2.last_estimate
             lp = LocalPosition(t_us, e.position, e.velocity)
             self._downlink(t_us, self.mav2, mm.local_position_to_msg(lp))
-        if k % 5 == 0:
+        if k % every["SERVO_OUTPUT_RAW"] == 0:
             self._downlink(t_us, self.mav1, mm.motor_outputs_to_msg(
                 MotorOutputs(t_us, tuple(self.plant.pwm))))
-        if k % 10 == 0:
+        if k % every["HEARTBEAT"] == 0:
             armed = self.mcu1.armed
             hb = Heartbeat("octorotor", armed=armed, state="active" if armed else "standby")
             self._downlink(t_us, self.mav1, mm.heartbeat_to_msg(hb))

@@ -286,9 +286,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--downlink", required=True, help="telemetry in, e.g. udpin:127.0.0.1:P")
     r.add_argument("--uplink", required=True, help="modem out, e.g. udpout:127.0.0.1:P")
     r.add_argument("--lockstep", action="store_true", help="answer each frame with DONE")
-    r.add_argument("--config", help="session TOML; only its [vision] table is read")
+    r.add_argument("--config", help="session TOML; only its [vision], [plausibility], "
+                   "[modem] and [uplink] tables are read")
     r.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="vision.KEY=VALUE", help="override one [vision] value")
+                   metavar="SECTION.KEY=VALUE",
+                   help="override one value of those sections (others are ignored)")
     r.add_argument("--out", help="directory for groundstation.json and status.json")
     r.add_argument("--host-delay-ms", type=float, default=0.0,
                    help="test knob: sleep this long per frame (a slow ground PC)")
@@ -316,18 +318,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """The ground-station process of a lockstep or realtime session."""
-    from groundstation.config import VisionParams
+    from groundstation.config import UplinkParams, VisionParams
     from groundstation.run_loop import run_station
     from protocol.config import ConfigError, apply_overrides, build, load_toml
+    from protocol.config_aliases import expand_aliases
+    from protocol.link import LinkConfig, default_modem
     from protocol.plausibility import PlausibilityLimits
     from protocol.signing import SigningKeyError, load_key_file
 
     try:
         table = load_toml(args.config) if args.config else {}
-        table = apply_overrides(table, [o for o in args.overrides
-                                        if o.startswith(("vision.", "plausibility."))])
+        mine = ("vision.", "plausibility.", "modem.", "uplink.")
+        table = apply_overrides(table, expand_aliases([o for o in args.overrides
+                                                       if o.startswith(mine)]))
         params = build(VisionParams, table.get("vision", {}), "vision")
         limits = build(PlausibilityLimits, table.get("plausibility", {}), "plausibility")
+        modem = build(LinkConfig, table.get("modem", {}), "modem", base=default_modem())
+        uplink = build(UplinkParams, table.get("uplink", {}), "uplink")
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -361,7 +368,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     run_station(calib, params, (host, int(port)), args.downlink, args.uplink, args.lockstep, out,
                 gcs=args.gcs, host_delay_ms=args.host_delay_ms,
                 record_frames=Path(args.record_frames) if args.record_frames else None,
-                limits=limits, signing_key=key)
+                limits=limits, signing_key=key, modem=modem, uplink_params=uplink)
     return 0
 
 

@@ -42,3 +42,30 @@ class VisionParams:
         if self.inlier_threshold_px is not None:
             return float(self.inlier_threshold_px)
         return inlier_threshold_for_noise(self.vertex_noise_px)
+
+
+@dataclass(frozen=True)
+class UplinkParams:
+    """The `[uplink]` section: the ground station's modem sender (groundstation/uplink_scheduler).
+
+    gcs_share        the share of the modem's capacity (baud / bits_per_byte bytes/s) that
+                     forwarded GCS traffic may use — a token bucket of that many whole bytes/s
+    gcs_burst_bytes  the bucket's depth: how much GCS traffic may go at once after a quiet
+                     spell (≥ 280, one MAVLink 2 frame of the largest size, signed)
+    gcs_queue_frames GCS frames that may wait for the wire; one more is dropped (counted)
+    station_queue_frames  the station's own HEARTBEAT/TIMESYNC frames that may wait
+    """
+
+    gcs_share: float = 0.25
+    gcs_burst_bytes: int = 560
+    gcs_queue_frames: int = 32
+    station_queue_frames: int = 8
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gcs_share <= 1.0:
+            raise ValueError("gcs_share must be in (0, 1]")
+        if self.gcs_burst_bytes < 280:
+            raise ValueError("gcs_burst_bytes must be ≥ 280 (one signed MAVLink 2 frame of "
+                             "the largest size)")
+        if self.gcs_queue_frames < 1 or self.station_queue_frames < 1:
+            raise ValueError("gcs_queue_frames and station_queue_frames must be ≥ 1")

@@ -3,24 +3,35 @@
 * ``modem_down`` — telemetry from the vehicle: frames that do not decode are counted by the
   datagram's first failure; decoded messages pass `protocol.plausibility.check_downlink`
   before they reach the status view or the pose fit's attitude prior.
-* ``gcs`` — what a GCS (QGroundControl, MAVProxy) sends on the router port. Each datagram
-  is framed and CRC-checked here; only whole, valid MAVLink frames are forwarded up the modem,
-  **unchanged**, one datagram per frame (garbage never costs modem bandwidth). With signing
-  on, the GCS must sign its frames with the same key (MAVProxy: `signing key PASSPHRASE`):
-  the station verifies them and drops unsigned or badly signed ones, and the vehicle checks
-  them again — the station never re-signs a GCS's traffic, so it cannot be used as a relay
-  that launders unauthenticated commands. Plausibility of what a GCS sends is the
-  vehicle's to judge (one place).
+* ``gcs`` — what a GCS (QGroundControl, MAVProxy) sends on the router port: **admission
+  before the modem**. Each datagram is framed and CRC-checked here, and every decoded message
+  goes through the very checks the vehicle's radio will run (`protocol.plausibility
+  .check_uplink`: supported type, source, target, finiteness, the `[plausibility]` limits, the
+  fix timestamp window judged at the earliest arrival the modem allows). What the vehicle
+  would refuse is refused and counted here and never costs airtime; the rest is forwarded
+  **unchanged**, one datagram per frame, through the station's modem sender
+  (`groundstation.uplink_scheduler`). With signing on, the GCS must sign its frames with the
+  same key (MAVProxy: `signing key PASSPHRASE`): the station verifies them and drops unsigned
+  or badly signed ones, and the vehicle checks them again — the station never re-signs a
+  GCS's traffic, so it cannot be used as a relay that launders unauthenticated commands.
 * ``video`` — the stereo frames (`protocol.video_link.VideoStreamDecoder`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from pymavlink.dialects.v20 import common as mavlink2
 
 from protocol import signing as mavsign
 from protocol.mavlink_endpoint import MavlinkEndpoint
-from protocol.plausibility import PlausibilityLimits, check_downlink, check_source
+from protocol.modem_traffic import VEHICLE_COMPIDS, VEHICLE_SYSID
+from protocol.plausibility import (
+    PlausibilityLimits,
+    check_downlink,
+    check_uplink,
+    fresh_until_us,
+)
 from protocol.rejections import IngressLedger, Rejected, accepted_by_ingress, merged
 from protocol.transports import InMemoryPair
 
@@ -59,21 +70,32 @@ class StationIngress:
             good.append(m)
         return good
 
-    def gcs_frames(self, datagram: bytes) -> list[bytes]:
-        """The frames of one GCS datagram to forward up the modem (each as received)."""
+    def gcs_frames(self, datagram: bytes, session_us: int | None,
+                   delay_us: Callable[[bytes], int]) -> list[tuple[bytes, int | None]]:
+        """The frames of one GCS datagram the vehicle would take, each as received, with the
+        latest session time it may *start* on the modem (None: any time).
+
+        `session_us`: the session time now (None: not known yet); `delay_us(frame)`: the
+        modem's fastest send → arrival for that frame (serialisation + propagation) — the
+        vehicle judges time stamps on arrival, so they are judged here at the earliest one.
+        """
         msgs = self.gcs_endpoint.feed(datagram, end_of_datagram=True)
         if not msgs:
             self.gcs.reject(self.gcs_endpoint.last_datagram_cause or "junk")
             return []
         out = []
         for m in msgs:
+            frame = bytes(m.get_msgbuf())
+            delay = delay_us(frame)
+            arrival = None if session_us is None else session_us + delay
             try:
-                check_source(m, self.limits)
+                check_uplink(m, arrival, self.limits, VEHICLE_SYSID, VEHICLE_COMPIDS)
             except Rejected as rej:
                 self.gcs.reject(rej.cause)
                 continue
             self.gcs.accept()
-            out.append(bytes(m.get_msgbuf()))
+            fresh = fresh_until_us(m, self.limits)
+            out.append((frame, None if fresh is None else fresh - delay))
         return out
 
     def report(self) -> dict:

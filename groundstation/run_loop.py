@@ -1,10 +1,15 @@
 """`groundstation run`: the ground-station process of a two-process session.
 
 Connects to the vehicle's video stream (TCP), receives telemetry on its modem port (UDP) and
-sends VISION_POSITION_ESTIMATE and its HEARTBEAT up the modem. In lockstep it answers each
-frame with a DONE record on the video stream after sending that frame's datagrams, so the
-vehicle (owner of simulated time) knows exactly what the station sent for it. At the end it
-writes `groundstation.json` (vision figures and what it saw of the telemetry).
+sends VISION_POSITION_ESTIMATE, its HEARTBEAT and what it admits from the GCS port up the
+modem, each datagram when its modem sender (`groundstation.uplink_scheduler`) starts it.
+In lockstep the vehicle owns simulated time: each FRAME (session time = its arrival + the
+modelled processing time) and each TICK (the time the sender asked to be woken at) is
+answered by a DONE record on the video stream, after that record's datagrams, with each
+datagram's start time and the next wake-up — so the vehicle knows exactly what the station
+sent and when. In realtime the sender runs on the ground PC's clock and the loop wakes for
+its next release. At the end it writes `groundstation.json` (vision figures, what it saw of
+the telemetry, the sender's per-class figures).
 """
 
 from __future__ import annotations
@@ -18,14 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.config import VisionParams
+from groundstation.config import UplinkParams, VisionParams
 from groundstation.frame_record import FrameRecorder
 from groundstation.station import GroundStation
+from protocol.link import LinkConfig
 from protocol.plausibility import PlausibilityLimits
 from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
 from protocol.transports import open_transport
 from protocol.video_link import (
+    Tick,
     VideoFrame,
     VideoStreamDecoder,
     encode_done,
@@ -51,8 +58,34 @@ def connect_video(host: str, port: int, timeout_s: float = 30.0) -> socket.socke
             time.sleep(0.05)
 
 
+class ModemLoad:
+    """The modem's load for the live view: bytes/s each way over the last interval, as a
+    share of the capacity (what the station's sender started; what telemetry arrived)."""
+
+    def __init__(self, station: GroundStation) -> None:
+        self.station = station
+        self._last: tuple[float, int, int] | None = None
+        self.figures: dict = {}
+
+    def update(self, now_s: float, downlink_bytes: int) -> dict:
+        up = self.station.uplink.report()
+        cap = up["capacity_Bps"]
+        sent = sum(c["sent_bytes"] for c in up["classes"].values())
+        if self._last is not None and now_s > self._last[0] and cap:
+            dt = now_s - self._last[0]
+            self.figures = {
+                "up": (sent - self._last[1]) / dt / cap,
+                "down": (downlink_bytes - self._last[2]) / dt / cap,
+            }
+        self._last = (now_s, sent, downlink_bytes)
+        self.figures["queued"] = {n: c["queued_at_end"] for n, c in up["classes"].items()}
+        self.figures["dropped"] = sum(sum(c["dropped"].values())
+                                      for c in up["classes"].values())
+        return self.figures
+
+
 def _write_status(path: Path, station: GroundStation, t0: float, gcs_in: int,
-                  gcs_out: int, uplink: int) -> None:
+                  gcs_out: int, uplink: int, modem: dict) -> None:
     st = station.status
     v = station.vision
     snap = {
@@ -67,6 +100,7 @@ def _write_status(path: Path, station: GroundStation, t0: float, gcs_in: int,
         "processing_ms": station.results[-1].cpu_ms if station.results else None,
         "signing": station.ingress.signing,
         "rejected": sum(station.ingress.report()["rejected"].values()),
+        "modem": modem,
     }
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(snap))
@@ -88,23 +122,28 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
                 target: TargetGeometry | None = None, gcs: str = "",
                 host_delay_ms: float = 0.0, record_frames: Path | None = None,
                 limits: PlausibilityLimits | None = None,
-                signing_key: bytes | None = None) -> dict:
+                signing_key: bytes | None = None, modem: LinkConfig | None = None,
+                uplink_params: UplinkParams | None = None) -> dict:
     """Serve one session; returns (and writes) the station's report.
 
     `gcs` (e.g. "udpout:127.0.0.1:14550") is a MAVLink router port for QGroundControl or
-    MAVProxy: every downlink datagram is forwarded there unchanged and everything a GCS sends
-    goes up the modem (in lockstep, with the next frame's datagrams, so simulated time still
-    decides when it arrives). `host_delay_ms` makes the station artificially slow (a sleep
+    MAVProxy: every downlink datagram is forwarded there unchanged and what a GCS sends is
+    admitted (`groundstation.ingress`) and goes up the modem through the station's sender
+    (in lockstep, with the next frame's datagrams, so simulated time still decides when it
+    arrives). `host_delay_ms` makes the station artificially slow (a sleep
     per frame) — for the speed-invariance test: in lockstep the flight must not change.
     `record_frames`: a directory to keep every pair received in, with the station's fixes
     (`groundstation.frame_record`; written on a thread, so answers are not delayed).
     `limits`, `signing_key`: see `GroundStation`; what the GCS sends is framed and checked
     first and only valid frames go up (`groundstation.ingress`). Without a key, a warning
-    goes to the log and the status view.
+    goes to the log and the status view. `modem`, `uplink_params`: the modem's wire and the
+    sender's limits (`[modem]`, `[uplink]`).
     """
-    clock = None if lockstep else (lambda: time.monotonic_ns() // 1000)
+    ground_clock = lambda: time.monotonic_ns() // 1000  # noqa: E731
+    clock = None if lockstep else ground_clock
     station = GroundStation(calib, target or TargetGeometry(), params, clock, limits,
-                            signing_key)
+                            signing_key, modem, uplink_params)
+    processing_us = int(round(params.processing_ms * 1000))
     if signing_key is None:
         print(f"groundstation: WARNING: {SIGNING_OFF_WARNING}", file=sys.stderr, flush=True)
     decoder = VideoStreamDecoder(station.ingress.video, calib.image_size)
@@ -116,20 +155,49 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
     tx = open_transport(uplink)
     gcs_t = open_transport(gcs) if gcs else None
     sock = connect_video(*video)
-    uplink_datagrams = gcs_in = gcs_out = 0
-    pending_gcs: list[bytes] = []
+    uplink_datagrams = gcs_in = gcs_out = downlink_bytes = 0
+    pending_gcs: list[bytes] = []  # lockstep: raw GCS datagrams, judged at the next frame
+    # Realtime: the session time of the last frame's arrival and the ground clock then (the
+    # station's estimate of session time, for the checks of time stamps at the GCS port).
+    last_frame: tuple[int, int] | None = None
+    load = ModemLoad(station)
     t0 = time.perf_counter()
     next_status = 0.0
     waitables = [sock, rx] + ([gcs_t] if gcs_t is not None else [])
+
+    def send_released() -> list[int]:
+        """Write what the sender started; return their start times."""
+        nonlocal uplink_datagrams
+        starts = []
+        for t, d in station.uplink.take():
+            tx.write(d)
+            starts.append(t)
+        uplink_datagrams += len(starts)
+        return starts
+
+    def session_now() -> int | None:
+        if last_frame is None:
+            return None
+        return last_frame[0] + (ground_clock() - last_frame[1])
+
     try:
         while True:
-            ready, _, _ = select.select(waitables, [], [], 0.5)
+            timeout = 0.5
+            if not lockstep:
+                station.uplink.advance(ground_clock())
+                send_released()
+                nxt = station.uplink.next_release_us()
+                if nxt is not None:
+                    timeout = min(timeout, max(0.0, (nxt - ground_clock()) / 1e6))
+            ready, _, _ = select.select(waitables, [], [], timeout)
             if out is not None and time.perf_counter() >= next_status:
                 next_status = time.perf_counter() + 0.5
                 _write_status(out / "status.json", station, t0, gcs_in, gcs_out,
-                              uplink_datagrams)
+                              uplink_datagrams, load.update(time.perf_counter(),
+                                                            downlink_bytes))
             if rx in ready:
                 while (d := rx.read_datagram()) is not None:  # type: ignore[attr-defined]
+                    downlink_bytes += len(d)
                     station.on_downlink(d)
                     if gcs_t is not None:
                         gcs_t.write(d)
@@ -137,29 +205,39 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
             if gcs_t is not None and gcs_t in ready:
                 while (d := gcs_t.read_datagram()) is not None:  # type: ignore[attr-defined]
                     gcs_in += 1
-                    for f in station.ingress.gcs_frames(d):  # valid frames only, as sent
-                        if lockstep:
-                            pending_gcs.append(f)
-                        else:
-                            tx.write(f)
-                            uplink_datagrams += 1
+                    if lockstep:
+                        pending_gcs.append(d)
+                    else:  # admitted frames go to the sender at once
+                        station.gcs_input(ground_clock(), d, session_now())
             if sock not in ready and not pending_video:
                 continue
             rec = read_record_resync(sock, decoder, pending_video)
             if rec is None:
                 break
+            if isinstance(rec, Tick) and lockstep:  # the vehicle: "it is t_us now"
+                station.uplink.advance(rec.t_us)
+                sock.sendall(encode_done(rec.seq, send_released(),
+                                         station.uplink.next_release_us()))
+                continue
             if not isinstance(rec, VideoFrame):  # a DONE from the vehicle: not ours to take
                 station.ingress.video.reject("unsupported")
                 continue
+            if not lockstep:
+                last_frame = (rec.arrival_us, ground_clock())
             if host_delay_ms > 0:
                 time.sleep(host_delay_ms / 1000.0)
-            datagrams = station.on_frame(rec.exposure_us, rec.left, rec.right) + pending_gcs
-            pending_gcs = []
-            for d in datagrams:
-                tx.write(d)
-            uplink_datagrams += len(datagrams)
+            own = station.on_frame(rec.exposure_us, rec.left, rec.right)
             if lockstep:
-                sock.sendall(encode_done(rec.seq, len(datagrams)))
+                send_at = rec.arrival_us + processing_us  # simulated time, as in-process
+                station.queue_own(send_at, own)
+                for d in pending_gcs:
+                    station.gcs_input(send_at, d, send_at)
+                pending_gcs = []
+                sock.sendall(encode_done(rec.seq, send_released(),
+                                         station.uplink.next_release_us()))
+            else:
+                station.queue_own(ground_clock(), own)
+                send_released()
     finally:
         sock.close()
         rx.close()
@@ -181,6 +259,7 @@ def run_station(calib: StereoCalibration, params: VisionParams, video: tuple[str
         "timesync": _timesync_report(station.timesync),
         "gcs_in": gcs_in,
         "gcs_out": gcs_out,
+        "uplink": station.uplink.report(),
         "wall_time_s": time.perf_counter() - t0,
         **station.ingress.report(),
     }

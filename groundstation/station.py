@@ -2,8 +2,11 @@
 
 It turns each stereo pair into a fix (`VisionProcessor`), sends it as VISION_POSITION_ESTIMATE
 (usec = the frame's exposure time) and, every 18th frame (~1 Hz), its own HEARTBEAT as a GCS.
-Its uplink is driven by frames only, so in lockstep sessions what it sends depends on nothing
-but the frames — the flight cannot depend on how fast the host runs. Telemetry coming down
+Everything it sends up — its own frames and what it admits from the GCS port — goes through
+its modem sender (`uplink`, `groundstation.uplink_scheduler`), which decides when each frame
+starts on the wire. Its uplink is driven by frames (and, in lockstep, by the vehicle's TICKs
+at the sender's release times) only, so in lockstep sessions what it sends depends on nothing
+but simulated time — the flight cannot depend on how fast the host runs. Telemetry coming down
 (ATTITUDE, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW, HEARTBEAT) feeds its status (for the live
 view) and, with `vision.use_attitude_prior`, the pose fit. It knows the aircraft only through
 frames and MAVLink: it never reads the simulator's truth.
@@ -19,13 +22,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from groundstation.config import VisionParams
+from groundstation.config import UplinkParams, VisionParams
 from groundstation.frame_record import FrameRecorder
 from groundstation.ingress import StationIngress
+from groundstation.uplink_scheduler import UplinkScheduler
 from groundstation.vision_processor import VisionProcessor, VisionResult
 from protocol import mavlink_mapping as mm
 from protocol import signing as mavsign
 from protocol.frames import euler_zyx_to_R
+from protocol.link import LinkConfig
 from protocol.mavlink_endpoint import MavlinkEndpoint
 from protocol.plausibility import PlausibilityLimits
 from protocol.stats import FoldingFloats
@@ -59,13 +64,15 @@ class GroundStation:
     def __init__(self, calib: StereoCalibration, target: TargetGeometry,
                  params: VisionParams, clock_us: Callable[[], int] | None = None,
                  limits: PlausibilityLimits | None = None,
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None, modem: LinkConfig | None = None,
+                 uplink: UplinkParams | None = None) -> None:
         """`clock_us` (realtime only): the ground PC's own clock; with it the station
         measures its offset to the vehicle by TIMESYNC (a request with every HEARTBEAT).
         Lockstep and in-process stations have no clock of their own: everything they send
         depends on frames only. `limits`: what telemetry it believes
         (`protocol.plausibility`); `signing_key` (32 bytes): sign every uplink frame and
-        verify the GCS's (`groundstation.ingress`)."""
+        verify the GCS's (`groundstation.ingress`). `modem`: the modem's wire (`[modem]`;
+        None: speed not modelled), `uplink`: the sender's classes' limits (`[uplink]`)."""
         self.params = params
         self.vision = VisionProcessor(calib, target, params.inlier_threshold(),
                                       attitude_prior_std_rad=math.radians(
@@ -78,6 +85,8 @@ class GroundStation:
         if signing_key is not None:
             mavsign.enable(self.mav, signing_key, timestamp=sign_ts)
         self.ingress = StationIngress(GCS_SYSID, GCS_COMPID, limits, signing_key, sign_ts)
+        self.modem = modem or LinkConfig()
+        self.uplink = UplinkScheduler(self.modem, uplink)
         rx, _ = InMemoryPair("gs-downlink")
         self.downlink = MavlinkEndpoint(rx, GCS_SYSID, GCS_COMPID)
         self.status = StationStatus()
@@ -91,8 +100,10 @@ class GroundStation:
         # `sitl run --record-frames`: every pair received, with its fix (frame_record.py).
         self.recorder: FrameRecorder | None = None
 
-    def on_frame(self, exposure_us: int, left: np.ndarray, right: np.ndarray) -> list[bytes]:
-        """Process one stereo pair; return the uplink datagrams it causes (in send order)."""
+    def on_frame(self, exposure_us: int, left: np.ndarray, right: np.ndarray
+                 ) -> list[tuple[bytes, str]]:
+        """Process one stereo pair; return the uplink frames it causes (in send order), each
+        with its message name — for `queue_own`."""
         self.frames += 1
         prior = None
         if self.params.use_attitude_prior and self.status.attitude is not None:
@@ -107,17 +118,35 @@ class GroundStation:
             self.recorder.record(exposure_us, left, right, m.position_m if m else None,
                                  m.yaw_rad if m else None, res.reason,
                                  self.status.attitude if prior is not None else None)
-        out: list[bytes] = []
+        msgs = []
         if res.measurement is not None:
             self.status.last_fix = res.measurement.position_m
-            out.append(bytes(mm.vision_position_to_msg(res.measurement).pack(self.mav)))
+            msgs.append(mm.vision_position_to_msg(res.measurement))
         if self.frames % HEARTBEAT_EVERY_FRAMES == 1:
-            out.append(bytes(mm.heartbeat_to_msg(Heartbeat("gcs", state="active"))
-                             .pack(self.mav)))
+            msgs.append(mm.heartbeat_to_msg(Heartbeat("gcs", state="active")))
             if self.clock_us is not None:
-                req = mm.timesync_request(self.clock_us())
-                out.append(bytes(mm.timesync_to_msg(req).pack(self.mav)))
-        return out
+                msgs.append(mm.timesync_to_msg(mm.timesync_request(self.clock_us())))
+        return [(bytes(m.pack(self.mav)), m.get_type()) for m in msgs]
+
+    def queue_own(self, t_us: int, frames: list[tuple[bytes, str]]) -> None:
+        """Hand the station's own frames (from `on_frame`) to its modem sender at `t_us`."""
+        for frame, kind in frames:
+            self.uplink.offer_own(t_us, frame, kind)
+
+    def gcs_input(self, t_us: int, datagram: bytes, session_us: int | None) -> int:
+        """One datagram from the GCS port at `t_us` (the sender's clock): admitted frames go
+        to the modem sender, the rest is counted at the ``gcs`` ingress. `session_us` is
+        the session time now (None: not known yet), for the checks of time stamps. Returns
+        the number of frames admitted."""
+        prop = self.modem.propagation_us
+        admitted = self.ingress.gcs_frames(datagram, session_us,
+                                           lambda f: self.uplink.airtime_us(f) + prop)
+        for frame, latest_start in admitted:
+            expires = None
+            if latest_start is not None and session_us is not None:
+                expires = t_us + (latest_start - session_us)
+            self.uplink.offer_gcs(t_us, frame, expires)
+        return len(admitted)
 
     def on_downlink(self, frame: bytes) -> None:
         """Telemetry datagram from the vehicle."""

@@ -53,13 +53,17 @@ class LinkConfig:
     # Scheduled outages, [[t0_s, t1_s], ...] of session time: everything sent in [t0, t1) is
     # lost (deterministic, no RNG draw) — a radio out of range, a cable pulled.
     outages_s: tuple[tuple[float, float], ...] = ()
+    # The sender's transmit buffer (bytes not yet on the wire, the one being sent included):
+    # a message that does not fit is dropped before the wire (`LinkStats.overflow`, no RNG
+    # draw) — as a radio's serial buffer overruns. 0 = unbounded.
+    tx_buffer_bytes: int = 0
 
     def __post_init__(self) -> None:
         if self.baud < 0:
             raise ValueError("baud must be ≥ 0")
         if self.bits_per_byte <= 0:
             raise ValueError("bits_per_byte must be > 0")
-        for name in ("propagation_us", "overhead_bytes", "jitter_std_us"):
+        for name in ("propagation_us", "overhead_bytes", "jitter_std_us", "tx_buffer_bytes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be ≥ 0")
         if self.jitter not in ("none", "normal", "lognormal", "empirical"):
@@ -114,6 +118,7 @@ class LinkStats:
     duplicated: int = 0
     bytes: int = 0
     outage_lost: int = 0  # of `lost`, those sent during a scheduled outage
+    overflow: int = 0  # of `lost`, those the full transmit buffer refused (never on the wire)
 
 
 def _stable_seed(seed: int, name: str) -> int:
@@ -193,6 +198,13 @@ class Link:
         ch = self.channel
         if len(self.records) >= self._fold_check_at:
             self._fold_records(now_us)
+        if c.tx_buffer_bytes and c.baud > 0 and self._overflows(now_us, nbytes):
+            self.stats.sent += 1
+            self.stats.lost += 1
+            self.stats.overflow += 1
+            if self.keep_records:
+                self.records.append(Delivery(now_us, now_us, now_us, None, nbytes))
+            return []
         tx_start = now_us if now_us > ch.busy_until_us else ch.busy_until_us
         tx_end = tx_start + c.serialisation_us(nbytes)
         ch.busy_until_us = tx_end
@@ -226,6 +238,14 @@ class Link:
             if self.keep_records:
                 self.records.append(Delivery(now_us, tx_start, tx_end, dup, nbytes, True))
         return times
+
+    def _overflows(self, now_us: int, nbytes: int) -> bool:
+        """Would `nbytes` more overrun the transmit buffer at `now_us`?"""
+        c = self.config
+        waiting_us = self.channel.busy_until_us - now_us
+        waiting = math.ceil(waiting_us * c.baud / (c.bits_per_byte * 1e6)) if waiting_us > 0 \
+            else 0
+        return waiting + nbytes + c.overhead_bytes > c.tx_buffer_bytes
 
     def _fold_records(self, now_us: int) -> None:
         """Fold records sent before now − `records_keep_us` (and beyond 2 × `records_keep`)
@@ -265,6 +285,14 @@ class Link:
         if self.folded_latency_us is None:
             return raw
         return np.concatenate([self.folded_latency_us.samples(), raw])
+
+
+def default_modem() -> LinkConfig:
+    """The session's modem (`[modem]` defaults; both ends of it need the same figures). The
+    paper gives no modem figures: a 57 600-baud 8N1 serial radio with 5 ms turnaround and a
+    4 kB transmit buffer — a transmitter flooding the channel past the baud loses its excess
+    there (docs/architecture.md, "The modem under load")."""
+    return LinkConfig(baud=57600, bits_per_byte=10, propagation_us=5000, tx_buffer_bytes=4096)
 
 
 PRESETS: dict[str, LinkConfig] = {

@@ -104,12 +104,16 @@ def check_source(msg: Message, limits: PlausibilityLimits) -> None:
         raise Rejected("wrong_source", f"sysid {msg.get_srcSystem()}")
 
 
-def check_uplink(msg: Message, now_us: int, limits: PlausibilityLimits, sysid: int,
+def check_uplink(msg: Message, now_us: int | None, limits: PlausibilityLimits, sysid: int,
                  compids: Iterable[int]) -> None:
-    """Every check of one decoded uplink message at the vehicle (sysid, compids).
+    """Every check of one decoded uplink message for the vehicle (sysid, compids).
 
+    The vehicle's radio runs it on arrival; the ground station runs the same checks before
+    the modem (`groundstation.ingress`), so nothing the vehicle would refuse costs airtime.
     `now_us` is the arrival time on the clock the ground station stamps fixes with (the
-    session clock). Returns quietly if the message may be acted on.
+    session clock); None = not known yet (a station before its first frame): a time-stamped
+    message is then refused as ``no_time_reference``. Returns quietly if the message may be
+    acted on.
     """
     kind = msg.get_type()
     if kind not in UPLINK_TYPES:
@@ -124,6 +128,8 @@ def check_uplink(msg: Message, now_us: int, limits: PlausibilityLimits, sysid: i
         finite((msg.roll, msg.pitch), "roll/pitch")
         if math.isinf(msg.yaw):  # NaN yaw = "not measured"
             raise Rejected("nan", "yaw is inf")
+        if now_us is None:
+            raise Rejected("no_time_reference", "exposure stamp with no session time")
         check_timestamp(int(msg.usec), now_us, limits, "exposure")
     elif kind == "COMMAND_LONG":
         params = [float(getattr(msg, f"param{i}")) for i in range(1, 8)]
@@ -145,6 +151,15 @@ def check_uplink(msg: Message, now_us: int, limits: PlausibilityLimits, sysid: i
         bounded(used, limits.max_position_m, "position target")
         if not mask & mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE and math.isinf(msg.yaw):
             raise Rejected("nan", "yaw is inf")
+
+
+def fresh_until_us(msg: Message, limits: PlausibilityLimits) -> int | None:
+    """The latest arrival (session µs) at which `check_uplink` still takes a time-stamped
+    message that passed it, None if it carries no stamp: a sender that queues it must not
+    start it so late that it arrives stale."""
+    if msg.get_type() == "VISION_POSITION_ESTIMATE":
+        return int(msg.usec) + limits.max_fix_age_us
+    return None
 
 
 def check_downlink(msg: Message, limits: PlausibilityLimits) -> None:

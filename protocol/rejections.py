@@ -1,7 +1,8 @@
 """One ledger of what each ingress took in and what it refused, by cause.
 
 Every place where bytes or values from outside enter a computer of the session (an
-*ingress*: the vehicle's modem port ``modem_up``, the ground station's modem port
+*ingress*: the vehicle's modem port ``modem_up`` (what its paired ground radio sends;
+``modem_up_unpaired``: any other transmitter heard on the channel), the ground station's modem port
 ``modem_down``, its GCS port ``gcs``, the video link ``video``, MCU1's IMU serial line
 ``imu``, the CAN bus ``can``) judges each *input* exactly once: it is accepted, or it is
 rejected for one cause. ``summary.json`` reports the rejections as one flat dict
@@ -33,6 +34,8 @@ here):
     stale_timestamp   a timestamp older than the plausibility window
     future_timestamp  a timestamp ahead of the receiver's clock beyond the window
     unsupported       a well-formed message this ingress does not take
+    no_time_reference a time-stamped message where the receiver has no session time yet
+                      (the ground station's GCS port before the first frame)
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable, Mapping
 
-INGRESSES = ("modem_up", "modem_down", "gcs", "video", "imu", "can")
+INGRESSES = ("modem_up", "modem_up_unpaired", "modem_down", "gcs", "video", "imu", "can")
 
 
 class Rejected(ValueError):

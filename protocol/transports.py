@@ -7,6 +7,8 @@ MAVProxy/pymavlink and pyserial users already type:
 ``udpin:HOST:PORT``            bind HOST:PORT, reply to whoever sent the last datagram
 ``udp:HOST:PORT``              the same (pymavlink's meaning of ``udp:``)
 ``udpout:HOST:PORT``           send to HOST:PORT, receive its replies
+``udpout:HOST:PORT?bind=H:P``  the same, sending from local address H:P (a fixed source a
+                               receiver can recognise, e.g. a paired radio)
 ``tcp:HOST:PORT``              TCP client
 ``tcpin:HOST:PORT``            TCP server serving one client at a time
 ``/dev/ttyUSB0,57600``         serial device (``COM3,57600`` on Windows); baud optional
@@ -117,14 +119,16 @@ class UdpTransport(_BaseTransport):
 
     ``listen=True`` (udpin) binds (host, port) and replies to the sender of the most recent
     datagram — writes before anyone has spoken are dropped and counted, as in MAVProxy.
-    ``listen=False`` (udpout) connects to (host, port): the OS picks a local port and only
-    that peer's datagrams are accepted; an ICMP "port unreachable" (peer not started yet) is
-    counted in `refused`, never raised.
+    ``listen=False`` (udpout) connects to (host, port): the OS picks a local port (or it is
+    `bind`) and only that peer's datagrams are accepted; an ICMP "port unreachable" (peer not
+    started yet) is counted in `refused`, never raised. `last_sender` is the address the
+    last datagram read came from.
     """
 
     is_datagram = True
 
-    def __init__(self, host: str, port: int, *, listen: bool, name: str | None = None) -> None:
+    def __init__(self, host: str, port: int, *, listen: bool, name: str | None = None,
+                 bind: tuple[str, int] | None = None) -> None:
         mode = "udpin" if listen else "udpout"
         super().__init__(name or f"{mode}:{host}:{port}")
         family, _, _, _, addr = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]
@@ -133,11 +137,14 @@ class UdpTransport(_BaseTransport):
         self.listen = listen
         self.refused = 0
         self.peer: tuple | None = None
+        self.last_sender: tuple | None = None
         self._pending = b""
         try:
             if listen:
                 self._sock.bind(addr)
             else:
+                if bind is not None:
+                    self._sock.bind(bind)
                 self._sock.connect(addr)
                 self.peer = addr
         except OSError:
@@ -187,6 +194,7 @@ class UdpTransport(_BaseTransport):
             return None
         if self.listen:
             self.peer = addr
+        self.last_sender = addr
         self.bytes_read += len(data)
         return data
 
@@ -703,6 +711,20 @@ def _parse_int(value: str, key: str, conn_str: str) -> int:
         raise _bad(conn_str, f"{key}={value!r} is not an integer") from None
 
 
+def _udp_bind(query: str, conn_str: str) -> tuple[str, int] | None:
+    """The ``bind=HOST:PORT`` option of ``udpout:`` (None without one)."""
+    if not query:
+        return None
+    try:
+        opts = parse_qs(query, keep_blank_values=True, strict_parsing=True)
+    except ValueError:
+        raise _bad(conn_str, f"unreadable options {query!r}") from None
+    unknown = set(opts) - {"bind"}
+    if unknown:
+        raise _bad(conn_str, f"unknown UDP option(s) {sorted(unknown)}; known ['bind']")
+    return _host_port(opts["bind"][-1], conn_str, allow_zero=True)
+
+
 def _open_can(rest: str, conn_str: str) -> CanTransport:
     spec, _, query = rest.partition("?")
     interface, sep, channel = spec.partition(":")
@@ -743,8 +765,9 @@ def open_transport(conn_str: str) -> Transport:
         host, port = _host_port(rest, conn_str, allow_zero=True)
         return UdpTransport(host, port, listen=True, name=s)
     if sep and scheme_l == "udpout":
+        rest, _, query = rest.partition("?")
         host, port = _host_port(rest, conn_str, allow_zero=False)
-        return UdpTransport(host, port, listen=False, name=s)
+        return UdpTransport(host, port, listen=False, name=s, bind=_udp_bind(query, conn_str))
     if sep and scheme_l == "tcp" and not rest.startswith("//"):
         host, port = _host_port(rest, conn_str, allow_zero=False)
         return TcpClientTransport(host, port, name=s)

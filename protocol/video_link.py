@@ -6,12 +6,18 @@ stream (loopback, or a network in hardware-in-the-loop set-ups). Little-endian r
     FRAME  "SVF1" u32 seq, i64 exposure_us, i64 arrival_us, u16 width, u16 height,
            u8 channels, 3 pad bytes, then left and right images (width·height·channels each,
            row-major BGR uint8)
-    DONE   "SVA1" u32 seq, u16 n_datagrams        (ground → vehicle, lockstep only: "I have
-           sent n uplink datagrams for frame seq")
+    DONE   "SVA2" u32 seq, u16 n, i64 next_us, then n × i64 start_us
+                                                 (ground → vehicle, lockstep only: "for
+           record seq my modem sender started n uplink datagrams, the i-th at start_us[i]
+           (I have sent them); ask me again at next_us" — −1: nothing is queued)
+    TICK   "SVT1" u32 seq, i64 t_us              (vehicle → ground, lockstep only: "it is
+           t_us: start what your modem sender would start by now", at a DONE's next_us)
     END    "SVE1" u32 0                            (vehicle → ground: the session is over)
 
 exposure_us is the camera's exposure time, arrival_us the (session) time the USB link model
-delivered the frame; both are session-clock µs from the vehicle.
+delivered the frame; both are session-clock µs from the vehicle. In lockstep the vehicle owns
+simulated time; a FRAME or a TICK is the only way the station learns what time it is, and
+each is answered by exactly one DONE.
 """
 
 from __future__ import annotations
@@ -25,11 +31,15 @@ import numpy as np
 from protocol.rejections import IngressLedger
 
 FRAME = b"SVF1"
-DONE = b"SVA1"
+DONE = b"SVA2"
+TICK = b"SVT1"
 END = b"SVE1"
 _FRAME_HDR = struct.Struct("<4sIqqHHB3x")
-_DONE = struct.Struct("<4sIH")
+_DONE = struct.Struct("<4sIHq")
+_START = struct.Struct("<q")
+_TICK = struct.Struct("<4sIq")
 _END = struct.Struct("<4sI")
+MAX_DONE_DATAGRAMS = 4096
 MAX_SIDE = 4096
 
 
@@ -58,8 +68,40 @@ def encode_frame(seq: int, exposure_us: int, arrival_us: int, left: np.ndarray,
         np.ascontiguousarray(right, np.uint8).tobytes()
 
 
-def encode_done(seq: int, n_datagrams: int) -> bytes:
-    return _DONE.pack(DONE, seq & 0xFFFFFFFF, n_datagrams)
+@dataclass
+class Done:
+    """The station's answer to a FRAME or TICK: its modem sender's starts and next wake."""
+
+    seq: int
+    starts_us: tuple[int, ...]
+    next_us: int | None
+
+
+@dataclass
+class Tick:
+    """The vehicle telling the station the session time (lockstep)."""
+
+    seq: int
+    t_us: int
+
+
+def encode_done(seq: int, starts_us: list[int], next_us: int | None) -> bytes:
+    """One DONE record: the start times of the datagrams sent for record `seq`."""
+    if len(starts_us) > MAX_DONE_DATAGRAMS:
+        raise ValueError(f"{len(starts_us)} datagrams in one DONE (at most "
+                         f"{MAX_DONE_DATAGRAMS})")
+    return _DONE.pack(DONE, seq & 0xFFFFFFFF, len(starts_us),
+                      -1 if next_us is None else next_us) + \
+        b"".join(_START.pack(t) for t in starts_us)
+
+
+def encode_tick(seq: int, t_us: int) -> bytes:
+    return _TICK.pack(TICK, seq & 0xFFFFFFFF, t_us)
+
+
+def _done(seq: int, n: int, next_us: int, body: bytes) -> Done:
+    starts = tuple(_START.unpack_from(body, 8 * i)[0] for i in range(n))
+    return Done(seq, starts, None if next_us < 0 else next_us)
 
 
 def encode_end() -> bytes:
@@ -76,8 +118,11 @@ def _recv_exact(sock: socket.socket, n: int) -> bytes:
     return bytes(buf)
 
 
-def read_record(sock: socket.socket) -> VideoFrame | tuple[int, int] | None:
-    """Next record: a VideoFrame, (seq, n_datagrams) for DONE, or None for END."""
+Record = VideoFrame | Done | Tick | None
+
+
+def read_record(sock: socket.socket) -> Record:
+    """Next record: a VideoFrame, a Done, a Tick, or None for END."""
     magic = _recv_exact(sock, 4)
     if magic == FRAME:
         rest = _recv_exact(sock, _FRAME_HDR.size - 4)
@@ -91,8 +136,13 @@ def read_record(sock: socket.socket) -> VideoFrame | tuple[int, int] | None:
         right = np.frombuffer(data[n:], np.uint8).reshape(shape)
         return VideoFrame(seq, exp, arr, left, right)
     if magic == DONE:
-        _, seq, n = _DONE.unpack(magic + _recv_exact(sock, _DONE.size - 4))
-        return seq, n
+        _, seq, n, next_us = _DONE.unpack(magic + _recv_exact(sock, _DONE.size - 4))
+        if n > MAX_DONE_DATAGRAMS:
+            raise VideoLinkError(f"DONE for {n} datagrams")
+        return _done(seq, n, next_us, _recv_exact(sock, 8 * n))
+    if magic == TICK:
+        _, seq, t_us = _TICK.unpack(magic + _recv_exact(sock, _TICK.size - 4))
+        return Tick(seq, t_us)
     if magic == END:
         _recv_exact(sock, _END.size - 4)
         return None
@@ -125,11 +175,11 @@ class VideoStreamDecoder:
         i = self._buf.find(b"SV", 1)  # every record marker starts "SV"
         del self._buf[:i if i > 0 else max(1, len(self._buf) - 1)]
 
-    def feed(self, data: bytes) -> list[VideoFrame | tuple[int, int] | None]:
+    def feed(self, data: bytes) -> list[Record]:
         """Append stream bytes; return the complete records (None = END) in order."""
         buf = self._buf
         buf += data
-        out: list[VideoFrame | tuple[int, int] | None] = []
+        out: list[Record] = []
         while len(buf) >= 4:
             magic = bytes(buf[:4])
             if magic == FRAME:
@@ -161,11 +211,29 @@ class VideoStreamDecoder:
             elif magic == DONE:
                 if len(buf) < _DONE.size:
                     break
-                _, seq, n_dg = _DONE.unpack_from(buf)
-                del buf[:_DONE.size]
+                _, seq, n_dg, next_us = _DONE.unpack_from(buf)
+                if n_dg > MAX_DONE_DATAGRAMS:
+                    self._bad("bad_frame")
+                    continue
+                size = _DONE.size + 8 * n_dg
+                if len(buf) < size:
+                    break
+                rec = _done(seq, n_dg, next_us, bytes(buf[_DONE.size:size]))
+                del buf[:size]
                 self._resyncing = False
                 self.ledger.accept()
-                out.append((seq, n_dg))
+                out.append(rec)
+            elif magic == TICK:
+                if len(buf) < _TICK.size:
+                    break
+                _, seq, t_us = _TICK.unpack_from(buf)
+                del buf[:_TICK.size]
+                self._resyncing = False
+                if t_us < 0:
+                    self.ledger.reject("out_of_range")
+                    continue
+                self.ledger.accept()
+                out.append(Tick(seq, t_us))
             elif magic == END:
                 if len(buf) < _END.size:
                     break
@@ -179,7 +247,7 @@ class VideoStreamDecoder:
 
 
 def read_record_resync(sock: socket.socket, decoder: VideoStreamDecoder,
-                       pending: list) -> VideoFrame | tuple[int, int] | None:
+                       pending: list) -> Record:
     """Like `read_record`, through `decoder` (bad records counted and skipped); `pending`
     holds records decoded but not yet returned (keep one list per stream)."""
     while not pending:

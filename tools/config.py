@@ -16,6 +16,7 @@ from typing import Any
 from firmware_sim.config import (
     CameraParams,
     ControlGains,
+    DownlinkParams,
     FailsafeParams,
     IdealSensorParams,
     Mcu1Params,
@@ -24,11 +25,11 @@ from firmware_sim.config import (
 from firmware_sim.faults import FaultParams
 from firmware_sim.vehicle.imu import ImuParams
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
-from groundstation.config import VisionParams
+from groundstation.config import UplinkParams, VisionParams
 from protocol.config import ConfigError, apply_overrides, build, load_toml
-from protocol.link import LinkConfig
+from protocol.config_aliases import expand_aliases
+from protocol.link import LinkConfig, default_modem
 from protocol.plausibility import PlausibilityLimits
-from tools.config_aliases import expand_aliases
 
 POSITION_SOURCES = ("stereo", "ideal")
 
@@ -91,8 +92,7 @@ def _video_link() -> LinkConfig:
 
 
 def _modem_link() -> LinkConfig:
-    # The paper gives no modem figures: a 57600-baud 8N1 serial radio with 5 ms turnaround.
-    return LinkConfig(baud=57600, bits_per_byte=10, propagation_us=5000)
+    return default_modem()  # protocol/link.py: the ground station needs the same defaults
 
 
 @dataclass(frozen=True)
@@ -114,6 +114,10 @@ class SessionConfig:
     video_link: LinkConfig = field(default_factory=_video_link)
     vision: VisionParams = field(default_factory=VisionParams)
     modem: LinkConfig = field(default_factory=_modem_link)
+    # The two ends' transmit queues on the modem (groundstation/uplink_scheduler.py,
+    # firmware_sim/downlink_scheduler.py).
+    uplink: UplinkParams = field(default_factory=UplinkParams)
+    downlink: DownlinkParams = field(default_factory=DownlinkParams)
     # The vehicle's failsafes and the faults a test injects (docs/failsafes.md).
     failsafe: FailsafeParams = field(default_factory=FailsafeParams)
     faults: FaultParams = field(default_factory=FaultParams)
@@ -125,7 +129,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
                 table: dict[str, Any] | None = None) -> SessionConfig:
     """Embedded defaults ← TOML file ← `--set` overrides; raises ConfigError naming the key.
 
-    Overrides may use the convenience keys of `tools/config_aliases.py`.
+    Overrides may use the convenience keys of `protocol/config_aliases.py`.
     """
     data: dict[str, Any] = dict(table or {})
     if path is not None:

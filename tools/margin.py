@@ -118,8 +118,8 @@ def bisect_margin(evaluate: Callable[[float], Evaluation], lo: float, hi: float,
 
 def is_integer_key(key: str, config_path: str | None, overrides: list[str]) -> bool:
     """Whether KEY holds an integer (then values are rounded down to whole numbers)."""
+    from protocol.config_aliases import ALIASES
     from tools.config import load_config
-    from tools.config_aliases import ALIASES
 
     if key in ALIASES:
         return False

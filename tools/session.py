@@ -2,9 +2,12 @@
 
 `VehicleSim` (plant, IMU, MCU1, MCU2, stereo rig, MCU2's radio) and `GroundStation` (vision,
 MAVLink) are the same objects the two-process sessions run; here the USB video link hands
-frames to the station at their modelled arrival time, the station's uplink datagrams enter the
-modem model after the modelled processing time, and downlink datagrams reach the station at
-their delivery time. The session directory gets `truth.csv`, `modem.tlog` (vehicle side) and
+frames to the station at their modelled arrival time, the station's uplink frames go to its
+modem sender after the modelled processing time and enter the modem model when the sender
+starts them (a `WakeTimer` brings the sender back at its next release, as the lockstep
+vehicle's TICK does), and downlink datagrams reach the station at their delivery time.
+`gcs_send` plays a GCS on the station's router port: its datagrams ride with the next frame,
+as in lockstep. The session directory gets `truth.csv`, `modem.tlog` (vehicle side) and
 `summary.json` (the contract other tools read; extend, do not rename).
 """
 
@@ -23,6 +26,7 @@ from groundstation.frame_record import FrameRecorder
 from groundstation.station import GroundStation
 from groundstation.vision.calibration import save_calibration
 from protocol.clock import SimClock, s_to_us
+from protocol.modem_sender import WakeTimer
 from protocol.scheduler import Scheduler
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
@@ -63,10 +67,13 @@ class InProcessSession:
         if self.vehicle.position_source == "stereo":
             self.station = GroundStation(self.vehicle.rig.calibration(), TargetGeometry(),
                                          cfg.vision, limits=cfg.plausibility,
-                                         signing_key=signing_key)
+                                         signing_key=signing_key, modem=cfg.modem,
+                                         uplink=cfg.uplink)
             self.vision_task = self.sched.add_triggered("vision", self._vision)
+            self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
             if self.out:  # what the station used, for `groundstation replay`
                 save_calibration(self.out / "calibration.yaml", self.vehicle.rig.calibration())
+        self._gcs_pending: list[bytes] = []
         if record_frames:
             if self.station is None or self.out is None:
                 raise ValueError("recording frames needs a session directory and "
@@ -97,14 +104,35 @@ class InProcessSession:
                           right: np.ndarray) -> None:
         self.sched.trigger(self.vision_task, arrival_us, (exposure_us, left, right))
 
+    def gcs_send(self, datagram: bytes) -> None:
+        """A datagram from a GCS on the station's router port (it rides with the next
+        frame, as in lockstep); in-process sessions have no GCS socket."""
+        self._gcs_pending.append(datagram)
+
     def _vision(self, t_us: int, frame: tuple[int, np.ndarray, np.ndarray]) -> None:
-        """Ground PC: locate; after the modelled processing time the datagrams go up."""
+        """Ground PC: locate; after the modelled processing time the frames go to the
+        station's modem sender, with what the GCS sent since the last frame."""
         assert self.station is not None
         exposure, left, right = frame
-        datagrams = self.station.on_frame(exposure, left, right)
+        own = self.station.on_frame(exposure, left, right)
         send_at = t_us + int(round(self.cfg.vision.processing_ms * 1000))
-        for d in datagrams:
-            self.vehicle.radio_receive(send_at, d)
+        self.station.queue_own(send_at, own)
+        for d in self._gcs_pending:
+            self.station.gcs_input(send_at, d, send_at)
+        self._gcs_pending = []
+        self._uplink_release()
+
+    def _uplink_tick(self, t_us: int) -> None:
+        assert self.station is not None
+        self.station.uplink.advance(t_us)
+        self._uplink_release()
+
+    def _uplink_release(self) -> None:
+        """What the station's sender started goes into the modem model at its start."""
+        assert self.station is not None
+        for t, d in self.station.uplink.take():
+            self.vehicle.radio_receive(t, d)
+        self._uplink_wake.request(self.station.uplink.next_release_us())
 
     def _downlink_to_station(self, t_us: int, frame: bytes) -> None:
         if self.station is not None:
@@ -125,7 +153,8 @@ class InProcessSession:
             with open(self.out / "summary.json", "w", encoding="utf-8") as f:
                 json.dump(summary, f, indent=2)
                 f.write("\n")
-            write_timing(self.out, self.mode, self.cfg, self.vehicle, self.sched)
+            write_timing(self.out, self.mode, self.cfg, self.vehicle, self.sched,
+                         summary.get("modem"))
         return summary
 
     def summary(self, wall_s: float) -> dict:
@@ -134,9 +163,11 @@ class InProcessSession:
 
 
 def write_timing(out: Path, mode: str, cfg: SessionConfig, vehicle: VehicleSim,
-                 sched: Scheduler) -> dict:
-    """Write DIR/timing.json (see tools/timing_report.py); returns it."""
+                 sched: Scheduler, modem: dict | None = None) -> dict:
+    """Write DIR/timing.json (see tools/timing_report.py); returns it. `modem`: the
+    summary's ``modem`` block (the transmit queues), copied into it."""
     timing = build_timing(mode, cfg, vehicle, sched)
+    timing["modem"] = modem if modem is not None else modem_block(vehicle)
     with open(out / "timing.json", "w", encoding="utf-8") as f:
         json.dump(timing, f, indent=2)
         f.write("\n")
@@ -150,7 +181,7 @@ def station_report(station: GroundStation) -> dict:
     cpu = station.cpu_ms.figures()  # every frame's processing time (nan when none)
     return {"frames": v.frames, "located": v.located, "not_found": dict(v.not_found),
             "processing_ms": {"median": cpu["p50"], "p99": cpu["p99"]},
-            **station.ingress.report()}
+            "uplink": station.uplink.report(), **station.ingress.report()}
 
 
 def rejection_blocks(vehicle: VehicleSim, station: dict | None = None) -> dict:
@@ -172,6 +203,16 @@ def rejection_blocks(vehicle: VehicleSim, station: dict | None = None) -> dict:
         ingress.update(station.get("ingress", {}))
     return {"rejected": dict(sorted(rejected.items())), "ingress": ingress,
             "signing": vehicle.signing}
+
+
+def modem_block(vehicle: VehicleSim, station: dict | None = None) -> dict:
+    """summary.json / timing.json ``modem``: the two ends' transmit queues per class —
+    frames and bytes offered / sent / dropped by cause, queueing delay p50/p99
+    (`protocol.modem_sender.ModemSender.report`) — and the downlink's telemetry budget.
+    ``up`` is the ground station's (None without one, e.g. the ideal position source)."""
+    return {"up": station.get("uplink") if station is not None else None,
+            "down": vehicle.downlink_queue.report(),
+            "telemetry_plan": vehicle.telemetry_plan.report()}
 
 
 def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Scheduler,
@@ -219,8 +260,9 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
         **rejection_blocks(vehicle, station),
         "links": {name: {"sent": lk.stats.sent, "delivered": lk.stats.delivered,
                          "lost": lk.stats.lost, "duplicated": lk.stats.duplicated,
-                         "bytes": lk.stats.bytes}
+                         "bytes": lk.stats.bytes, "overflow": lk.stats.overflow}
                   for name, lk in vehicle.links.items()},
+        "modem": modem_block(vehicle, station),
         "latency_ms": {"modem": latency_stats_ms(vehicle.modem_up.latencies_us()),
                        "modem_down": latency_stats_ms(vehicle.modem_down.latencies_us())},
     }

@@ -51,6 +51,9 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
         (out / stale).unlink(missing_ok=True)
     p_radio = free_port(socket.SOCK_DGRAM)
     p_ground = free_port(socket.SOCK_DGRAM)
+    # The station's radio sends from a fixed port: the vehicle's radio is paired with it
+    # (another sender on the radio port is another transmitter on the channel).
+    p_station_radio = free_port(socket.SOCK_DGRAM)
     if ports is not None:
         ports.update(radio=p_radio, ground=p_ground)
     p_video = free_port(socket.SOCK_STREAM)
@@ -61,10 +64,12 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     py = sys.executable
     gs_cmd = [py, "-m", "groundstation.cli", "run", "--calibration", str(calib),
               "--video", f"127.0.0.1:{p_video}", "--downlink", f"udpin:127.0.0.1:{p_ground}",
-              "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out), "--gcs", gcs] + \
+              "--uplink", f"udpout:127.0.0.1:{p_radio}?bind=127.0.0.1:{p_station_radio}",
+              "--out", str(out), "--gcs", gcs] + \
         (["--lockstep"] if mode == "lockstep" else []) + common + list(station_args or [])
     veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
                "--radio", f"udpin:127.0.0.1:{p_radio}",
+               "--radio-peer", f"127.0.0.1:{p_station_radio}",
                "--ground", f"udpout:127.0.0.1:{p_ground}", "--video-port", str(p_video),
                "--out", str(out), "--truth", truth] + common
     if signing_key:
@@ -134,6 +139,7 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
         rejected.update(gs.get("rejected", {}))
         summary["rejected"] = dict(sorted(rejected.items()))
         summary.setdefault("ingress", {}).update(gs.get("ingress", {}))
+        summary.setdefault("modem", {})["up"] = gs.get("uplink")
         ts = gs.get("timesync", {})
         timing_file = out / "timing.json"
         if timing_file.exists():
@@ -147,6 +153,7 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
                 ground["true_offset_us"] = true
                 ground["timesync_error_us"] = ts["offset_us_median"] - true
             timing["computers"]["ground_pc"] = ground
+            timing.setdefault("modem", {})["up"] = gs.get("uplink")
             timing_file.write_text(json.dumps(timing, indent=2) + "\n")
     with open(out / "summary.json", "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=2)

@@ -1,7 +1,8 @@
 """`firmware-sim` — the vehicle process of a two-process session.
 
     firmware-sim --mode lockstep|realtime --radio udpin:127.0.0.1:P --ground udpout:127.0.0.1:Q
-                 --video-port T --out DIR [--config FILE] [--set section.key=value]...
+                 --video-port T --out DIR [--radio-peer HOST:PORT] [--config FILE]
+                 [--set section.key=value]...
 
 Usually started by `sitl run --mode lockstep|realtime`, which also starts the ground station.
 A bad configuration exits 2 naming the key.
@@ -22,6 +23,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mode", choices=["lockstep", "realtime"], required=True)
     ap.add_argument("--radio", required=True, help="uplink in (MCU2's radio), udpin:HOST:PORT")
     ap.add_argument("--ground", required=True, help="downlink out, udpout:HOST:PORT")
+    ap.add_argument("--radio-peer", default="", metavar="HOST:PORT",
+                    help="the paired ground radio: the address the station's uplink comes "
+                         "from; datagrams from elsewhere are another transmitter on the "
+                         "channel (own airtime and buffer). Default: every sender")
     ap.add_argument("--video-port", type=int, required=True, help="TCP port for the video link")
     ap.add_argument("--video-host", default="127.0.0.1")
     ap.add_argument("--out", required=True)
@@ -60,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
                            ("--truth", args.truth)):
             if conn:
                 probe_transport(conn, flag)
+        if args.radio_peer:
+            host, _, port = args.radio_peer.rpartition(":")
+            if not host or not port.isdigit() or not 0 < int(port) < 65536:
+                raise ValueError(f"--radio-peer: expected HOST:PORT, not {args.radio_peer!r}")
         if not 0 < args.video_port < 65536:
             raise ValueError(f"--video-port: {args.video_port} is not a TCP port (1..65535)")
         try:
@@ -73,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out.mkdir(parents=True, exist_ok=True)
         run_vehicle(cfg, args.mode, out, args.radio, args.ground, listener, build_summary,
-                    write_timing, args.truth, key)
+                    write_timing, args.truth, key, args.radio_peer)
     finally:
         listener.close()
     return 0
