@@ -224,8 +224,9 @@ class VehicleSim:
         # The radio on MCU2: the vehicle's end of the modem.
         self.modem_up = self._link("modem_up", cfg.modem)
         self.modem_down = self._link("modem_down", cfg.modem)
-        # Another transmitter heard on the channel: its own airtime and transmit buffer.
-        self.modem_up_unpaired = self._link("modem_up_unpaired", cfg.modem, Channel())
+        # Another transmitter heard on the channel: its own airtime and transmit buffer
+        # (made when the first one is heard).
+        self.modem_up_unpaired: Link | None = None
         self.downlink_queue = DownlinkScheduler(cfg.modem, cfg.downlink)
         self._downlink_wake = WakeTimer(s, self._downlink_tick)
         self.telemetry_plan = telemetry_plan(cfg.modem.baud, cfg.modem.bits_per_byte,
@@ -429,7 +430,12 @@ class VehicleSim:
         """Uplink: a datagram sent at `send_us` enters the modem model — from the paired
         ground radio (the station, which paces its sends to the wire), or, `paired=False`,
         from another transmitter on the channel (own airtime, own buffer, own ledger)."""
-        link = self.modem_up if paired else self.modem_up_unpaired
+        link = self.modem_up
+        if not paired:
+            if self.modem_up_unpaired is None:
+                self.modem_up_unpaired = self._link("modem_up_unpaired", self.cfg.modem,
+                                                    Channel())
+            link = self.modem_up_unpaired
         for t in link.send(send_us, len(frame)):
             self.sched.at(t, self._uplink_guarded, frame, send_us, paired,
                           priority=PRIO_DELIVERY)

@@ -3,27 +3,39 @@
     python -m tools.fuzz --inputs 100000 --duration 60 --out runs/fuzz [--seed N]
                          [--signing-key FILE] [--set section.key=value]...
 
-Starts a `realtime` session (vehicle + ground station, `tools.two_process`), plays the GCS
-on the station's router port (it learns the station's address from the first telemetry
-datagram) and fires `--inputs` hostile datagrams, half at the vehicle's modem port (MCU2's
-radio, `udpin`) and half at the GCS port, evenly over the session (from 2 s after the
-first telemetry to 3 s before the end). Each input is drawn from `CATEGORIES`: random bytes,
-truncated, CRC-corrupt and oversized frames, unknown message ids, spoofed senders, commands
-for other targets, valid frames carrying NaN/±inf or absurd values (1e9 m), fixes stamped
-in the past or the far future, unsupported messages.
+Starts a `realtime` session (vehicle + ground station, `tools.two_process`) at the session's
+own modem settings (by default the paper's 57 600 baud), plays the GCS on the station's router
+port (it learns the station's address from the first telemetry datagram) and fires
+`--inputs` hostile datagrams, half at the vehicle's modem port (MCU2's radio, `udpin`) and
+half at the GCS port, evenly over the session (from 2 s after the first telemetry to 3 s
+before the end); `--inputs 0` flies the same session without them (the baseline). Each input
+is drawn from `CATEGORIES`: random bytes, truncated, CRC-corrupt and oversized frames,
+unknown message ids, spoofed senders, commands for other targets, valid frames carrying
+NaN/±inf or absurd values (1e9 m), fixes stamped in the past or the far future,
+unsupported messages.
+
+Where the inputs go. The fuzz's datagrams at the radio port come from another transmitter
+than the station's paired radio: the vehicle's radio judges them on their own ledger
+(``modem_up_unpaired``) after their own airtime at the modem's baud, and what their
+transmitter's buffer (`[modem] tx_buffer_bytes`) cannot hold is dropped there
+(``links.modem_up_unpaired.overflow``) — 50 000 of them offer ~65 kB/s, 11× what 57 600 baud
+carries. The GCS port's are judged by the station *before* the modem (`groundstation.ingress`:
+the vehicle's own checks) and what passes goes up through the station's modem sender, within
+the GCS's share of the modem (`groundstation.uplink_scheduler`).
 
 Then it checks, from `summary.json`:
-* the aircraft still hovered (`hover` figures within `HOVER_BOUNDS`);
-* the counters add up: every datagram that entered the vehicle's modem model was judged
-  once (``ingress.modem_up.inputs == links.modem_up.delivered``), nothing was lost on the
-  loopback (``links.modem_up.sent`` = fuzz + the station's uplink), the station judged
-  every GCS datagram (``ingress.gcs.inputs`` = fuzz sent there), and
-  hostile sent = Σ rejected{modem_up.*, gcs.*} + inputs valid by chance
-  (accepted at the vehicle beyond the station's own messages).
+* the aircraft still hovered (`hover` figures within `HOVER_BOUNDS`, the issue's acceptance);
+* every input is accounted for: radio-port inputs = judged at ``modem_up_unpaired``
+  (= its link's deliveries) + dropped at its transmitter's buffer + dropped by the kernel
+  (a stalled process); GCS-port inputs = judged at ``gcs``, and every admitted frame was
+  forwarded, dropped by the station's sender (counted per cause) or still queued; every
+  forwarded frame was judged by the vehicle (``modem_up``) and **none** was refused there
+  (``rejected{modem_up.*}`` = 0: nothing the vehicle would refuse crossed the modem);
+  the station's own datagrams all reached the vehicle's modem model;
+* no handler raised (``uplink_internal_errors`` = 0).
 
-The modem runs at `FUZZ_MODEM_BAUD` (override with --set modem.baud=…): at the paper's
-57 600 baud 100 000 datagrams would queue for ~10 minutes — a flood jams a serial radio
-whatever the parser does; the fuzz tests the parsers and checks, not the bandwidth.
+`FAST_MODEM_BAUD` (2 Mbaud, `--set modem.baud=2000000`) is the case where the radio port's
+flood fits the wire: every input there reaches the parser.
 """
 
 from __future__ import annotations
@@ -45,8 +57,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from protocol.rejections import total_for
 
-FUZZ_MODEM_BAUD = 2_000_000.0
-HOVER_BOUNDS = {"rms_xy_m": 0.05, "rms_z_m": 0.05, "max_tilt_deg": 10.0}
+FAST_MODEM_BAUD = 2_000_000.0
+HOVER_BOUNDS = {"rms_xy_m": 0.03, "rms_z_m": 0.03, "max_tilt_deg": 5.0}
 NAN, INF = math.nan, math.inf
 FUZZ_SYSID, FUZZ_COMPID = 255, 191  # a GCS-looking sender (not the station's 255/190)
 VEHICLE = 1
@@ -242,7 +254,7 @@ def run_fuzz(n_inputs: int, duration_s: float, out: Path, seed: int = 0,
     ports: dict[str, int] = {}
     result: dict = {}
     settle = min(10.0, max(2.0, duration_s - 4.0))  # hover figures on the last ≥ 4 s
-    ov = [f"modem.baud={FUZZ_MODEM_BAUD}", f"session.duration_s={duration_s}",
+    ov = [f"session.duration_s={duration_s}",
           f"session.settle_window_s={settle}"] + list(overrides or [])
 
     def session() -> None:
@@ -289,7 +301,21 @@ def run_fuzz(n_inputs: int, duration_s: float, out: Path, seed: int = 0,
     radio_sock.close()
     if "error" in result:
         raise RuntimeError(f"session failed under fuzz: {result['error']}")
-    return check(result["summary"], sent, cats, span, gen_s, bool(signing_key))
+    fig = check(result["summary"], sent, cats, span, gen_s, bool(signing_key))
+    fig["fix_latency_ms"] = fix_latency(out)
+    return fig
+
+
+def fix_latency(out: Path) -> dict:
+    """Exposure → MCU2 of the fixes used (timing.json end_to_end_ms): the total to the PWM
+    write and the modem stage, {n, p50, p99, max} in ms."""
+    try:
+        e2e = json.loads((out / "timing.json").read_text())["end_to_end_ms"]
+    except (OSError, ValueError, KeyError):
+        return {}
+    pick = ("n", "p50", "p99", "max")
+    return {"total": {k: e2e["total"].get(k) for k in pick},
+            "modem": {k: e2e["stages"].get("modem", {}).get(k) for k in pick}}
 
 
 def _drain(sock: socket.socket, stop: threading.Event) -> None:
@@ -303,23 +329,36 @@ def _drain(sock: socket.socket, stop: threading.Event) -> None:
             return
 
 
+def _ledger(ing: dict, name: str) -> dict:
+    return {"inputs": 0, "accepted": 0, "rejected": 0, **ing.get(name, {})}
+
+
 def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
           gen_s: float, signing: bool) -> dict:
     """The fuzz figures and whether each check passed (see the module docstring)."""
     rej = summary.get("rejected", {})
     ing = summary.get("ingress", {})
     gs = summary.get("groundstation", {})
-    link = summary["links"]["modem_up"]
+    links = summary["links"]
+    paired = links["modem_up"]
+    other = {"sent": 0, "delivered": 0, "lost": 0, "overflow": 0,
+             **links.get("modem_up_unpaired", {})}
+    up_classes = ((summary.get("modem") or {}).get("up") or {}).get("classes", {})
+    gcs_q = up_classes.get("gcs", {})
+    own_sent = sum(up_classes.get(c, {}).get("sent", 0) for c in ("position_fix", "station"))
     hover = summary["hover"]
-    legit_sent = gs.get("uplink_datagrams", 0)
-    forwarded = ing.get("gcs", {}).get("accepted", 0)
-    legit_own = legit_sent - forwarded
-    chance = ing["modem_up"]["accepted"] - legit_own
+    station_sent = gs.get("uplink_datagrams", 0)
+    up, unp, gcs = (_ledger(ing, n) for n in ("modem_up", "modem_up_unpaired", "gcs"))
+    # GCS-port frames the station admitted: forwarded, dropped by its sender, still queued.
+    gcs_dropped = sum(gcs_q.get("dropped", {}).values()) + gcs_q.get("queued_at_end", 0)
+    forwarded = gcs_q.get("sent", 0)
+    chance_gcs = up["accepted"] - own_sent  # forwarded frames the vehicle took
+    chance_radio = unp["accepted"]
     hostile = sent["radio"] + sent["gcs"]
-    rejected_hostile = total_for(rej, "modem_up") + total_for(rej, "gcs")
-    # Datagrams the kernel dropped before the vehicle read them (a stalled process with a
-    # full socket buffer): never judged, so counted apart.
-    dropped = sent["radio"] + legit_sent - link["sent"]
+    # Datagrams the kernel dropped before a process read them (a stalled process with a full
+    # socket buffer): never judged, so counted apart — the fuzz's at the radio port and the
+    # station's own uplink (the GCS port is checked exactly below).
+    dropped = (sent["radio"] - other["sent"]) + (station_sent - paired["sent"])
     starved = [e["cause"] for e in summary.get("events", [])
                if e.get("cause") in ("imu_stale", "modem_lost")]
     # A process stalled long enough for its socket buffer to overflow (kernel drops) or for
@@ -328,17 +367,34 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
     checks = {
         "hover": all(hover.get(k) is not None and hover[k] <= v
                      for k, v in HOVER_BOUNDS.items()),
-        "every_uplink_judged": ing["modem_up"]["inputs"] == link["delivered"],
-        "every_gcs_input_judged": ing.get("gcs", {}).get("inputs", 0) == sent["gcs"],
-        "hostile_adds_up": hostile == rejected_hostile + chance + dropped,
+        "every_uplink_judged": up["inputs"] == paired["delivered"]
+        and unp["inputs"] == other["delivered"],
+        "every_gcs_input_judged": gcs["inputs"] == sent["gcs"],
+        "every_admitted_gcs_frame_accounted": gcs_q.get("offered", 0) == gcs["accepted"]
+        and gcs["accepted"] == forwarded + gcs_dropped,
+        "nothing_refused_crossed_the_modem": total_for(rej, "modem_up") == 0
+        and up["inputs"] == own_sent + forwarded,
+        "hostile_adds_up": hostile == (unp["inputs"] + other["lost"] + gcs["inputs"]
+                                       + (sent["radio"] - other["sent"])),
         "no_internal_errors": summary["counters"].get("uplink_internal_errors", 0) == 0,
     }
     exp_radio, free_radio = expected_causes(cats["radio"], signing)
     return {
+        "modem_capacity_Bps": ((summary.get("modem") or {}).get("down") or {}).get(
+            "capacity_Bps"),
         "inputs_sent": dict(sent), "hostile_total": hostile,
         "send_span_s": span_s, "inputs_per_s": hostile / span_s if span_s > 0 else 0.0,
         "generate_inputs_per_s": hostile / gen_s if gen_s > 0 else 0.0,
-        "rejected": rej, "valid_by_chance": chance, "legit_uplink": legit_own,
+        "rejected": rej, "valid_by_chance": chance_gcs + chance_radio,
+        "valid_by_chance_gcs": chance_gcs, "valid_by_chance_radio": chance_radio,
+        "legit_uplink": own_sent,
+        "radio_port": {"judged": unp["inputs"], "transmitter_overflow": other["overflow"],
+                       "kernel_dropped": sent["radio"] - other["sent"]},
+        "gcs_port": {"judged": gcs["inputs"], "admitted": gcs["accepted"],
+                     "forwarded": forwarded, "dropped_by_sender": gcs_dropped},
+        "uplink_classes": {n: {k: c.get(k) for k in ("offered", "sent", "dropped",
+                                                      "queue_delay_ms")}
+                           for n, c in up_classes.items()},
         "expected_radio_causes": dict(exp_radio), "radio_random_inputs": free_radio,
         "hover": {k: hover.get(k) for k in ("settle_time_s", "rms_xy_m", "rms_z_m",
                                             "max_tilt_deg", "final_position_m")},

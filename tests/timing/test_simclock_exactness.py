@@ -207,8 +207,12 @@ def check_fifo_link(link: Link, replay_jitter: bool) -> int:
 def test_modem_downlink_delivers_each_message_at_its_modelled_time_with_jitter(ideal) -> None:
     down = ideal.links["modem_down"]
     n = check_fifo_link(down, replay_jitter=True)
-    queued = sum(r.tx_start_us > r.send_us for r in down.records)
-    assert n > IDEAL_S * 15 and queued > 0  # telemetry bursts did queue behind each other
+    # Telemetry bursts queue in the radio's transmit queue (firmware_sim/downlink_scheduler),
+    # which starts each frame when the wire is free: the link model never queues them again.
+    queued_in_link = sum(r.tx_start_us > r.send_us for r in down.records)
+    waited = [c["queue_delay_ms"]["max"] or 0.0
+              for c in ideal.vehicle.downlink_queue.report()["classes"].values()]
+    assert n > IDEAL_S * 15 and queued_in_link == 0 and max(waited) > 0
     # The jitter really was there (the check above could not pass by accident).
     extra = np.array([r.deliver_us - r.tx_end_us - down.config.propagation_us
                       for r in down.records])
