@@ -53,12 +53,15 @@ class UplinkParams:
     gcs_burst_bytes  the bucket's depth: how much GCS traffic may go at once after a quiet
                      spell (≥ 280, one MAVLink 2 frame of the largest size, signed)
     gcs_queue_frames GCS frames that may wait for the wire; one more is dropped (counted)
+    gcs_max_wait_ms  a GCS frame that could not start within this is dropped (counted): a
+                     command that old has been retried or given up by the GCS
     station_queue_frames  the station's own HEARTBEAT/TIMESYNC frames that may wait
     """
 
     gcs_share: float = 0.25
     gcs_burst_bytes: int = 560
     gcs_queue_frames: int = 32
+    gcs_max_wait_ms: float = 2000.0
     station_queue_frames: int = 8
 
     def __post_init__(self) -> None:
@@ -67,5 +70,7 @@ class UplinkParams:
         if self.gcs_burst_bytes < 280:
             raise ValueError("gcs_burst_bytes must be ≥ 280 (one signed MAVLink 2 frame of "
                              "the largest size)")
+        if not self.gcs_max_wait_ms > 0:
+            raise ValueError("gcs_max_wait_ms must be > 0")
         if self.gcs_queue_frames < 1 or self.station_queue_frames < 1:
             raise ValueError("gcs_queue_frames and station_queue_frames must be ≥ 1")

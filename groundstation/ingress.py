@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from protocol import signing as mavsign
 from protocol.mavlink_endpoint import MavlinkEndpoint
-from protocol.modem_traffic import VEHICLE_COMPIDS, VEHICLE_SYSID
+from protocol.modem_traffic import VEHICLE_COMPIDS, VEHICLE_SYSID, gcs_key
 from protocol.plausibility import (
     PlausibilityLimits,
     check_downlink,
@@ -71,9 +71,11 @@ class StationIngress:
         return good
 
     def gcs_frames(self, datagram: bytes, session_us: int | None,
-                   delay_us: Callable[[bytes], int]) -> list[tuple[bytes, int | None]]:
+                   delay_us: Callable[[bytes], int]
+                   ) -> list[tuple[bytes, int | None, tuple | None]]:
         """The frames of one GCS datagram the vehicle would take, each as received, with the
-        latest session time it may *start* on the modem (None: any time).
+        latest session time it may *start* on the modem (None: any time) and its
+        newest-wins key in the modem sender (`protocol.modem_traffic.gcs_key`).
 
         `session_us`: the session time now (None: not known yet); `delay_us(frame)`: the
         modem's fastest send → arrival for that frame (serialisation + propagation) — the
@@ -95,7 +97,7 @@ class StationIngress:
                 continue
             self.gcs.accept()
             fresh = fresh_until_us(m, self.limits)
-            out.append((frame, None if fresh is None else fresh - delay))
+            out.append((frame, None if fresh is None else fresh - delay, gcs_key(m)))
         return out
 
     def report(self) -> dict:

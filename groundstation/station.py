@@ -141,11 +141,11 @@ class GroundStation:
         prop = self.modem.propagation_us
         admitted = self.ingress.gcs_frames(datagram, session_us,
                                            lambda f: self.uplink.airtime_us(f) + prop)
-        for frame, latest_start in admitted:
+        for frame, latest_start, key in admitted:
             expires = None
             if latest_start is not None and session_us is not None:
                 expires = t_us + (latest_start - session_us)
-            self.uplink.offer_gcs(t_us, frame, expires)
+            self.uplink.offer_gcs(t_us, frame, key, expires)
         return len(admitted)
 
     def on_downlink(self, frame: bytes) -> None:

@@ -9,7 +9,11 @@ three classes (`protocol.modem_traffic.UPLINK_CLASSES`), served in this order:
 2. ``station`` — the station's own HEARTBEAT and TIMESYNC (about 1 % of the link).
 3. ``gcs`` — every frame forwarded from the GCS port, in the order the GCS sent it (a signed
    stream must stay in order: the vehicle refuses an older signature as a replay), through a
-   token bucket of `[uplink] gcs_share` of the modem's bytes/s, in a bounded queue.
+   token bucket of `[uplink] gcs_share` of the modem's bytes/s, in a bounded queue
+   (`gcs_queue_frames`; a frame that waited `gcs_max_wait_ms` is dropped). A frame that only
+   repeats or replaces a queued one (`protocol.modem_traffic.gcs_key`: a command's retry, a
+   parameter's newer value, a sender's newer HEARTBEAT) supersedes it, so a GCS that
+   repeats itself cannot fill the queue with copies.
 
 A frame on the wire is never preempted, so a fix waits at most one frame's serialisation
 behind lower-class traffic (≤ 280 bytes: 4.9 ms at 57 600 baud, 29 ms at 9 600). The sender
@@ -52,17 +56,24 @@ class UplinkScheduler:
         self.sender = ModemSender(modem, (
             TrafficClass("position_fix", 1, newest_wins=True),
             TrafficClass("station", p.station_queue_frames),
-            TrafficClass("gcs", p.gcs_queue_frames, bucket="gcs" if buckets else None),
+            TrafficClass("gcs", p.gcs_queue_frames, newest_wins=True,
+                         bucket="gcs" if buckets else None),
         ), buckets)
 
     def offer_own(self, t_us: int, frame: bytes, msg_type: str) -> None:
         """One of the station's own frames (a fix, its HEARTBEAT, a TIMESYNC request)."""
         self.sender.offer(t_us, frame, uplink_class(msg_type, from_gcs=False), key=msg_type)
 
-    def offer_gcs(self, t_us: int, frame: bytes, expires_us: int | None = None) -> None:
-        """A frame admitted from the GCS port; `expires_us`: the latest start at which the
-        vehicle would still take it (a time-stamped message), None: no limit."""
-        self.sender.offer(t_us, frame, uplink_class("", from_gcs=True), expires_us=expires_us)
+    def offer_gcs(self, t_us: int, frame: bytes, key: Any = None,
+                  expires_us: int | None = None) -> None:
+        """A frame admitted from the GCS port; `key`: `protocol.modem_traffic.gcs_key` (None:
+        never superseded); `expires_us`: the latest start at which the vehicle would still
+        take it (a time-stamped message) — at most `gcs_max_wait_ms` from now."""
+        latest = t_us + int(round(self.params.gcs_max_wait_ms * 1000))
+        if expires_us is not None:
+            latest = min(latest, expires_us)
+        self.sender.offer(t_us, frame, uplink_class("", from_gcs=True), key=key,
+                          expires_us=latest)
 
     def advance(self, t_us: int) -> None:
         self.sender.advance(t_us)

@@ -12,8 +12,10 @@ frame starts next:
 
 Per class: a bound on queued frames (a frame offered to a full queue is dropped and counted,
 ``queue_full``), optionally *newest wins* (a queued, not yet started frame with the same key is
-dropped when a newer one is offered, ``superseded`` — never sent late), and per frame an
-optional expiry (a frame that could not start by then is dropped, ``expired``).
+dropped when a newer one is offered, ``superseded`` — never sent late; a frame without a key,
+None, supersedes nothing; the order of the others is kept), and per frame an
+optional expiry (a frame whose turn comes after it is dropped then, ``expired``). A frame
+larger than its class's bucket could never start (``too_large``).
 
 The sender is a pure function of what is offered when: it has no clock and no thread. A host
 calls `offer(t, …)` and `advance(t)` with its own times (session µs on `SimClock`, the host
@@ -33,7 +35,7 @@ from protocol.scheduler import PRIO_DELIVERY
 from protocol.stats import IntHistogram, dist_from_hist
 from protocol.token_bucket import TokenBucket
 
-DROP_CAUSES = ("superseded", "queue_full", "expired")
+DROP_CAUSES = ("superseded", "queue_full", "expired", "too_large")
 
 
 @dataclass(frozen=True)
@@ -42,7 +44,7 @@ class TrafficClass:
 
     name: str
     queue_frames: int  # at most this many frames wait (not counting the one on the wire)
-    newest_wins: bool = False  # a newer frame with the same key drops a queued older one
+    newest_wins: bool = False  # a newer frame with the same key (not None) drops an older
     bucket: str | None = None  # name of the TokenBucket this class's bytes come from
 
     def __post_init__(self) -> None:
@@ -119,11 +121,13 @@ class ModemSender:
         st.offered += 1
         st.offered_bytes += n
         q = self._queues[i]
-        if c.newest_wins:
+        if c.newest_wins and key is not None:
             for old in [e for e in q if e.key == key]:
                 q.remove(old)
                 self._drop(st, "superseded", len(old.frame))
-        if len(q) >= c.queue_frames:
+        if c.bucket is not None and n > self.buckets[c.bucket].burst_bytes:
+            self._drop(st, "too_large", n)
+        elif len(q) >= c.queue_frames:
             self._drop(st, "queue_full", n)
         else:
             q.append(_Queued(t_us, frame, key, expires_us))
@@ -139,7 +143,8 @@ class ModemSender:
         return out
 
     def next_release_us(self) -> int | None:
-        """When the next queued frame starts if nothing else is offered (None: queue empty)."""
+        """When the next queued frame starts if nothing else is offered (None: queue empty;
+        the frame whose turn that is may turn out expired: then nothing starts then)."""
         nxt = self._next()
         return None if nxt is None else nxt[0]
 
@@ -151,29 +156,25 @@ class ModemSender:
         st.dropped[cause] += 1
         st.dropped_bytes += nbytes
 
-    def _start_of(self, i: int, e: _Queued, wire_free: int) -> int | None:
+    def _start_of(self, i: int, e: _Queued, wire_free: int) -> int:
         t = max(wire_free, e.t_us)
         b = self.classes[i].bucket
         if b is None:
             return t
-        return self.buckets[b].ready_us(t, len(e.frame))
+        ready = self.buckets[b].ready_us(t, len(e.frame))
+        assert ready is not None  # frames larger than the bucket were refused by `offer`
+        return ready
 
     def _next(self) -> tuple[int, int] | None:
-        """(start µs, class index) of the frame that starts next, dropping heads that have
-        expired by the time they could start."""
+        """(start µs, class index) of the head whose turn on the wire comes next: the
+        earliest start, and at one instant the highest-priority class."""
         wire_free = max(self.busy_until_us, self.now_us)
         best: tuple[int, int] | None = None
         for i, q in enumerate(self._queues):
-            while q:
+            if q:
                 start = self._start_of(i, q[0], wire_free)
-                e = q[0]
-                if start is None or (e.expires_us is not None and start > e.expires_us):
-                    q.popleft()
-                    self._drop(self.stats[self.classes[i].name], "expired", len(e.frame))
-                    continue
                 if best is None or start < best[0]:
                     best = (start, i)
-                break
         return best
 
     def _run(self, until_us: int, inclusive: bool) -> None:
@@ -185,6 +186,9 @@ class ModemSender:
             e = self._queues[i].popleft()
             c = self.classes[i]
             n = len(e.frame)
+            if e.expires_us is not None and start > e.expires_us:
+                self._drop(self.stats[c.name], "expired", n)  # its turn came too late
+                continue
             if c.bucket is not None:
                 self.buckets[c.bucket].take(start, n)
             self.busy_until_us = start + self.wire.serialisation_us(n)

@@ -9,6 +9,8 @@ frame) is added to this set and to `protocol.plausibility.UPLINK_TYPES`, nothing
 
 from __future__ import annotations
 
+from typing import Any
+
 # The vehicle's MAVLink addresses: system 1; MCU1 (attitude/altitude, the autopilot) is
 # component 1, MCU2 (lateral loop, owner of the radio) component 2.
 VEHICLE_SYSID = 1
@@ -22,7 +24,8 @@ POSITION_FIX_TYPES = frozenset({"VISION_POSITION_ESTIMATE", "LANDING_TARGET"})
 
 #: Uplink classes, highest priority first (`groundstation.uplink_scheduler`):
 #: the station's own fixes (newest wins), its own other traffic (HEARTBEAT, TIMESYNC), and
-#: everything forwarded from the GCS port (one FIFO within the GCS's share of the modem).
+#: everything forwarded from the GCS port (one FIFO within the GCS's share of the modem,
+#: where a frame that only repeats or replaces a queued one supersedes it: `gcs_key`).
 UPLINK_CLASSES = ("position_fix", "station", "gcs")
 
 
@@ -32,6 +35,38 @@ def uplink_class(msg_type: str, from_gcs: bool) -> str:
     if from_gcs:
         return "gcs"
     return "position_fix" if msg_type in POSITION_FIX_TYPES else "station"
+
+
+def gcs_key(msg: Any) -> tuple | None:
+    """What a GCS frame *means*, for newest-wins in the GCS queue: a newer frame with the same
+    key makes a queued older one pointless, so the older one is dropped (``superseded``)
+    rather than sent late. None: the frame stands for itself (it is never superseded).
+
+    HEARTBEAT: one per sender. PARAM_SET: the newest value of one parameter (the vehicle ends
+    with the same value). PARAM_REQUEST_LIST / _READ: a repeated request. COMMAND_LONG: an
+    exact retry (same command, target and parameters; only `confirmation` differs).
+    SET_POSITION_TARGET_LOCAL_NED and a GCS's own position fix: the latest of a stream.
+    """
+    kind = msg.get_type()
+    src = (msg.get_srcSystem(), msg.get_srcComponent())
+    if kind == "HEARTBEAT":
+        return (kind, src)
+    if kind == "PARAM_SET":
+        return (kind, msg.target_system, msg.target_component, str(msg.param_id))
+    if kind == "PARAM_REQUEST_LIST":
+        return (kind, src, msg.target_system, msg.target_component)
+    if kind == "PARAM_REQUEST_READ":
+        return (kind, src, msg.target_system, msg.target_component, str(msg.param_id),
+                msg.param_index)
+    if kind == "COMMAND_LONG":
+        params = tuple(float(getattr(msg, f"param{i}")) for i in range(1, 8))
+        return (kind, src, msg.target_system, msg.target_component, msg.command,
+                tuple("nan" if p != p else p for p in params))  # NaN == NaN here
+    if kind == "SET_POSITION_TARGET_LOCAL_NED":
+        return (kind, src, msg.target_system, msg.target_component)
+    if kind in POSITION_FIX_TYPES:
+        return (kind, src)
+    return None
 
 
 # -- downlink (MCU1/MCU2 → ground) ------------------------------------------------------------
