@@ -80,13 +80,42 @@ def tables(summary: dict, timing: dict) -> list[Table]:
     d = e2e["total"]
     t3.add_row("[bold]total[/bold]", str(d["n"]), _f(d["mean"]), _f(d["p50"]), _f(d["p99"]),
                _f(d["max"]))
+    t5 = modem_table(summary.get("modem") or timing.get("modem"))
     t4 = Table(title="computers' clocks")
     for c in ("computer", "offset µs", "drift ppm (configured)", "drift ppm (measured)"):
         t4.add_column(c, justify="right" if c != "computer" else "left")
     for name, c in timing["computers"].items():
         t4.add_row(name, str(c["configured_offset_us"]), _f(c["configured_drift_ppm"], ".1f"),
                    _f(c["measured_drift_ppm"], ".1f"))
-    return [t0, t1, t2, t3, t4]
+    return [t0, t1, t2, t3] + ([t5] if t5 is not None else []) + [t4]
+
+
+def modem_table(modem: dict | None) -> Table | None:
+    """The modem's transmit queues per class (summary.json ``modem``), None if absent."""
+    if not modem:
+        return None
+    plan = modem.get("telemetry_plan") or {}
+    cap = plan.get("capacity_Bps")
+    cap_txt = f"{cap:.0f} bytes/s each way" if cap else "speed not modelled"
+    load = plan.get("telemetry_load")
+    t = Table(title=f"modem queues ({cap_txt}; telemetry ≤ "
+              f"{_f(plan.get('telemetry_Bps_worst_case'), '.0f')} bytes/s"
+              + (f" = {load * 100:.0f} %" if load is not None else "") + ")")
+    for c in ("queue", "offered", "sent", "dropped", "left", "wait p50 ms", "p99 ms"):
+        t.add_column(c, justify="left" if c in ("queue", "dropped") else "right")
+    for direction in ("up", "down"):
+        rep = modem.get(direction)
+        if not rep:
+            continue
+        for name, c in rep["classes"].items():
+            dropped = c["dropped"]
+            d = c["queue_delay_ms"]
+            why = ", ".join(f"{k} {v}" for k, v in dropped.items() if v)
+            t.add_row(f"{direction} {name}", f"{c['offered']} · {c['offered_bytes']} B",
+                      f"{c['sent']} · {c['sent_bytes']} B",
+                      f"{sum(dropped.values())}" + (f" ({why})" if why else ""),
+                      str(c["queued_at_end"]), _f(d["p50"], ".1f"), _f(d["p99"], ".1f"))
+    return t
 
 
 def plots(dir_: Path) -> list[Path]:

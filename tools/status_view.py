@@ -20,6 +20,17 @@ def _fmt_vec(v: list[float] | None, scale: float = 1.0, unit: str = "") -> str:
     return "(" + ", ".join(f"{x * scale:+.3f}" for x in v) + f"){unit}"
 
 
+def _modem_load(m: dict | None) -> str:
+    """Share of the modem's capacity used each way over the last half second, what waits in
+    the station's modem sender and what it has dropped (groundstation/uplink_scheduler)."""
+    if not m or "up" not in m:
+        return "—"
+    queued = m.get("queued") or {}
+    waiting = ", ".join(f"{k} {v}" for k, v in queued.items() if v) or "nothing"
+    return (f"up {m['up'] * 100:3.0f} %, down {m['down'] * 100:3.0f} % of capacity; "
+            f"waiting: {waiting}; dropped {m.get('dropped', 0)}")
+
+
 def read_status(path: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
@@ -28,7 +39,8 @@ def read_status(path: Path) -> dict | None:
 
 
 def render(status: dict | None, mode: str, duration_s: float, signing: bool = False) -> Table:
-    """One table: session, link quality, rates, latency, position, attitude, armed state."""
+    """One table: session, link quality and the modem's load, rates, latency, position,
+    attitude, armed state."""
     t = Table(title=f"octo-sitl {mode} session", show_header=False, expand=False)
     t.add_column("what", style="bold")
     t.add_column("value")
@@ -51,6 +63,7 @@ def render(status: dict | None, mode: str, duration_s: float, signing: bool = Fa
               f"{status.get('downlink_lost', 0)} lost, "
               f"{status.get('downlink_bad_frames', 0)} bad")
     t.add_row("uplink", f"{status.get('uplink_datagrams', 0)} datagrams")
+    t.add_row("modem load", _modem_load(status.get("modem")))
     t.add_row("GCS port", f"{status.get('gcs_out', 0)} out, {status.get('gcs_in', 0)} in")
     pwm = status.get("servo_pwm") or []
     t.add_row("PWM M1..M8", " ".join(str(p) for p in pwm) if pwm else "—")

@@ -27,8 +27,25 @@ def test_report_prints_the_tables(session_dir):
                        cwd=ROOT, capture_output=True, text=True, timeout=120,
                        env={"COLUMNS": "200", "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0, r.stderr
-    for word in ("attitude_loop", "lateral_loop", "modem_up", "capture_usb", "total", "mcu1"):
+    for word in ("attitude_loop", "lateral_loop", "modem_up", "capture_usb", "total", "mcu1",
+                 "modem queues", "up position_fix", "up gcs", "down telemetry",
+                 "down replies"):
         assert word in r.stdout, word
+
+
+def test_status_view_shows_the_modem_load() -> None:
+    from rich.console import Console
+
+    from tools.status_view import render
+
+    status = {"wall_s": 3.0, "frames": 50, "located": 50,
+              "modem": {"up": 0.156, "down": 0.12, "queued": {"position_fix": 0, "gcs": 4},
+                        "dropped": 7}}
+    con = Console(width=200, record=True)
+    con.print(render(status, "realtime", 10.0, signing=True))
+    text = con.export_text()
+    assert "modem load" in text and "up  16 %" in text and "gcs 4" in text \
+        and "dropped 7" in text
 
 
 def test_plots_are_written_and_non_empty(session_dir):
