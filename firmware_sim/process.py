@@ -116,6 +116,21 @@ class VehicleProcess:
         while (d := self.rx.read_datagram()) is not None:  # type: ignore[attr-defined]
             self.vehicle.radio_receive(self.clock.now_us(), d, self._paired())
 
+    def drain_after_end(self, timeout_s: float = 2.0) -> dict[str, int]:
+        """After END: wait until the station has closed the video stream (it sends nothing
+        after that), then count the uplink datagrams still in the radio's socket."""
+        assert self.video is not None
+        self.video.settimeout(timeout_s)
+        try:
+            while self.video.recv(1 << 16):
+                pass
+        except OSError:
+            pass
+        out = {"paired": 0, "unpaired": 0}
+        while self.rx.read_datagram() is not None:  # type: ignore[attr-defined]
+            out["paired" if self._paired() else "unpaired"] += 1
+        return out
+
     def start_camera_process(self) -> None:
         """Realtime: render in a separate process (firmware_sim.render_worker)."""
         assert self.video is not None
@@ -209,15 +224,20 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
         if vp.camera is not None:
             camera_stats = vp.camera.close()
             vp.frames_sent = int(camera_stats.get("frames_sent", 0))
+        after_end = {"paired": 0, "unpaired": 0}
         if vp.video is not None:
             try:
                 vp.video.sendall(encode_end())
+                after_end = vp.drain_after_end()
             except OSError:
                 pass
             vp.video.close()
         vp.vehicle.close()
     summary = summary_fn(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0)
     summary["frames_sent"] = vp.frames_sent
+    # Uplink datagrams that reached the radio's socket after the session's end (never in
+    # the modem model): what was in flight, not lost — for the fuzz's accounting.
+    summary["counters"]["radio_after_end"] = after_end
     if vp.camera is not None:
         summary["camera_process"] = vp.camera.stats
     if isinstance(vp.clock, WallClock):

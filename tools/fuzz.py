@@ -357,8 +357,12 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
     hostile = sent["radio"] + sent["gcs"]
     # Datagrams the kernel dropped before a process read them (a stalled process with a full
     # socket buffer): never judged, so counted apart — the fuzz's at the radio port and the
-    # station's own uplink (the GCS port is checked exactly below).
-    dropped = (sent["radio"] - other["sent"]) + (station_sent - paired["sent"])
+    # station's own uplink (the GCS port is checked exactly below). What reached the radio's
+    # socket after the session's end was in flight, not dropped.
+    after = {"paired": 0, "unpaired": 0,
+             **summary["counters"].get("radio_after_end", {})}
+    radio_dropped = sent["radio"] - other["sent"] - after["unpaired"]
+    dropped = radio_dropped + (station_sent - paired["sent"] - after["paired"])
     starved = [e["cause"] for e in summary.get("events", [])
                if e.get("cause") in ("imu_stale", "modem_lost")]
     # A process stalled long enough for its socket buffer to overflow (kernel drops) or for
@@ -375,7 +379,7 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
         "nothing_refused_crossed_the_modem": total_for(rej, "modem_up") == 0
         and up["inputs"] == own_sent + forwarded,
         "hostile_adds_up": hostile == (unp["inputs"] + other["lost"] + gcs["inputs"]
-                                       + (sent["radio"] - other["sent"])),
+                                       + after["unpaired"] + radio_dropped),
         "no_internal_errors": summary["counters"].get("uplink_internal_errors", 0) == 0,
     }
     exp_radio, free_radio = expected_causes(cats["radio"], signing)
@@ -389,7 +393,8 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
         "valid_by_chance_gcs": chance_gcs, "valid_by_chance_radio": chance_radio,
         "legit_uplink": own_sent,
         "radio_port": {"judged": unp["inputs"], "transmitter_overflow": other["overflow"],
-                       "kernel_dropped": sent["radio"] - other["sent"]},
+                       "kernel_dropped": radio_dropped, "after_end": after["unpaired"]},
+        "station_uplink_after_end": after["paired"],
         "gcs_port": {"judged": gcs["inputs"], "admitted": gcs["accepted"],
                      "forwarded": forwarded, "dropped_by_sender": gcs_dropped},
         "uplink_classes": {n: {k: c.get(k) for k in ("offered", "sent", "dropped",
