@@ -16,7 +16,9 @@ three classes (`protocol.modem_traffic.UPLINK_CLASSES`), served in this order:
    repeats itself cannot fill the queue with copies.
 
 A frame on the wire is never preempted, so a fix waits at most one frame's serialisation
-behind lower-class traffic (≤ 280 bytes: 4.9 ms at 57 600 baud, 29 ms at 9 600). The sender
+behind lower-class traffic: a COMMAND_LONG (45 bytes) is 7.8 ms at 57 600 baud and 47 ms at
+9 600; the largest frame a GCS gets admitted, a signed VISION_POSITION_ESTIMATE with its full
+covariance (142 bytes), 24.7 ms and 148 ms (docs/modem.md). The sender
 knows the wire's baud and releases each frame when the wire would be free, so the vehicle's
 modem model (`protocol.link.Link`, same serialisation formula) finds it idle: the queueing
 happens here, where the classes are known, and nowhere else.
