@@ -22,7 +22,17 @@ from protocol.plausibility import PlausibilityLimits
 from protocol.records import AltitudeEstimate, ImuSample, LateralCommand
 from protocol.rejections import IngressLedger, Rejected
 from protocol.transports import InMemoryPair
-from protocol.video_link import VideoFrame, VideoStreamDecoder, encode_end, encode_frame
+from protocol.video_link import (
+    Done,
+    Tick,
+    VideoFrame,
+    VideoStreamDecoder,
+    encode_done,
+    encode_end,
+    encode_frame,
+    encode_tick,
+    read_record,
+)
 
 FAST = settings(max_examples=200, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow])
@@ -164,3 +174,25 @@ def test_video_decoder_refuses_frames_out_of_order_and_of_the_wrong_size() -> No
                     + encode_frame(3, 6000, 6000, big, big) + _video_frame(4, 7000))
     assert [r.seq for r in recs] == [1, 4]
     assert dec.ledger.rejected == {"stale_timestamp": 1, "bad_frame": 1}
+
+
+def test_lockstep_records_round_trip_and_resync() -> None:
+    """DONE (start times of each datagram, next wake-up) and TICK (session time) — the
+    lockstep exchange with the station's modem sender — through both readers."""
+    import socket
+
+    stream = (encode_done(7, [1_000, 9_334, 13_000], 20_000) + encode_tick(8, 20_000)
+              + encode_done(8, [], None) + encode_end())
+    dec = VideoStreamDecoder()
+    recs = []
+    for i in range(0, len(stream), 5):
+        recs += dec.feed(stream[i:i + 5])
+    want = [Done(7, (1_000, 9_334, 13_000), 20_000), Tick(8, 20_000), Done(8, (), None), None]
+    assert recs == want and dec.ledger.rejected_total == 0
+    a, b = socket.socketpair()
+    with a, b:
+        a.sendall(stream)
+        assert [read_record(b) for _ in range(4)] == want
+    # A TICK before session time 0 is refused and counted; the decoder carries on.
+    recs = dec.feed(encode_tick(9, -5) + encode_end())
+    assert recs == [None] and dec.ledger.rejected == {"out_of_range": 1}

@@ -86,6 +86,21 @@ def test_udp_preserves_datagrams_and_replies_to_last_sender() -> None:
         assert client.read() == b""
 
 
+def test_udpout_can_send_from_a_fixed_source_that_the_receiver_sees() -> None:
+    """`udpout:H:P?bind=H:Q`: a paired radio's fixed source address (issue 12)."""
+    src = free_udp_port()
+    with open_transport("udpin:127.0.0.1:0") as server:
+        port = server.local_address[1]  # type: ignore[attr-defined]
+        with open_transport(f"udpout:127.0.0.1:{port}?bind=127.0.0.1:{src}") as client, \
+                open_transport(f"udpout:127.0.0.1:{port}") as other:
+            client.write(b"paired")
+            assert poll_until(server.read_datagram) == b"paired"
+            assert server.last_sender == ("127.0.0.1", src)  # type: ignore[attr-defined]
+            other.write(b"someone else")
+            assert poll_until(server.read_datagram) == b"someone else"
+            assert server.last_sender != ("127.0.0.1", src)  # type: ignore[attr-defined]
+
+
 def test_udp_read_splits_a_datagram_over_small_reads() -> None:
     server, client = udp_pair()
     with server, client:

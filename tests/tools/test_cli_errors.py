@@ -178,6 +178,9 @@ VEHICLE_CASES = [
     ("video-port-in-use", _vehicle("--video-port", "{tcp}"), "--video-port"),
     ("video-port-out-of-range", _vehicle("--video-port", "70000"), "--video-port"),
     ("video-port-not-a-number", _vehicle("--video-port", "x"), "--video-port"),
+    ("bad-radio-peer", _vehicle("--radio-peer", "127.0.0.1"), "--radio-peer"),
+    ("bad-downlink-share", _vehicle("--set", "downlink.telemetry_share=0"),
+     "downlink.telemetry_share"),
 ]
 
 
@@ -213,6 +216,13 @@ STATION_CASES = [
     ("bad-downlink", _station("--downlink", "udpin:127.0.0.1:abc"), "--downlink"),
     ("downlink-in-use", _station("--downlink", "udpin:127.0.0.1:{udp}"), "--downlink"),
     ("bad-uplink", _station("--uplink", "udpout:"), "--uplink"),
+    ("bad-uplink-bind", _station("--uplink", "udpout:127.0.0.1:9?bind=x"), "--uplink"),
+    ("unknown-uplink-option", _station("--uplink", "udpout:127.0.0.1:9?bond=1"), "--uplink"),
+    ("bad-gcs-share", _station("--set", "uplink.gcs_share=2"), "uplink.gcs_share"),
+    ("small-gcs-burst", _station("--set", "uplink.gcs_burst_bytes=100"),
+     "uplink.gcs_burst_bytes"),
+    ("bad-modem-baud", _station("--set", "modem.baud=-1"), "modem.baud"),
+    ("bad-modem-alias", _station("--set", "modem.latency_ms=-5"), "modem.latency_ms"),
     ("bad-gcs", _station("--gcs", "udp-out:127.0.0.1:14550"), "--gcs"),
     ("bad-video", _station("--video", "127.0.0.1:0"), "--video"),
     ("negative-host-delay", _station("--host-delay-ms", "-1"), "--host-delay-ms"),
