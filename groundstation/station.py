@@ -30,7 +30,7 @@ from groundstation.vision_processor import VisionProcessor, VisionResult
 from protocol import mavlink_mapping as mm
 from protocol import signing as mavsign
 from protocol.frames import euler_zyx_to_R
-from protocol.link import LinkConfig
+from protocol.link import LinkConfig, default_modem
 from protocol.mavlink_endpoint import MavlinkEndpoint
 from protocol.plausibility import PlausibilityLimits
 from protocol.stats import FoldingFloats
@@ -72,7 +72,7 @@ class GroundStation:
         depends on frames only. `limits`: what telemetry it believes
         (`protocol.plausibility`); `signing_key` (32 bytes): sign every uplink frame and
         verify the GCS's (`groundstation.ingress`). `modem`: the modem's wire (`[modem]`;
-        None: speed not modelled), `uplink`: the sender's classes' limits (`[uplink]`)."""
+        None: the default modem), `uplink`: the sender's classes' limits (`[uplink]`)."""
         self.params = params
         self.vision = VisionProcessor(calib, target, params.inlier_threshold(),
                                       attitude_prior_std_rad=math.radians(
@@ -85,7 +85,7 @@ class GroundStation:
         if signing_key is not None:
             mavsign.enable(self.mav, signing_key, timestamp=sign_ts)
         self.ingress = StationIngress(GCS_SYSID, GCS_COMPID, limits, signing_key, sign_ts)
-        self.modem = modem or LinkConfig()
+        self.modem = modem or default_modem()
         self.uplink = UplinkScheduler(self.modem, uplink)
         rx, _ = InMemoryPair("gs-downlink")
         self.downlink = MavlinkEndpoint(rx, GCS_SYSID, GCS_COMPID)
