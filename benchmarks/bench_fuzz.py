@@ -41,7 +41,9 @@ def judging_cost_us(n: int = 20_000) -> float:
     t0 = time.perf_counter()
     for d in inputs:
         v._uplink_arrives(d, 0)
-    return (time.perf_counter() - t0) / n * 1e6
+    cost = (time.perf_counter() - t0) / n * 1e6
+    v.close()
+    return cost
 
 
 def row(fig: dict) -> dict:

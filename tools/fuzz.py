@@ -27,9 +27,10 @@ Then it checks, from `summary.json`:
 * the aircraft still hovered (`hover` figures within `HOVER_BOUNDS`, the issue's acceptance);
 * every input is accounted for: radio-port inputs = judged at ``modem_up_unpaired``
   (= its link's deliveries) + dropped at its transmitter's buffer + dropped by the kernel
-  (a stalled process); GCS-port inputs = judged at ``gcs``, and every admitted frame was
-  forwarded, dropped by the station's sender (counted per cause) or still queued; every
-  forwarded frame was judged by the vehicle (``modem_up``) and **none** was refused there
+  (a stalled process); GCS-port inputs = judged at ``gcs`` + dropped by the kernel; every
+  admitted frame was forwarded, dropped by the station's sender (counted per cause) or
+  still queued; every forwarded frame was judged by the vehicle (``modem_up``) and **none**
+  was refused there
   (``rejected{modem_up.*}`` = 0: nothing the vehicle would refuse crossed the modem);
   the station's own datagrams all reached the vehicle's modem model;
 * no handler raised (``uplink_internal_errors`` = 0).
@@ -356,13 +357,16 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
     chance_radio = unp["accepted"]
     hostile = sent["radio"] + sent["gcs"]
     # Datagrams the kernel dropped before a process read them (a stalled process with a full
-    # socket buffer): never judged, so counted apart — the fuzz's at the radio port and the
-    # station's own uplink (the GCS port is checked exactly below). What reached the radio's
-    # socket after the session's end was in flight, not dropped.
+    # socket buffer): never judged, so counted apart — the fuzz's at the radio and GCS ports
+    # and the station's own uplink. What reached the radio's socket after the session's end
+    # was in flight, not dropped.
     after = {"paired": 0, "unpaired": 0,
              **summary["counters"].get("radio_after_end", {})}
     radio_dropped = sent["radio"] - other["sent"] - after["unpaired"]
-    dropped = radio_dropped + (station_sent - paired["sent"] - after["paired"])
+    gcs_read = gs.get("gcs_in", sent["gcs"])  # datagrams the station read from its GCS port
+    gcs_dropped_kernel = sent["gcs"] - gcs_read
+    dropped = radio_dropped + gcs_dropped_kernel + (station_sent - paired["sent"]
+                                                    - after["paired"])
     starved = [e["cause"] for e in summary.get("events", [])
                if e.get("cause") in ("imu_stale", "modem_lost")]
     # A process stalled long enough for its socket buffer to overflow (kernel drops) or for
@@ -373,13 +377,14 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
                      for k, v in HOVER_BOUNDS.items()),
         "every_uplink_judged": up["inputs"] == paired["delivered"]
         and unp["inputs"] == other["delivered"],
-        "every_gcs_input_judged": gcs["inputs"] == sent["gcs"],
+        "every_gcs_input_judged": gcs["inputs"] == gcs_read,
         "every_admitted_gcs_frame_accounted": gcs_q.get("offered", 0) == gcs["accepted"]
         and gcs["accepted"] == forwarded + gcs_dropped,
         "nothing_refused_crossed_the_modem": total_for(rej, "modem_up") == 0
         and up["inputs"] == own_sent + forwarded,
         "hostile_adds_up": hostile == (unp["inputs"] + other["lost"] + gcs["inputs"]
-                                       + after["unpaired"] + radio_dropped),
+                                       + after["unpaired"] + radio_dropped
+                                       + gcs_dropped_kernel),
         "no_internal_errors": summary["counters"].get("uplink_internal_errors", 0) == 0,
     }
     exp_radio, free_radio = expected_causes(cats["radio"], signing)
@@ -396,7 +401,8 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
                        "kernel_dropped": radio_dropped, "after_end": after["unpaired"]},
         "station_uplink_after_end": after["paired"],
         "gcs_port": {"judged": gcs["inputs"], "admitted": gcs["accepted"],
-                     "forwarded": forwarded, "dropped_by_sender": gcs_dropped},
+                     "forwarded": forwarded, "dropped_by_sender": gcs_dropped,
+                     "kernel_dropped": gcs_dropped_kernel},
         "uplink_classes": {n: {k: c.get(k) for k in ("offered", "sent", "dropped",
                                                       "queue_delay_ms")}
                            for n, c in up_classes.items()},
