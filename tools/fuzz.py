@@ -380,8 +380,9 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
         "every_gcs_input_judged": gcs["inputs"] == gcs_read,
         "every_admitted_gcs_frame_accounted": gcs_q.get("offered", 0) == gcs["accepted"]
         and gcs["accepted"] == forwarded + gcs_dropped,
+        # ... and the station wrote exactly what its sender started (own + forwarded).
         "nothing_refused_crossed_the_modem": total_for(rej, "modem_up") == 0
-        and up["inputs"] == own_sent + forwarded,
+        and station_sent == own_sent + forwarded,
         "hostile_adds_up": hostile == (unp["inputs"] + other["lost"] + gcs["inputs"]
                                        + after["unpaired"] + radio_dropped
                                        + gcs_dropped_kernel),

@@ -158,3 +158,64 @@ def test_lockstep_and_inprocess_are_bit_identical_while_the_sender_queues(tmp_pa
     assert summary["modem"]["up"]["classes"]["station"]["queue_delay_ms"]["max"] > 0
     for name in ("modem.tlog", "truth.csv", "fixes.csv"):
         assert _sha(tmp_path / "a" / name) == _sha(tmp_path / "b" / name), name
+
+
+def test_a_chatty_gcs_in_a_realtime_9600_baud_session(tmp_path: Path) -> None:
+    """The same GCS on a real UDP port of a realtime session: the station paces what it
+    forwards on its own clock; vision never goes stale and the GCS gets its parameters."""
+    import socket
+    import threading
+    import time
+
+    from pymavlink import mavutil
+
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(0.2)
+    got: Counter[str] = Counter()
+    result: dict = {}
+
+    def session() -> None:
+        result["summary"] = run_two_process(
+            "realtime", tmp_path / "rt", None, ["modem.baud=9600", "session.duration_s=12"],
+            gcs=f"udpout:127.0.0.1:{gcs.getsockname()[1]}")
+
+    th = threading.Thread(target=session, daemon=True)
+    th.start()
+    parser = mavutil.mavlink.MAVLink(None)
+    mav = mavlink2.MAVLink(None, 255, 191)
+    station = None
+    t_first = None
+    next_hb = next_cmd = 0.0
+    asked = False
+    while th.is_alive():
+        try:
+            data, addr = gcs.recvfrom(65536)
+            station = station or addr
+            t_first = t_first or time.monotonic()
+            for m in parser.parse_buffer(data) or []:
+                got[m.get_type()] += 1
+        except TimeoutError:
+            pass
+        if station is None:
+            continue
+        now = time.monotonic()
+        if not asked and now - t_first > 2.0:
+            gcs.sendto(bytes(mav.param_request_list_encode(1, 0).pack(mav)), station)
+            asked = True
+        if now >= next_hb:
+            gcs.sendto(bytes(mav.heartbeat_encode(6, 8, 0, 0, 4).pack(mav)), station)
+            next_hb = now + 1.0
+        while now >= next_cmd:  # 50 Hz, as evenly as this loop manages
+            gcs.sendto(bytes(mav.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)
+                             .pack(mav)), station)
+            next_cmd = (next_cmd or now) + 0.02
+    th.join()
+    gcs.close()
+    s = result["summary"]
+    assert not [e for e in s["events"] if e["cause"].startswith("vision")], s["events"]
+    up = s["modem"]["up"]["classes"]
+    assert up["gcs"]["offered"] > 300 and up["gcs"]["sent"] > 5
+    assert not any(k.startswith("modem_up.") for k in s["rejected"])
+    assert s["counters"]["position_fixes_used"] >= 0.95 * s["vision"]["located"]
+    assert got["PARAM_VALUE"] >= 19 and got["COMMAND_ACK"] > 5, got

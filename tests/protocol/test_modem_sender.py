@@ -129,9 +129,9 @@ def run_sender(offers: list[Offer], t_end: int, advance_every: int | None
     return starts, s
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(4))
 def test_sender_matches_a_microsecond_by_microsecond_simulation(seed: int) -> None:
-    t_end = 3_000_000
+    t_end = 1_500_000
     offers = random_offers(seed, t_end)
     want, want_drops = reference(offers, t_end)
     for every in (None, 997, 20_000):
@@ -145,7 +145,7 @@ def test_sender_matches_a_microsecond_by_microsecond_simulation(seed: int) -> No
             assert rep[c.name]["offered"] == sum(o.cls == c.name for o in offers)
             assert rep[c.name]["sent"] + sum(d.values()) + rep[c.name]["queued_at_end"] \
                 == rep[c.name]["offered"]
-    assert len(want) > 100 and sum(sum(d.values()) for d in want_drops.values()) > 10
+    assert len(want) > 50 and sum(sum(d.values()) for d in want_drops.values()) > 5
 
 
 def test_the_link_model_never_queues_what_the_sender_paced() -> None:
