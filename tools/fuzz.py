@@ -330,6 +330,22 @@ def _drain(sock: socket.socket, stop: threading.Event) -> None:
             return
 
 
+#: A render of the camera process this late means the host, not the session, stalled.
+STARVED_RENDER_LATE_US = 200_000
+
+
+def starvation_signs(summary: dict) -> list[str]:
+    """Signs that the host starved a realtime session (whatever the inputs): an IMU-stale or
+    modem-lost failsafe (the emulator's own loop stalled), a camera render 200 ms late (no
+    frame for vision: it goes stale with or without a fuzz)."""
+    out = [e["cause"] for e in summary.get("events", [])
+           if e.get("cause") in ("imu_stale", "modem_lost")]
+    late = (summary.get("camera_process") or {}).get("max_late_us", 0)
+    if late >= STARVED_RENDER_LATE_US:
+        out.append(f"camera render {late / 1000:.0f} ms late")
+    return out
+
+
 def _ledger(ing: dict, name: str) -> dict:
     return {"inputs": 0, "accepted": 0, "rejected": 0, **ing.get(name, {})}
 
@@ -367,10 +383,10 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
     gcs_dropped_kernel = sent["gcs"] - gcs_read
     dropped = radio_dropped + gcs_dropped_kernel + (station_sent - paired["sent"]
                                                     - after["paired"])
-    starved = [e["cause"] for e in summary.get("events", [])
-               if e.get("cause") in ("imu_stale", "modem_lost")]
-    # A process stalled long enough for its socket buffer to overflow (kernel drops) or for
-    # a failsafe to see its own IMU go stale did not keep real time: the host was starved.
+    starved = starvation_signs(summary)
+    # A process stalled long enough for its socket buffer to overflow (kernel drops), for a
+    # failsafe to see its own IMU go stale or for a frame to be rendered 200 ms late did not
+    # keep real time: the host was starved.
     kept_up = not starved and dropped == 0
     checks = {
         "hover": all(hover.get(k) is not None and hover[k] <= v
