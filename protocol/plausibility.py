@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from protocol.modem_traffic import POSITION_FIX_TYPES
 from protocol.rejections import Rejected
 
 Message = mavlink2.MAVLink_message
@@ -156,9 +157,14 @@ def check_uplink(msg: Message, now_us: int | None, limits: PlausibilityLimits, s
 def fresh_until_us(msg: Message, limits: PlausibilityLimits) -> int | None:
     """The latest arrival (session µs) at which `check_uplink` still takes a time-stamped
     message that passed it, None if it carries no stamp: a sender that queues it must not
-    start it so late that it arrives stale."""
-    if msg.get_type() == "VISION_POSITION_ESTIMATE":
-        return int(msg.usec) + limits.max_fix_age_us
+    start it so late that it arrives stale. Position fixes (`POSITION_FIX_TYPES`) carry their
+    exposure stamp in ``usec`` (VISION_POSITION_ESTIMATE) or ``time_usec`` (LANDING_TARGET)."""
+    if msg.get_type() in POSITION_FIX_TYPES:
+        stamp = getattr(msg, "usec", None)
+        if stamp is None:
+            stamp = getattr(msg, "time_usec", None)
+        if stamp is not None:
+            return int(stamp) + limits.max_fix_age_us
     return None
 
 
