@@ -352,9 +352,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--uplink", metavar="CONN", help="modem out, e.g. udpout:127.0.0.1:P")
     r.add_argument("--lockstep", action="store_true",
                    help="answer each simulator frame with DONE (sitl --mode lockstep)")
-    r.add_argument("--config", help="session TOML; only its [vision] table is read")
+    r.add_argument("--config", help="session TOML; only its [vision], [plausibility], "
+                   "[modem] and [uplink] tables are read")
     r.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="vision.KEY=VALUE", help="override one [vision] value")
+                   metavar="SECTION.KEY=VALUE",
+                   help="override one value of those sections (others are ignored)")
     r.add_argument("--out", help="directory for groundstation.json and status.json")
     r.add_argument("--duration", type=_positive_float, metavar="S",
                    help="stop after S seconds (default: at the end of the frames)")
@@ -400,20 +402,25 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace, stop: Any) -> int:
-    from groundstation.config import VisionParams
+    from groundstation.config import UplinkParams, VisionParams
     from groundstation.frame_feed import camera_specs, open_local_feed
     from groundstation.run_loop import host_clock_us, run_station
     from protocol.config import ConfigError, apply_overrides, build, load_toml
+    from protocol.config_aliases import expand_aliases
     from protocol.frame_port import FramePort
+    from protocol.link import LinkConfig, default_modem
     from protocol.plausibility import PlausibilityLimits
     from protocol.signing import SigningKeyError, load_key_file
 
     try:
         table = load_toml(args.config) if args.config else {}
-        table = apply_overrides(table, [o for o in args.overrides
-                                        if o.startswith(("vision.", "plausibility."))])
+        mine = ("vision.", "plausibility.", "modem.", "uplink.")
+        table = apply_overrides(table, expand_aliases([o for o in args.overrides
+                                                       if o.startswith(mine)]))
         params = build(VisionParams, table.get("vision", {}), "vision")
         limits = build(PlausibilityLimits, table.get("plausibility", {}), "plausibility")
+        modem_config = build(LinkConfig, table.get("modem", {}), "modem", base=default_modem())
+        uplink = build(UplinkParams, table.get("uplink", {}), "uplink")
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -491,7 +498,7 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
             host_delay_ms=args.host_delay_ms,
             record_frames=Path(args.record_frames) if args.record_frames else None,
             limits=limits, signing_key=key, local_feed=feed, stop=stop,
-            duration_s=args.duration,
+            duration_s=args.duration, modem_config=modem_config, uplink_params=uplink,
             live=None if live is None else (
                 lambda snap: live.update(render(snap, "ground station"))))
     finally:

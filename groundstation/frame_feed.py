@@ -5,7 +5,7 @@ arrived (a list of `FeedFrame`s; `None` in it marks the end of the input) and `c
 
 * `SimVideoFeed` — the vehicle simulator's TCP video stream (`--video HOST:PORT`): frames
   stamped with their exposure time on the *vehicle's* session clock; in lockstep the station
-  answers each one with DONE (`done`);
+  answers each one — and each TICK — with DONE (`done`);
 * `LocalFrameFeed` over `CameraFrameSource` (`--cameras 0,1`, device paths, or two video
   files — anything `cv2.VideoCapture` opens) or `FileFrameSource` (`--pairs DIR`: left_*/
   right_* images or a `--record-frames` recording): the paper's rig, two webcams on the
@@ -34,6 +34,7 @@ from groundstation.frame_source import (
     StereoFrame,
 )
 from protocol.video_link import (
+    Tick,
     VideoFrame,
     VideoStreamDecoder,
     encode_done,
@@ -53,6 +54,7 @@ class FeedFrame:
     right: np.ndarray
     vehicle_clock: bool
     seq: int = 0
+    arrival_us: int = 0  # the simulator's modelled arrival at the ground PC (vehicle clock)
 
 
 class SimVideoFeed:
@@ -92,19 +94,24 @@ class SimVideoFeed:
         """Records decoded but not yet returned (no need to wait on the socket)."""
         return bool(self._pending)
 
-    def poll(self) -> list[FeedFrame | None]:
-        """The next record (call when the socket is readable): a frame, or None at END."""
+    def poll(self) -> list[FeedFrame | Tick | None]:
+        """The next record (call when the socket is readable): a frame, a lockstep TICK (the
+        vehicle: "it is t_us now", for the station's modem sender), or None at END."""
         rec = read_record_resync(self.sock, self.decoder, self._pending)
         if rec is None:
             return [None]
+        if isinstance(rec, Tick):
+            return [rec]
         if not isinstance(rec, VideoFrame):
             self._on_foreign()
             return []
-        return [FeedFrame(rec.exposure_us, rec.left, rec.right, True, rec.seq)]
+        return [FeedFrame(rec.exposure_us, rec.left, rec.right, True, rec.seq,
+                          rec.arrival_us)]
 
-    def done(self, seq: int, n_datagrams: int) -> None:
-        """Lockstep: tell the vehicle how many datagrams frame `seq` caused."""
-        self.sock.sendall(encode_done(seq, n_datagrams))
+    def done(self, seq: int, starts_us: list[int], next_us: int | None) -> None:
+        """Lockstep: tell the vehicle when each datagram record `seq` caused starts on the
+        modem, and when the sender wants the time again."""
+        self.sock.sendall(encode_done(seq, starts_us, next_us))
 
     def close(self) -> None:
         self.sock.close()

@@ -68,6 +68,9 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     clear_session_dir(out)  # a rerun into the same directory starts clean
     p_radio = free_port(socket.SOCK_DGRAM)
     p_ground = free_port(socket.SOCK_DGRAM)
+    # The station's radio sends from a fixed port: the vehicle's radio is paired with it
+    # (another sender on the radio port is another transmitter on the channel).
+    p_station_radio = free_port(socket.SOCK_DGRAM)
     if ports is not None:
         ports.update(radio=p_radio, ground=p_ground)
     p_video = free_port(socket.SOCK_STREAM)
@@ -78,11 +81,12 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     py = sys.executable
     gs_cmd = [py, "-m", "groundstation.cli", "run", "--calibration", str(calib),
               "--video", f"127.0.0.1:{p_video}", "--downlink", f"udpin:127.0.0.1:{p_ground}",
-              "--uplink", f"udpout:127.0.0.1:{p_radio}", "--out", str(out), "--gcs", gcs,
-              "--no-status"] + \
+              "--uplink", f"udpout:127.0.0.1:{p_radio}?bind=127.0.0.1:{p_station_radio}",
+              "--out", str(out), "--gcs", gcs, "--no-status"] + \
         (["--lockstep"] if mode == "lockstep" else []) + common + list(station_args or [])
     veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
                "--radio", f"udpin:127.0.0.1:{p_radio}",
+               "--radio-peer", f"127.0.0.1:{p_station_radio}",
                "--ground", f"udpout:127.0.0.1:{p_ground}", "--video-port", str(p_video),
                "--out", str(out), "--truth", truth] + common
     if signing_key:
@@ -209,6 +213,7 @@ def _merge(out: Path, mode: str) -> dict:
     rejected.update(gs.get("rejected", {}))
     summary["rejected"] = dict(sorted(rejected.items()))
     summary.setdefault("ingress", {}).update(gs.get("ingress", {}))
+    summary.setdefault("modem", {})["up"] = gs.get("uplink")  # the station's sender
     ts = gs.get("timesync", {})
     timing_file = out / "timing.json"
     if timing_file.exists():
@@ -222,5 +227,6 @@ def _merge(out: Path, mode: str) -> dict:
             ground["true_offset_us"] = true
             ground["timesync_error_us"] = ts["offset_us_median"] - true
         timing["computers"]["ground_pc"] = ground
+        timing.setdefault("modem", {})["up"] = gs.get("uplink")
         timing_file.write_text(json.dumps(timing, indent=2) + "\n")
     return summary

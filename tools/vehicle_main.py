@@ -1,7 +1,8 @@
 """`firmware-sim` — the vehicle process of a two-process session.
 
     firmware-sim --mode lockstep|realtime --radio udpin:127.0.0.1:P --ground udpout:127.0.0.1:Q
-                 --video-port T --out DIR [--config FILE] [--set section.key=value]...
+                 --video-port T --out DIR [--radio-peer HOST:PORT] [--config FILE]
+                 [--set section.key=value]...
     firmware-sim --mode realtime --radio /dev/ttyUSB0,57600 --video-port 0 --out DIR
                  (a serial radio, both directions; fixes from a real rig's ground station)
 
@@ -44,6 +45,10 @@ def _main(argv: list[str] | None, stop: Any) -> int:
                          "two-way connection, e.g. a serial radio /dev/ttyUSB0,57600")
     ap.add_argument("--ground", default="",
                     help="downlink out, udpout:HOST:PORT ('' = back over --radio)")
+    ap.add_argument("--radio-peer", default="", metavar="HOST:PORT",
+                    help="the paired ground radio: the address the station's uplink comes "
+                         "from; datagrams from elsewhere are another transmitter on the "
+                         "channel (own airtime and buffer). Default: every sender")
     ap.add_argument("--video-port", type=int, required=True,
                     help="TCP port for the simulated cameras' video link (0 = none: the "
                          "fixes come from a real rig's ground station)")
@@ -85,6 +90,10 @@ def _main(argv: list[str] | None, stop: Any) -> int:
                            ("--truth", args.truth)):
             if conn:
                 probe_transport(conn, flag)
+        if args.radio_peer:
+            host, _, port = args.radio_peer.rpartition(":")
+            if not host or not port.isdigit() or not 0 < int(port) < 65536:
+                raise ValueError(f"--radio-peer: expected HOST:PORT, not {args.radio_peer!r}")
         if not 0 <= args.video_port < 65536:
             raise ValueError(f"--video-port: {args.video_port} is not a TCP port (1..65535, "
                              "or 0 for none)")
@@ -107,7 +116,8 @@ def _main(argv: list[str] | None, stop: Any) -> int:
     try:
         out.mkdir(parents=True, exist_ok=True)
         run_vehicle(cfg, args.mode, out, args.radio, args.ground, listener,
-                              build_summary, write_timing, args.truth, key, stop)
+                              build_summary, write_timing, args.truth, key, stop,
+                              args.radio_peer)
     finally:
         if listener is not None:
             listener.close()

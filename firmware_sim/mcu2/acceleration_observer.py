@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from firmware_sim.control.small_matrix import inv3
 
@@ -43,6 +42,8 @@ class AccelerationObserver:
         if not (jerk_noise_m_s3 > 0 and measurement_noise_m > 0):
             raise ValueError("jerk and measurement noise must be > 0")
         self.jerk = jerk_noise_m_s3
+        from filterpy.kalman import KalmanFilter  # lazily, as the attitude filter does
+
         kf = KalmanFilter(dim_x=9, dim_z=3)
         kf.H = np.hstack([np.eye(3), np.zeros((3, 6))])
         kf.R = np.eye(3) * measurement_noise_m**2
