@@ -11,7 +11,7 @@ MAVLink 2 unsigned: 12 bytes around the payload) is
 one (960 bytes/s). The plan may use at most `[downlink] telemetry_share` of the capacity
 (default 0.5), leaving the rest for link upkeep and for answers to the GCS: while it does
 not fit, the stream that costs the most has its rate halved (its divisor doubled; the
-HEARTBEATs and the health messages keep 1 Hz). At 9 600 baud that gives ATTITUDE 2.5 Hz,
+HEARTBEATs keep 1 Hz). At 9 600 baud that gives ATTITUDE 2.5 Hz,
 LOCAL_POSITION_NED 2.5 Hz, SERVO_OUTPUT_RAW 2 Hz and the 1 Hz streams: 409 bytes/s (43 %).
 """
 
@@ -27,9 +27,9 @@ NOMINAL: dict[str, tuple[int, int]] = {
     "ATTITUDE": (1, 1), "LOCAL_POSITION_NED": (2, 1), "SERVO_OUTPUT_RAW": (5, 1),
     "HEARTBEAT": (10, 2), "SYS_STATUS": (10, 1), "EXTENDED_SYS_STATE": (10, 1),
 }
-# Never thinned: the link monitor's input, and the health a GCS arms on (firmware_sim/health:
-# SYS_STATUS and EXTENDED_SYS_STATE also go at once on a change, outside this plan).
-FIXED = frozenset({"HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE"})
+# Never thinned: the link monitor's input. (SYS_STATUS and EXTENDED_SYS_STATE are thinned only
+# on modems far slower than 9 600 baud; they also go at once on a change, outside this plan.)
+FIXED = frozenset({"HEARTBEAT"})
 MAVLINK2_OVERHEAD = 12  # header 10 + CRC 2 (unsigned)
 
 

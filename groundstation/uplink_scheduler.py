@@ -6,6 +6,11 @@ three classes (`protocol.modem_traffic.UPLINK_CLASSES`), served in this order:
 
 1. ``position_fix`` — the station's own fixes (`POSITION_FIX_TYPES`). Newest wins: a fix that
    a newer one supersedes before it reaches the wire is dropped and counted, never sent late.
+   While a lower class waits, the fixes yield: they may use at most 1 − `gcs_share` of the
+   modem's bytes/s then. At 57 600 baud that never binds (18.2 fixes a second of 72 bytes are
+   23 % of the wire); at 9 600 the fixes alone would take 136 % of it, and without the yield
+   nothing else — not the station's HEARTBEAT, not the GCS's parameter requests — would ever
+   start.
 2. ``station`` — the station's own HEARTBEAT and TIMESYNC (about 1 % of the link).
 3. ``gcs`` — every frame forwarded from the GCS port, in the order the GCS sent it (a signed
    stream must stay in order: the vehicle refuses an older signature as a replay), through a
@@ -39,6 +44,9 @@ from protocol.modem_traffic import uplink_class
 from protocol.token_bucket import TokenBucket
 
 
+FIX_YIELD_BURST_BYTES = 256  # two fixes' worth: a short backlog of fixes passes at once
+
+
 def gcs_rate_Bps(modem: LinkConfig, params: UplinkParams) -> int | None:
     """The GCS's share of the modem in whole bytes/s (None: the wire's speed is not
     modelled, so nothing is metered)."""
@@ -55,8 +63,12 @@ class UplinkScheduler:
         self.params = p = params or UplinkParams()
         rate = gcs_rate_Bps(modem, p)
         buckets = {"gcs": TokenBucket(rate, p.gcs_burst_bytes)} if rate is not None else {}
+        if rate is not None:  # the fixes' share of a wire others wait for
+            fix_rate = max(1, int(modem.baud / modem.bits_per_byte) - rate)
+            buckets["fix_yield"] = TokenBucket(fix_rate, FIX_YIELD_BURST_BYTES)
         self.sender = ModemSender(modem, (
-            TrafficClass("position_fix", 1, newest_wins=True),
+            TrafficClass("position_fix", 1, newest_wins=True,
+                         yield_bucket="fix_yield" if buckets else None),
             TrafficClass("station", p.station_queue_frames),
             TrafficClass("gcs", p.gcs_queue_frames, newest_wins=True,
                          bucket="gcs" if buckets else None),

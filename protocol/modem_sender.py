@@ -10,6 +10,11 @@ frame starts next:
     next start = min over classes of max(wire free, head offered, head's bucket ready);
     at that instant the highest-priority class whose head may start sends it.
 
+A class may also *yield* (`yield_bucket`): while any lower class has a frame waiting, its
+bytes come from that bucket, so a class that alone would fill the wire (fixes on a 9 600-baud
+modem) leaves the lower ones their share instead of starving them; with nothing waiting below
+it, it is not metered at all (the wire is not wasted).
+
 Per class: a bound on queued frames (a frame offered to a full queue is dropped and counted,
 ``queue_full``), optionally *newest wins* (a queued, not yet started frame with the same key is
 dropped when a newer one is offered, ``superseded`` — never sent late; a frame without a key,
@@ -46,6 +51,8 @@ class TrafficClass:
     queue_frames: int  # at most this many frames wait (not counting the one on the wire)
     newest_wins: bool = False  # a newer frame with the same key (not None) drops an older
     bucket: str | None = None  # name of the TokenBucket this class's bytes come from
+    # …and while a lower class waits, from this one too (see the module docstring).
+    yield_bucket: str | None = None
 
     def __post_init__(self) -> None:
         if self.queue_frames < 1:
@@ -97,8 +104,9 @@ class ModemSender:
         if len(set(names)) != len(names):
             raise ValueError(f"duplicate class names in {names}")
         for c in self.classes:
-            if c.bucket is not None and c.bucket not in self.buckets:
-                raise ValueError(f"{c.name}: no token bucket {c.bucket!r}")
+            for b in (c.bucket, c.yield_bucket):
+                if b is not None and b not in self.buckets:
+                    raise ValueError(f"{c.name}: no token bucket {b!r}")
         self._index = {c.name: i for i, c in enumerate(self.classes)}
         self._queues: list[deque[_Queued]] = [deque() for _ in self.classes]
         self.stats = {c.name: ClassStats() for c in self.classes}
@@ -156,14 +164,24 @@ class ModemSender:
         st.dropped[cause] += 1
         st.dropped_bytes += nbytes
 
+    def _yields(self, i: int) -> bool:
+        """Does class i draw on its yield bucket now (a lower class has a frame waiting)?"""
+        return self.classes[i].yield_bucket is not None and \
+            any(self._queues[j] for j in range(i + 1, len(self._queues)))
+
     def _start_of(self, i: int, e: _Queued, wire_free: int) -> int:
         t = max(wire_free, e.t_us)
-        b = self.classes[i].bucket
-        if b is None:
-            return t
-        ready = self.buckets[b].ready_us(t, len(e.frame))
-        assert ready is not None  # frames larger than the bucket were refused by `offer`
-        return ready
+        c = self.classes[i]
+        n = len(e.frame)
+        if c.bucket is not None:
+            ready = self.buckets[c.bucket].ready_us(t, n)
+            assert ready is not None  # frames larger than the bucket were refused by `offer`
+            t = ready
+        if self._yields(i):
+            ready = self.buckets[c.yield_bucket].ready_us(t, n)  # type: ignore[index]
+            if ready is not None:  # a frame larger than the yield bucket is not held back
+                t = ready
+        return t
 
     def _next(self) -> tuple[int, int] | None:
         """(start µs, class index) of the head whose turn on the wire comes next: the
@@ -191,6 +209,10 @@ class ModemSender:
                 continue
             if c.bucket is not None:
                 self.buckets[c.bucket].take(start, n)
+            if self._yields(i):
+                yb = self.buckets[c.yield_bucket]  # type: ignore[index]
+                if yb.ready_us(start, n) == start:
+                    yb.take(start, n)
             self.busy_until_us = start + self.wire.serialisation_us(n)
             self.now_us = start
             st = self.stats[c.name]

@@ -54,9 +54,21 @@ class StopRequest:
     def __init__(self) -> None:
         self.signum: int | None = None
         self.at_monotonic: float | None = None
-        self.reason = ""
+        self._reason = ""
+        self._orphaned = False
         self._callbacks: list[Callable[[], None]] = []
         self._previous: dict[int, object] = {}
+
+    @property
+    def reason(self) -> str:
+        """Why the stop came. Asked again whenever read: PR_SET_PDEATHSIG fires when the
+        supervisor's *thread* ends, which can be before the kernel has re-parented us (the
+        supervisor's other threads still dying), so "supervisor died" may only show a moment
+        after the signal — by the time a summary is written it does."""
+        if not self._reason:
+            return ""
+        self._orphaned = self._orphaned or _parent_gone()
+        return self._reason + (" (its supervisor died)" if self._orphaned else "")
 
     @property
     def requested(self) -> bool:
@@ -79,9 +91,8 @@ class StopRequest:
             return
         self.signum = int(signum)
         self.at_monotonic = time.monotonic()
-        self.reason = reason or signal_name(signum)
-        if _parent_gone():
-            self.reason += " (its supervisor died)"
+        self._reason = reason or signal_name(signum)
+        self._orphaned = _parent_gone()
         for cb in tuple(self._callbacks):
             cb()
 

@@ -106,7 +106,7 @@ def test_cameras_from_video_files_and_a_serial_modem_reach_a_vehicle(tmp_path, s
     assert sent >= PAIRS // 2
     # The vehicle got them over the serial line and used them: none refused as stale or
     # from the future, so the TIMESYNC re-stamping put them on its clock.
-    assert s["counters"]["uplink_messages"]["VISION_POSITION_ESTIMATE"] == sent
+    assert s["counters"]["uplink_messages"]["LANDING_TARGET"] == sent  # the default fix
     assert s["counters"]["position_fixes_used"] == sent
     assert not any(k.startswith("modem_up.") for k in s["rejected"]), s["rejected"]
     assert s["ended"] == "interrupted" and s["interrupted_by"] == "SIGTERM"

@@ -121,7 +121,14 @@ def test_a_chatty_gcs_at_9600_baud_does_not_make_vision_stale() -> None:
     s, summary = _stereo(args, _chatty_gcs(20.0))
     assert not [e for e in summary["events"] if e["cause"].startswith("vision")], \
         summary["events"]
-    assert summary["counters"]["position_fixes_used"] >= 0.98 * summary["vision"]["located"]
+    # At 9 600 baud the fix stream alone does not fit (a 72-byte LANDING_TARGET 18.2 times a
+    # second is 1 310 B/s, 136 % of the 960 B/s wire): newest-fix-wins carries what the wire
+    # can, ≈ 13 Hz in the quiet session; with a GCS waiting the fixes yield it its share and
+    # keep 1 − gcs_share of the wire (≈ 10 Hz).
+    used, quiet_used = (x["counters"]["position_fixes_used"] for x in (summary, quiet))
+    share = s.cfg.uplink.gcs_share
+    assert quiet_used >= 0.65 * quiet["vision"]["located"]
+    assert used >= 0.95 * (1 - share) * quiet_used
     h = summary["hover"]
     assert h["rms_xy_m"] <= 0.03 and h["rms_z_m"] <= 0.03 and h["max_tilt_deg"] <= 5
     up = summary["modem"]["up"]["classes"]
@@ -131,17 +138,20 @@ def test_a_chatty_gcs_at_9600_baud_does_not_make_vision_stale() -> None:
     assert up["gcs"]["offered"] > 900 and up["gcs"]["sent"] > 10
     assert sum(up["gcs"]["dropped"].values()) + up["gcs"]["queued_at_end"] \
         == up["gcs"]["offered"] - up["gcs"]["sent"]
-    assert up["position_fix"]["dropped"]["superseded"] <= 2
-    command_airtime_ms = s.cfg.modem.serialisation_us(45) / 1000  # 46.9 ms
-    quiet_p99 = quiet["modem"]["up"]["classes"]["position_fix"]["queue_delay_ms"]["p99"]
-    assert up["position_fix"]["queue_delay_ms"]["max"] <= quiet_p99 + command_airtime_ms
+    fix = up["position_fix"]
+    # Every fix went out or was superseded by a newer one — none sent late: a fix waits at
+    # most until the next one replaces it (a frame period) plus the frame already on the
+    # wire (a 72-byte fix, 75 ms, is the longest the station or this GCS sends).
+    assert fix["offered"] == fix["sent"] + fix["dropped"]["superseded"] + fix["queued_at_end"]
+    assert sum(fix["dropped"].values()) == fix["dropped"]["superseded"]
+    assert fix["queue_delay_ms"]["max"] <= 55.0 + s.cfg.modem.serialisation_us(72) / 1000
     # The GCS was served: its parameter list came down in full, its commands were answered.
     st = s.station.status.downlink_messages
-    assert st.get("PARAM_VALUE", 0) >= 19 and st.get("COMMAND_ACK", 0) > 10
+    assert st.get("PARAM_VALUE", 0) >= 23 and st.get("COMMAND_ACK", 0) > 10  # the full list
     # The downlink's telemetry was thinned to fit 9 600 baud and its queue stayed bounded.
     plan = summary["modem"]["telemetry_plan"]
     assert plan["telemetry_Bps_worst_case"] <= plan["budget_Bps"]
-    assert plan["rates_hz"]["ATTITUDE"] == 5.0
+    assert plan["rates_hz"]["ATTITUDE"] == 2.5
     down = summary["modem"]["down"]["classes"]
     assert all(c["queued_at_end"] <= 8 for c in down.values())
 
@@ -230,7 +240,11 @@ def test_a_chatty_gcs_in_a_realtime_9600_baud_session(tmp_path: Path) -> None:
     # A fix waits behind at most one frame on the wire plus the station's own backlog
     # (in-process: ≤ 45.4 ms); the host's own stalls add to it here.
     assert up["position_fix"]["queue_delay_ms"]["p99"] < 100.0, up["position_fix"]
-    assert got["PARAM_VALUE"] >= 19 and got["COMMAND_ACK"] > 5, got
+    assert got["PARAM_VALUE"] >= 23 and got["COMMAND_ACK"] > 5, got
     if _host_kept_up(s, timing):
         assert not [e for e in s["events"] if e["cause"].startswith("vision")], s["events"]
-        assert s["counters"]["position_fixes_used"] >= 0.95 * s["vision"]["located"]
+        # 72-byte fixes at 18.2 Hz are 136 % of 9 600 baud: with the GCS waiting they keep
+        # 1 − gcs_share of the wire (test_a_chatty_gcs_at_9600_baud_does_not_make_vision_stale).
+        capacity = s["modem"]["up"]["capacity_Bps"] * (1 - s["modem"]["up"]["gcs_share"])
+        assert s["counters"]["position_fixes_used"] >= \
+            0.9 * min(s["vision"]["located"], capacity / 72 * s["sim_time_s"])
