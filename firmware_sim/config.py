@@ -121,6 +121,8 @@ class Mcu2Params:
     clock_drift_ppm: float = 0.0
     accel_noise_m_s2: float = 0.3
     measurement_noise_m: float = 0.005
+    # σ of the position filter's acceleration-bias random walk, per √s (position_estimator).
+    accel_bias_walk_m_s2: float = 0.02
     # The vision-only acceleration observer's white-jerk σ (m/s³), for MCU1's accelerometer.
     jerk_noise_m_s3: float = 2.0
     # How long before its arrival an attitude frame's estimate was taken: MCU1's loop runs
@@ -140,7 +142,8 @@ class Mcu2Params:
     compensate_tilt: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("accel_noise_m_s2", "measurement_noise_m", "jerk_noise_m_s3"):
+        for name in ("accel_noise_m_s2", "measurement_noise_m", "jerk_noise_m_s3",
+                     "accel_bias_walk_m_s2"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0")
         if not 0 <= self.attitude_age_us <= 100_000:

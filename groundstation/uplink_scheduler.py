@@ -43,7 +43,6 @@ from protocol.modem_sender import ModemSender, TrafficClass
 from protocol.modem_traffic import uplink_class
 from protocol.token_bucket import TokenBucket
 
-
 FIX_YIELD_BURST_BYTES = 256  # two fixes' worth: a short backlog of fixes passes at once
 
 

@@ -296,9 +296,9 @@ class Mcu1:
         self._mix(fz, tau)
         self.seq += 1
         self.send_can(now_us, can_frames.attitude_frame(euler[0], theta, phi, self.seq))
-        # What the thrust asks of the vertical motion (drag cancelled by (69)'s +k_dz ż), less
-        # the trim (which only cancels what the model gets wrong): MCU2's filter predicts z
-        # with it over the fixes' latency.
+        # What the thrust asks of the vertical motion (drag cancelled by (69)'s +k_dz ż):
+        # MCU2's filter predicts z with it over the fixes' latency (its acceleration bias
+        # takes what the nominal mass and thrust get wrong).
         self.send_can(now_us, can_frames.vertical_frame(
-            u / self.mass - self.g - self.altitude_trim.value(g.b6)
+            u / self.mass - self.g
             - (self.kdz * alt.vz_m_s / self.mass if alt is not None else 0.0)))

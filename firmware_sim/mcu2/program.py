@@ -63,7 +63,8 @@ class Mcu2:
         self.setpoint = setpoint
         self.commands = CommandHistory(params.command_lag_us)
         self.filter = LatencyAwarePositionFilter(params.accel_noise_m_s2,
-                                                 params.measurement_noise_m, self.commands)
+                                                 params.measurement_noise_m, self.commands,
+                                                 params.accel_bias_walk_m_s2)
         # Vision-only acceleration for MCU1's accelerometer (CAN 0x113).
         self.accel_observer = AccelerationObserver(params.jerk_noise_m_s3,
                                                    params.measurement_noise_m)
@@ -208,9 +209,9 @@ class Mcu2:
         fy = self.mass * ay + self.kd[1] * vy
         u_x, u_y = self.body_forces(fx, fy)
         self.accel_cmd = (ax, ay, self.az_cmd)
-        # The filter predicts with what the aircraft should *do*: the law's output without
-        # the trim, which only cancels a disturbance the model does not know.
-        self.commands.set(now_us, (ax - trim[0], ay - trim[1], self.az_cmd))
+        # The filter predicts with what was commanded, trims included (their slow swings are
+        # the loop's own dynamics); its acceleration bias takes the constant rest.
+        self.commands.set(now_us, self.accel_cmd)
         if not self.armed:
             self.send_can(now_us, can_frames.altitude_frame(z, vz))
             return meas
@@ -238,7 +239,7 @@ class Mcu2:
         ax, ay = (tr.value(kp) for tr, kp in zip(self.position_trim, (g.b2, g.b4),
                                                  strict=True))
         self.accel_cmd = (ax, ay, self.az_cmd)
-        self.commands.set(now_us, (0.0, 0.0, self.az_cmd))  # the trim alone: no motion
+        self.commands.set(now_us, self.accel_cmd)
         if not self.armed:
             return
         self._apply_lateral(now_us, *self.body_forces(self.mass * ax, self.mass * ay))

@@ -44,3 +44,25 @@ def test_filter_brings_a_late_fix_forward_with_the_commands_given_since():
     # A constant command given explicitly instead (the older interface) is kept as is.
     est_c = f.estimate_at(50_000 * 39 + 300_000, (0.0, 0.0, 0.0))
     assert est_c.position[0] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_filter_learns_the_constant_part_of_what_the_commands_get_wrong():
+    """The aircraft accelerates 0.1 m/s² less than commanded (a mass 1 % off): the filter's
+    acceleration bias converges to −0.1 m/s², and a fix 0.4 s old is brought forward without
+    the ½·0.1·0.4² = 8 mm (and 40 mm/s) the commands alone would put on it."""
+    h = CommandHistory()
+    f = LatencyAwarePositionFilter(0.3, 0.001, h)
+    a_cmd, bias, dt = 0.5, -0.1, 0.05
+    h.set(0, (0.0, 0.0, a_cmd))
+    z = v = 0.0
+    a = a_cmd + bias  # what the aircraft really does
+    f.update(0, (0.0, 0.0, 0.0))
+    for k in range(1, 400):  # 20 s of fixes of the true motion
+        z += v * dt + 0.5 * a * dt * dt
+        v += a * dt
+        f.update(int(k * dt * 1e6), (0.0, 0.0, z))
+    assert f.acceleration_bias[2] == pytest.approx(bias, abs=0.01)
+    t_fix = int(399 * dt * 1e6)
+    est = f.estimate_at(t_fix + 400_000)
+    true_v = v + a * 0.4
+    assert est.velocity[2] == pytest.approx(true_v, abs=0.005)

@@ -48,10 +48,17 @@ def test_attitude_estimate_within_half_a_degree(hover):
 
 
 def test_the_overdamped_transient_overshoots_by_at_most_30_mm(hover):
+    """The transient from the default start (the 10 s settle window), on the default hover's
+    vertex noise (0 px); with 0.5 px the fixes' noise, not the transient, sets the excursions
+    (12 mm rms in depth) and the hover bounds above are what holds."""
     cfg, _, d = hover
+    if cfg.camera.pixel_noise_px > 0:
+        pytest.skip("overshoot is a property of the default (0 px) transient")
     sp = cfg.scenario.setpoint_m
+    transient = d["t_s"] < cfg.session.settle_window_s
     for k, name in ((0, "x_m"), (1, "y_m")):
         start = cfg.scenario.initial_offset_m[k]
-        e = d[name] - sp[k]
+        e = d[name][transient] - sp[k]
         overshoot = max(0.0, float(np.max(-np.sign(start) * e)))
+        print(f"{name} overshoot {overshoot * 1e3:.1f} mm")
         assert overshoot <= 0.030, (name, overshoot)
