@@ -319,3 +319,37 @@ def test_every_backend_satisfies_the_transport_protocol() -> None:
         assert isinstance(t, Transport), t
         assert isinstance(t.name, str) and t.name
         t.close()
+
+
+def test_the_registry_maps_schemes_to_backend_modules_loaded_on_use():
+    import sys
+
+    from protocol.transports import BACKENDS, register_backend
+    from protocol.transports.registry import _EXTRA
+
+    assert BACKENDS["udpin"] == BACKENDS["udp"] == ("protocol.transports.udp", "open_udpin")
+    assert {"udpout", "tcp", "tcpin", "can"} <= set(BACKENDS)
+    # A scheme of one's own (a test double, a new bus) is served like the built-in ones.
+    opened = []
+
+    def opener(rest: str, conn: str) -> InMemoryPair:
+        opened.append((rest, conn))
+        return InMemoryPair("x").a
+    register_backend("Fake", opener)
+    try:
+        t = open_transport(" fake:a:b ")
+        assert opened == [("a:b", "fake:a:b")] and t.name == "x:a"
+    finally:
+        _EXTRA.pop("fake")
+    with pytest.raises(ValueError, match="bad connection string 'fake:1'"):
+        open_transport("fake:1")
+    # A backend module is imported when its scheme is first opened: UDP never needs
+    # python-can (a fresh interpreter, so that other tests' imports do not count).
+    import subprocess
+
+    code = ("import sys; from protocol.transports import open_transport; "
+            "open_transport('udpin:127.0.0.1:0').close(); "
+            "print('protocol.transports.can_bus' in sys.modules, 'can' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False"]
