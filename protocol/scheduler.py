@@ -11,6 +11,13 @@ On `SimClock` the clock jumps from event to event (start == planned by construct
 `WallClock` the scheduler waits for each deadline and records how late it really started.
 Ties at one instant run in (priority, insertion) order, so the physics step to t happens
 before sensors sample at t and before controllers use them.
+
+A computer declares its tasks as data — a list of `TaskSpec` (name, period or trigger, phase,
+time budget, priority, its clock), as AP_Scheduler's table does — and `add_table` enters them.
+Every release, whatever the clock and the path, is booked by one method (`_release`): it counts
+an **overrun** when the release ran longer than its budget (end − start, session µs; never on
+SimClock, where a release takes no session time) and, apart from that, a **missed deadline**
+when it started at or after the following one (released a whole period late).
 """
 
 from __future__ import annotations
@@ -36,6 +43,37 @@ PRIO_CONTROL = 30
 # hardware, so at a shared instant it goes after the sensors and loops it would hold up.
 PRIO_CAMERA = 35
 PRIO_LOG = 40
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One row of a computer's task table (AP_Scheduler-style), entered by `Scheduler.add`.
+
+    `period_us` None: a triggered task, released by `Scheduler.trigger` (a data-ready event,
+    e.g. a position fix), fn(now_us, payload); else periodic, released at phase + k·period of
+    `view`'s local clock, fn(now_us). `budget_us`: the session time a release may take before
+    it counts as an overrun (None: no budget). `computer`: whose task it is (reports, docs).
+    `batch`: the plant's fixed step (runs on demand on a wall clock, see `Scheduler`).
+    """
+
+    name: str
+    fn: Callable[..., Any]
+    period_us: int | None = None
+    phase_us: int = 0
+    budget_us: int | None = None
+    priority: int = PRIO_CONTROL
+    view: ClockView | None = None
+    computer: str = ""
+    record: bool = True
+    batch: bool = False
+
+    @property
+    def triggered(self) -> bool:
+        return self.period_us is None
+
+    def rate_hz(self) -> float | None:
+        """Nominal release rate (None for a triggered task)."""
+        return None if self.period_us is None else 1e6 / self.period_us
 
 
 #: Release records kept raw per task: at most 2 × this many, and beyond the last
@@ -135,13 +173,15 @@ class ReleaseRecords:
 
 
 class Task:
-    """A schedulable unit of firmware or simulation work."""
+    """A schedulable unit of firmware or simulation work (a `TaskSpec` entered)."""
 
     def __init__(self, name: str, fn: Callable[[int], Any], period_us: int | None,
                  phase_us: int, budget_us: int | None, view: ClockView, priority: int,
-                 record: bool, batch: bool = False) -> None:
+                 record: bool, batch: bool = False, computer: str = "") -> None:
         if period_us is not None and period_us <= 0:
             raise ValueError(f"task {name!r}: period must be > 0 µs")
+        if budget_us is not None and budget_us <= 0:
+            raise ValueError(f"task {name!r}: budget must be > 0 µs")
         self.name = name
         self.fn = fn
         self.period_us = period_us
@@ -149,15 +189,22 @@ class Task:
         self.budget_us = budget_us
         self.view = view
         self.priority = priority
+        self.computer = computer
         self.records = ReleaseRecords() if record else None
         self.k = 0  # index of the next periodic release
-        self.overruns = 0  # execution past the next release (or past the budget)
-        self.missed = 0  # started at or after the following deadline
+        self.overruns = 0  # releases that ran longer than the budget
+        self.missed = 0  # releases started at or after the following deadline
         self.batch = batch  # on SimClock, run consecutive releases without the queue
 
     def local_deadline(self, k: int) -> int:
         assert self.period_us is not None
         return self.phase_us + k * self.period_us
+
+    def next_deadline_us(self) -> int:
+        """Session time of release `k` (the next one)."""
+        local = self.phase_us + self.k * self.period_us  # type: ignore[operator]
+        view = self.view
+        return local - view.offset_us if view.drift_ppm == 0.0 else view.session_us(local)
 
 
 class Scheduler:
@@ -177,38 +224,46 @@ class Scheduler:
         self._io_polled_us = 0
 
     # -- building the table ----------------------------------------------------------------
-    def add_periodic(self, name: str, period_us: int, fn: Callable[[int], Any], *,
-                     phase_us: int = 0, budget_us: int | None = None,
-                     view: ClockView | None = None, priority: int = PRIO_CONTROL,
-                     record: bool = True, batch: bool = False) -> Task:
-        """Add a task released at phase + k·period of `view`'s local clock; fn(now_us).
+    def add(self, spec: TaskSpec) -> Task:
+        """Enter one task-table row. A periodic task's first release is its first deadline
+        at or after now; a triggered one waits for `trigger`.
 
         `batch` (for the physics step): on `SimClock`, releases that come before every other
         queued event run back to back without going through the queue — same order, same
         records, a few µs less per release.
         """
-        if name in self.tasks:
-            raise ValueError(f"duplicate task name {name!r}")
-        task = Task(name, fn, int(period_us), int(phase_us), budget_us, view or ClockView(),
-                    priority, record, batch)
-        self.tasks[name] = task
-        now = self.clock.now_us()
-        # First release: the first deadline at or after now.
-        local_now = task.view.local_us(now)
-        if local_now > task.phase_us:
-            task.k = -(-(local_now - task.phase_us) // task.period_us)
-        self._push(task.view.session_us(task.local_deadline(task.k)), task.priority, task, None)
+        if spec.name in self.tasks:
+            raise ValueError(f"duplicate task name {spec.name!r}")
+        periodic = spec.period_us is not None
+        task = Task(spec.name, spec.fn, int(spec.period_us) if periodic else None,
+                    int(spec.phase_us), spec.budget_us, spec.view or ClockView(),
+                    spec.priority, spec.record, spec.batch and periodic, spec.computer)
+        self.tasks[spec.name] = task
+        if periodic:
+            local_now = task.view.local_us(self.clock.now_us())
+            if local_now > task.phase_us:
+                task.k = -(-(local_now - task.phase_us) // task.period_us)
+            self._push(task.next_deadline_us(), task.priority, task, None)
         return task
+
+    def add_table(self, table: list[TaskSpec]) -> dict[str, Task]:
+        """Enter a computer's task table, in its order (ties at one instant keep it)."""
+        return {spec.name: self.add(spec) for spec in table}
+
+    def add_periodic(self, name: str, period_us: int, fn: Callable[[int], Any], *,
+                     phase_us: int = 0, budget_us: int | None = None,
+                     view: ClockView | None = None, priority: int = PRIO_CONTROL,
+                     record: bool = True, batch: bool = False, computer: str = "") -> Task:
+        """`add` of a periodic row, released at phase + k·period of `view`; fn(now_us)."""
+        return self.add(TaskSpec(name, fn, int(period_us), phase_us, budget_us, priority, view,
+                                 computer, record, batch))
 
     def add_triggered(self, name: str, fn: Callable[[int, Any], Any], *,
                       budget_us: int | None = None, priority: int = PRIO_CONTROL,
-                      record: bool = True) -> Task:
-        """Add a task released by `trigger(name, t, payload)`; fn(now_us, payload)."""
-        if name in self.tasks:
-            raise ValueError(f"duplicate task name {name!r}")
-        task = Task(name, fn, None, 0, budget_us, ClockView(), priority, record)
-        self.tasks[name] = task
-        return task
+                      record: bool = True, computer: str = "") -> Task:
+        """`add` of a triggered row, released by `trigger(task, t, payload)`."""
+        return self.add(TaskSpec(name, fn, None, 0, budget_us, priority, None, computer,
+                                 record))
 
     def trigger(self, task: Task, t_us: int, payload: Any = None) -> None:
         """Release a triggered task at session time `t_us` with `payload`."""
@@ -238,8 +293,7 @@ class Scheduler:
         heap = self._heap
         clock = self.clock
         pop = heapq.heappop
-        push = heapq.heappush
-        perf = time.perf_counter_ns
+        release = self._release
         # SimClock from here on (wall clocks run in _run_until_wall): start == end == planned.
         while heap and heap[0][0] <= t_end_us and not self.stopped:
             t, prio, _, item, payload = pop(heap)
@@ -247,39 +301,44 @@ class Scheduler:
             if type(item) is not Task and not isinstance(item, Task):
                 item(*payload)
                 continue
-            task = item
-            period = task.period_us
-            if period is None:  # triggered
-                c0 = perf()
-                task.fn(now, payload)
-                c1 = perf()
-                end = now
-            elif task.batch:
-                self._run_batch(task, t, prio, t_end_us)
+            if item.batch:
+                self._run_batch(item, t, prio, t_end_us)
                 continue
-            else:
-                c0 = perf()
-                task.fn(now)
-                c1 = perf()
-                end = now
-                task.k += 1
-                view = task.view
-                local = task.phase_us + task.k * period  # task.local_deadline(task.k)
-                nxt = local - view.offset_us if view.drift_ppm == 0.0 else \
-                    view.session_us(local)
-                if end > nxt:
-                    task.overruns += 1
-                if now >= nxt:
-                    task.missed += 1
-                self._seq += 1
-                push(heap, (nxt, prio, self._seq, task, None))
-            if task.budget_us is not None and (c1 - c0) // 1000 > task.budget_us:
-                task.overruns += 1
-            rec = task.records
-            if rec is not None:
-                rec.add(t, now, end, c1 - c0)
+            nxt = release(item, t, now, payload)
+            if nxt is not None:
+                self._push(nxt, prio, item, None)
         if not self.stopped:
             clock.sleep_until(t_end_us)
+
+    def _release(self, task: Task, planned: int, now: int, payload: Any = None,
+                 on_demand: bool = False) -> int | None:
+        """Run one release of `task` planned at `planned` and started at `now`, and book it:
+        its record, an overrun (over budget), a missed deadline (started at or after the
+        following one). Returns the next deadline of a periodic task (None: triggered).
+
+        The one place a release is booked, for every clock and path. `on_demand`: the plant's
+        step on a wall clock — it integrates to its planned instant (fn(planned)) and, run
+        just before whatever observes it, misses no deadline.
+        """
+        c0 = time.perf_counter_ns()
+        if task.period_us is None:
+            task.fn(now, payload)
+        else:
+            task.fn(planned if on_demand else now)
+        c1 = time.perf_counter_ns()
+        end = now if self.simulated else self.clock.now_us()
+        nxt = None
+        if task.period_us is not None:
+            task.k += 1
+            nxt = task.next_deadline_us()
+            if now >= nxt and not on_demand:
+                task.missed += 1
+        if task.budget_us is not None and end - now > task.budget_us:
+            task.overruns += 1
+        rec = task.records
+        if rec is not None:
+            rec.add(planned, now, end, c1 - c0)
+        return nxt
 
     def _run_batch(self, task: Task, t: int, prio: int, t_end_us: int) -> None:
         """A `batch` periodic task on SimClock, released at `t` (already popped).
@@ -291,47 +350,16 @@ class Scheduler:
         """
         heap = self._heap
         clock = self.clock
-        perf = time.perf_counter_ns
-        fn = task.fn
-        period, phase, budget = task.period_us, task.phase_us, task.budget_us
-        view = task.view
-        # Local → session time without the call when the view has no drift (exact).
-        offset = view.offset_us if view.drift_ppm == 0.0 else None
-        session_us = view.session_us
-        rec = task.records
-        if rec is not None:
-            planned, start, end, cpu = (rec.planned.append, rec.start.append, rec.end.append,
-                                        rec.cpu_ns.append)
-        k = task.k
+        release = self._release
         while True:
-            now = clock.sleep_until(t)
-            c0 = perf()
-            fn(now)
-            c1 = perf()
-            k += 1
-            task.k = k
-            nxt = phase + k * period - offset if offset is not None else \
-                session_us(phase + k * period)
-            if now > nxt:
-                task.overruns += 1
-            if now >= nxt:
-                task.missed += 1
-            if budget is not None and (c1 - c0) // 1000 > budget:
-                task.overruns += 1
-            if rec is not None:
-                planned(t)
-                start(now)
-                end(now)
-                cpu(c1 - c0)
-            if nxt > t_end_us or self.stopped:
+            nxt = release(task, t, clock.sleep_until(t))
+            if nxt > t_end_us or self.stopped:  # type: ignore[operator]
                 break
             if heap:
                 h = heap[0]
-                if nxt > h[0] or (nxt == h[0] and prio >= h[1]):
+                if nxt > h[0] or (nxt == h[0] and prio >= h[1]):  # type: ignore[operator]
                     break
-            t = nxt
-        if rec is not None and len(rec.planned) >= rec.check_at:
-            rec.maybe_fold()
+            t = nxt  # type: ignore[assignment]
         self._push(nxt, prio, task, None)
 
     # -- running on a wall clock -------------------------------------------------------------
@@ -437,49 +465,20 @@ class Scheduler:
     def _catch_up(self, lazy: list[list[Any]], t_us: int, prio: int) -> None:
         """Run every on-demand release planned before (t_us, prio)."""
         clock = self.clock
-        perf = time.perf_counter_ns
         for entry in lazy:
             nxt, _, task = entry
             while nxt < t_us or (nxt == t_us and task.priority <= prio):
-                c0 = perf()
-                task.fn(nxt)
-                c1 = perf()
-                now = clock.now_us()
-                task.k += 1
-                rec = task.records
-                if rec is not None:
-                    rec.add(nxt, now, now, c1 - c0)
-                nxt = task.view.session_us(task.local_deadline(task.k))
+                nxt = self._release(task, nxt, clock.now_us(), on_demand=True)
             entry[0] = nxt
 
     def _execute_wall(self, t: int, prio: int, item: Any, payload: Any) -> None:
-        """One queued event on a wall clock, with its release record."""
-        clock = self.clock
-        now = clock.now_us()
+        """One queued event on a wall clock (a release is booked by `_release`)."""
         if not isinstance(item, Task):
             item(*payload)
             return
-        task = item
-        c0 = time.perf_counter_ns()
-        if task.period_us is None:
-            task.fn(now, payload)
-        else:
-            task.fn(now)
-        c1 = time.perf_counter_ns()
-        end = clock.now_us()
-        if task.period_us is not None:
-            task.k += 1
-            nxt = task.view.session_us(task.local_deadline(task.k))
-            if end > nxt:
-                task.overruns += 1
-            if now >= nxt:
-                task.missed += 1
-            self._push(nxt, prio, task, None)
-        if task.budget_us is not None and (c1 - c0) // 1000 > task.budget_us:
-            task.overruns += 1
-        rec = task.records
-        if rec is not None:
-            rec.add(t, now, end, c1 - c0)
+        nxt = self._release(item, t, self.clock.now_us(), payload)
+        if nxt is not None:
+            self._push(nxt, prio, item, None)
 
     def stop(self) -> None:
         """Stop `run_until` after the current event (e.g. a failsafe ends the session)."""

@@ -6,7 +6,8 @@ ad-hoc timing prints). Schema (all times µs unless the key says ms; see docs/ti
     schema, mode, clock ("sim" | "wall"), sim_time_s
     tasks.<name>: kind (periodic | triggered), computer, nominal_period_us, releases,
         achieved_rate_hz, rate_error_ppm, release_error_us{mean, p50, p99, max},
-        execution_us{mean, p99, max} (host CPU time of the callable), overruns, missed
+        execution_us{mean, p99, max} (host CPU time of the callable), budget_us, overruns
+        (over budget), missed (released a period late)
     links.<name>: messages, bytes, delivered, lost, duplicates, latency_ms{mean, p50, p99, max}
     end_to_end_ms: exposure → PWM write on M5–M8 for each fix used, total and per stage
         {capture_usb, vision_processing, modem, wait_for_lateral_loop, loop_execution},
@@ -117,13 +118,14 @@ def task_timing(sched: Scheduler, nominal_triggered_us: int) -> dict[str, Any]:
             rate = 1e6 / task.period_us
         out[name] = {
             "kind": "on_demand" if on_demand else "periodic" if periodic else "triggered",
-            "computer": COMPUTER.get(name, "?"),
+            "computer": task.computer or COMPUTER.get(name, "?"),
             "nominal_period_us": nominal,
             "releases": n,
             "achieved_rate_hz": rate,
             "rate_error_ppm": (rate * nominal / 1e6 - 1.0) * 1e6 if rate and nominal else None,
             "release_error_us": {k: e[k] for k in ("mean", "p50", "p99", "max")},
             "execution_us": {k: cpu[k] for k in ("mean", "p99", "max")},
+            "budget_us": task.budget_us,
             "overruns": task.overruns,
             "missed": task.missed,
         }

@@ -396,3 +396,54 @@ def test_wallclock_physics_runs_on_demand_exactly_up_to_each_observation() -> No
     assert all(s >= p for s, p in zip(rec.start, rec.planned, strict=True))
     # Waiting happens in io_wait (no polling task), in bounded slices.
     assert timeouts and max(timeouts) <= Scheduler.MAX_COARSE_WAIT_US / 1e6
+
+
+# -- task tables, overruns apart from misses --------------------------------------------------
+def test_a_task_table_enters_in_order_with_its_budgets_and_computers() -> None:
+    from protocol.scheduler import TaskSpec
+
+    sched = Scheduler(SimClock())
+    log: list[tuple[str, int]] = []
+    table = [TaskSpec("b", lambda t: log.append(("b", t)), 10_000, priority=PRIO_SENSOR,
+                      budget_us=500, computer="mcu1"),
+             TaskSpec("a", lambda t: log.append(("a", t)), 10_000, priority=PRIO_SENSOR),
+             TaskSpec("fix", lambda t, p: log.append((p, t)), computer="mcu2")]
+    tasks = sched.add_table(table)
+    assert list(tasks) == ["b", "a", "fix"] and tasks["b"].budget_us == 500
+    assert tasks["b"].computer == "mcu1" and tasks["fix"].period_us is None
+    assert table[0].rate_hz() == 100.0 and table[2].triggered
+    sched.trigger(tasks["fix"], 5_000, "payload")
+    sched.run_until(10_000)
+    # Equal time and priority: the table's order; the triggered release at its time.
+    assert log == [("b", 0), ("a", 0), ("payload", 5_000), ("b", 10_000), ("a", 10_000)]
+    # On SimClock a release takes no session time: never over budget.
+    assert tasks["b"].overruns == 0 and tasks["b"].missed == 0
+    with pytest.raises(ValueError, match="budget"):
+        Scheduler(SimClock()).add(TaskSpec("x", lambda t: None, 1000, budget_us=0))
+
+
+def test_over_budget_and_released_late_are_counted_apart() -> None:
+    """On a wall clock: a release longer than its budget is an overrun (not a miss); a
+    release that starts a period late is a miss (not an overrun, when within budget)."""
+    from protocol.scheduler import TaskSpec
+
+    sched = Scheduler(WallClock())
+    slow_first = {"done": False}
+
+    def long_once(t: int) -> None:  # 12 ms once: the next release starts ≥ 7 ms late
+        if not slow_first["done"]:
+            slow_first["done"] = True
+            time.sleep(0.012)
+
+    tasks = sched.add_table([
+        TaskSpec("heavy", lambda t: time.sleep(0.003), 40_000, phase_us=2_000,
+                 budget_us=1_000),
+        TaskSpec("late", long_once, 5_000, phase_us=20_000, budget_us=50_000),
+    ])
+    sched.run_until(100_000)
+    heavy, late = tasks["heavy"], tasks["late"]
+    # Every heavy release slept 3 ms against a 1 ms budget: each one an overrun.
+    assert heavy.overruns == len(heavy.records) >= 2
+    # The late task's second release came after its following deadline: missed, and never
+    # an overrun (12 ms is within its 50 ms budget).
+    assert late.missed >= 1 and late.overruns == 0

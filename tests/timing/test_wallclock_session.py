@@ -35,7 +35,8 @@ LINKS = {"imu_serial", "can_mcu1_to_mcu2", "can_mcu2_to_mcu1", "video", "modem_u
 STAGES = {"capture_usb", "vision_processing", "modem", "wait_for_lateral_loop",
           "loop_execution"}
 TASK_KEYS = {"kind", "computer", "nominal_period_us", "releases", "achieved_rate_hz",
-             "rate_error_ppm", "release_error_us", "execution_us", "overruns", "missed"}
+             "rate_error_ppm", "release_error_us", "execution_us", "budget_us", "overruns",
+             "missed"}
 LINK_KEYS = {"messages", "bytes", "delivered", "lost", "duplicates", "latency_ms"}
 TOP_KEYS = {"schema", "mode", "clock", "sim_time_s", "tasks", "links", "end_to_end_ms",
             "computers"}
