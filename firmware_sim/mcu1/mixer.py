@@ -4,7 +4,8 @@ The main rotors produce F_z and (τ_x, τ_y, τ_z) through four columns of the w
 (`vehicle.rotors`). The lateral rotors' part of the wrench — their moments Δτ_{x,y}, reaction
 torques and the extra lift b·ū with its moment (eq. 36) — is known from u_x, u_y (received
 from MCU2 over CAN) and is subtracted first: this is the −Δτ of the linearising law (48) and
-the −b·ū of (69). The 4×4 main block is inverted once.
+the −b·ū of (69) (the split into f5..f8: `firmware_sim.control.lateral_thrust`). The 4×4
+main block is inverted once.
 """
 
 from __future__ import annotations
@@ -12,12 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from firmware_sim.vehicle.rotors import LATERAL, MAIN, MotorMap
-
-
-def lateral_thrusts(u_x: float, u_y: float) -> tuple[float, float, float, float]:
-    """(f5, f6, f7, f8) ≥ 0 realising u_x = f5 − f7 (27) and u_y = f8 − f6 (28)."""
-    return (u_x if u_x > 0 else 0.0, -u_y if u_y < 0 else 0.0,
-            -u_x if u_x < 0 else 0.0, u_y if u_y > 0 else 0.0)
 
 
 class MainRotorMixer:

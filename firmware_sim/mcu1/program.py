@@ -27,6 +27,7 @@ import can
 
 from firmware_sim import can_frames
 from firmware_sim.config import ControlGains, FailsafeParams, Mcu1Params
+from firmware_sim.control.lateral_thrust import lateral_thrusts
 from firmware_sim.control.trim import Trim
 from firmware_sim.events import EventSink
 from firmware_sim.imu_frame import ImuFrameDecoder, ImuScales
@@ -35,7 +36,7 @@ from firmware_sim.mcu1.attitude_estimator import AttitudeEstimator
 from firmware_sim.mcu1.attitude_loop import attitude_spd, linearising_torque
 from firmware_sim.mcu1.blind_descent import BlindDescent
 from firmware_sim.mcu1.imu_failsafe import ImuFailsafe
-from firmware_sim.mcu1.mixer import MainRotorMixer, lateral_thrusts
+from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.vehicle.params import VehicleParams
 from protocol.frames import wrap_pi
 from protocol.records import (

@@ -22,9 +22,9 @@ import can
 
 from firmware_sim import can_frames
 from firmware_sim.config import ControlGains, FailsafeParams, Mcu2Params
+from firmware_sim.control.lateral_thrust import lateral_thrusts
 from firmware_sim.control.trim import Trim
 from firmware_sim.events import EventSink
-from firmware_sim.mcu1.mixer import lateral_thrusts
 from firmware_sim.mcu2.acceleration_observer import AccelerationObserver
 from firmware_sim.mcu2.command_history import CommandHistory
 from firmware_sim.mcu2.lateral_loop import position_spd

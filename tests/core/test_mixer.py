@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from firmware_sim.mcu1.mixer import MainRotorMixer, lateral_thrusts
+from firmware_sim.control.lateral_thrust import lateral_thrusts
+from firmware_sim.mcu1.mixer import MainRotorMixer
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
 from firmware_sim.vehicle.rotors import motor_maps, wrench_matrix
 
