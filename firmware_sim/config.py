@@ -1,14 +1,17 @@
-"""The vehicle side's configuration sections: control gains, the two MCUs, the ideal sensor.
+"""The vehicle side's configuration sections: control gains, the two MCUs, the sensors, the
+failsafes, the radio's downlink queue.
 
-The whole session tree (with the ground station's and the session's own sections) is put
-together in `tools/config.py`; each side only defines what it owns.
+The vehicle's whole tree is `firmware_sim.vehicle_config.VehicleConfig`; the session's
+(`tools/config.py`) adds the ground station's sections to it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from firmware_sim.mcu1.attitude_estimator import AttitudeEstimatorParams
+from firmware_sim.vehicle.image_model import RenderOptions
 
 # How the printed Table I/II numbers are read (docs/control_reading.md):
 # "airframe" (default) — the saturations and the position/altitude gains as printed, in SI
@@ -171,34 +174,47 @@ class IdealSensorParams:
                 raise ValueError(f"{name} must be ≥ 0")
 
 
+VIDEO_MODES = ("auto", "on")
 
 
 @dataclass(frozen=True)
-class CameraParams:
-    """The stereo rig's exposure schedule and image degradations (rig geometry: paper default).
+class CameraParams(RenderOptions):
+    """The `[camera]` section: the rig's exposure schedule and image degradations.
 
-    pixel_noise_px: σ of an i.i.d. Gaussian displacement of every target vertex before
-    drawing (the sweepable "pixel noise"); image_noise: σ of additive per-pixel noise in grey
-    levels; blur_sigma_px: Gaussian blur; brightness_gain/offset: exposure change.
+    Every camera of the rig (the `[[cameras]]` tables, `firmware_sim.vehicle.camera_rig`)
+    exposes together at `period_us`/`phase_us` — one FRAME per exposure on the video link —
+    and its frames are degraded alike (the `RenderOptions` fields, declared there once:
+    pixel_noise_px, the σ of each target vertex's displacement before drawing, the sweepable
+    "pixel noise"; image_noise, σ of additive per-pixel noise in grey levels; blur_sigma_px;
+    brightness_gain/offset; image_noise_exact). `video`: "auto" runs the cameras when vision
+    needs them (`session.position_source = "stereo"`); "on" also with another position
+    source — the frames travel the video link to the ground station (which records them),
+    while the fixes come from elsewhere.
     """
 
+    # The paper's webcams are not noise-free: 2 grey levels of sensor noise by default (the
+    # renderer's own default is the ideal image).
+    image_noise: float = 2.0
     period_us: int = 55_000
     phase_us: int = 0
-    pixel_noise_px: float = 0.0
-    image_noise: float = 2.0
-    blur_sigma_px: float = 0.0
-    brightness_gain: float = 1.0
-    brightness_offset: float = 0.0
     bytes_per_pixel: int = 2  # YUY2 over USB, as the paper's webcams stream
+    video: str = "auto"
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.period_us <= 0:
             raise ValueError("period_us must be > 0")
-        for name in ("pixel_noise_px", "image_noise", "blur_sigma_px"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be ≥ 0")
+        if self.phase_us < 0:
+            raise ValueError("phase_us must be ≥ 0")
         if self.bytes_per_pixel <= 0:
             raise ValueError("bytes_per_pixel must be > 0")
+        if self.video not in VIDEO_MODES:
+            raise ValueError(f"video must be one of {VIDEO_MODES}, not {self.video!r}")
+
+    def render_options(self) -> RenderOptions:
+        """The degradations alone, as the renderer (and the camera process) takes them."""
+        return RenderOptions(**{f.name: getattr(self, f.name)
+                                for f in dataclasses.fields(RenderOptions)})
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,6 @@ from protocol.frame_port import FramePort
 from protocol.modem_sender import WakeTimer
 from protocol.scheduler import Scheduler
 from protocol.shutdown import StopRequest
-from protocol.stereo_calibration import StereoCalibration
 from protocol.transports import open_transport
 from protocol.video_link import Done, encode_end, encode_frame, encode_tick, read_record
 
@@ -91,10 +90,6 @@ class VehicleProcess:
         self.radio_peer = _host_port(radio_peer) if radio_peer else None
         # Lockstep: the station's modem sender wants the time again at this session µs.
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
-
-    def calibration(self) -> StereoCalibration | None:
-        return self.vehicle.rig.calibration() if self.vehicle.position_source == "stereo" \
-            else None
 
     # -- sockets ---------------------------------------------------------------------------
     def accept_ground_station(self, timeout_s: float = 30.0,
@@ -159,16 +154,16 @@ class VehicleProcess:
     def start_camera_process(self) -> None:
         """Realtime: render in a separate process (firmware_sim.render_worker)."""
         assert self.video is not None
-        self.camera = RenderProcess(self.video, self.vehicle.rig.options,
+        self.camera = RenderProcess(self.video, self.cfg.cameras, self.vehicle.rig.options,
                                     self.cfg.session.seed, self.clock,
                                     listener=self.listener)  # a restarted station reconnects
         self.vehicle.exposure_sink = self.camera
 
-    def _frame(self, exposure_us: int, arrival_us: int, left: np.ndarray,
-               right: np.ndarray) -> None:
+    def _frame(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
+               camera_ids: tuple[int, ...]) -> None:
         assert self.video is not None
         self.seq += 1
-        self.video.sendall(encode_frame(self.seq, exposure_us, arrival_us, left, right))
+        self.video.sendall(encode_frame(self.seq, exposure_us, arrival_us, images, camera_ids))
         self.frames_sent += 1
         if self.mode == "lockstep":
             self._lockstep_answer()
@@ -239,7 +234,7 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
         # No simulated cameras served (`--video-port 0`): the fixes come from a real rig's
         # ground station; the camera task only keeps its bookkeeping, nothing is rendered.
         vp.vehicle.exposure_sink = lambda *a: None
-    elif vp.vehicle.position_source == "stereo":
+    elif cfg.video_streams:
         if vp.accept_ground_station(stop=stop) and mode == "realtime":
             vp.start_camera_process()
     if isinstance(vp.clock, WallClock):

@@ -1,16 +1,17 @@
-"""The stereo cameras as their own process, for `realtime` sessions.
+"""The camera rig as its own process, for `realtime` sessions.
 
-In the aircraft the cameras are separate hardware: exposing and reading out a pair takes
-none of the microcontrollers' time. In the emulator a pair costs several ms of rendering,
+In the aircraft the cameras are separate hardware: exposing and reading out a frame takes
+none of the microcontrollers' time. In the emulator a frame (every camera's image) costs
+several ms of rendering,
 and if that ran on the vehicle's scheduler thread every MCU task due meanwhile would start
 that much late — the very timing a realtime session is there to measure. So in `realtime`
 the vehicle's camera task only snapshots the pose at the exposure instant and computes the
 frame's modelled arrival over the USB video link (both exactly as in line); this process
-renders the pair and writes it on the video socket when its arrival time comes.
+renders the frame and writes it on the video socket when its arrival time comes.
 
 Rendering is the same code with the same random stream (`child_rng(seed, "camera")`, one
-pair per exposure in exposure order), so a realtime session sees the frames an in-line
-render would give. A pair that is not rendered by its arrival time is sent as soon as it is
+frame per exposure in exposure order), so a realtime session sees the frames an in-line
+render would give. A frame that is not rendered by its arrival time is sent as soon as it is
 ready and counted late (`late`, `max_late_us` in the summary's `camera_process`).
 
 `lockstep` and `inprocess` keep rendering in line: there the clock waits for the work
@@ -45,7 +46,7 @@ def _accept(listener: socket.socket) -> socket.socket | None:
     return s
 
 
-def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
+def _worker_main(conn: Any, video: socket.socket, cameras: Any, options: Any, seed: int,
                  listener: socket.socket | None = None) -> None:
     """The camera process: render each requested exposure, send it at its arrival.
 
@@ -61,14 +62,14 @@ def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(os.getppid())
     from firmware_sim.rng import child_rng
-    from firmware_sim.vehicle.stereo_rig import StereoRig
+    from firmware_sim.vehicle.camera_rig import build_rig
     from protocol.video_link import encode_end, encode_frame
 
     try:  # the cameras yield the CPU to the MCU programs when the host is short of cores
         os.nice(NICE)
     except OSError:
         pass
-    rig = StereoRig.paper_default(options=options)
+    rig = build_rig(cameras, options)
     rng = child_rng(seed, "camera")
     seq = sent = late = dropped = reconnects = 0
     original = video
@@ -85,10 +86,10 @@ def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
                 break
             epoch_monotonic_us, exposure_us, R, pos, blank, arrivals = req
             c0 = time.perf_counter_ns()
-            left, right = rig.render_pair(np.array(R, dtype=float).reshape(3, 3),
-                                          np.array(pos, dtype=float), rng)
+            images = rig.render(np.array(R, dtype=float).reshape(3, 3),
+                                np.array(pos, dtype=float), rng)
             if blank:
-                left, right = np.zeros_like(left), np.zeros_like(right)
+                images = tuple(np.zeros_like(im) for im in images)
             render_ns.append(time.perf_counter_ns() - c0)
             for t_us in arrivals:
                 due_ns = (epoch_monotonic_us + t_us) * 1000
@@ -109,7 +110,8 @@ def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
                     dropped += 1
                     continue
                 try:
-                    current.sendall(encode_frame(seq, exposure_us, t_us, left, right))
+                    current.sendall(encode_frame(seq, exposure_us, t_us, images,
+                                                 rig.camera_ids))
                 except OSError:
                     if listener is None:
                         raise
@@ -142,16 +144,19 @@ def _worker_main(conn: Any, video: socket.socket, options: Any, seed: int,
 class RenderProcess:
     """The vehicle's handle on the camera process (`exposure_sink` of `VehicleSim`)."""
 
-    def __init__(self, video: socket.socket, options: Any, seed: int, clock: Any,
-                 start_timeout_s: float = 60.0, listener: socket.socket | None = None) -> None:
-        """`clock`: the vehicle's WallClock (its session epoch on the host's monotonic
-        clock turns arrival times into instants the camera process can wait for);
+    def __init__(self, video: socket.socket, cameras: Any, options: Any, seed: int,
+                 clock: Any, start_timeout_s: float = 60.0,
+                 listener: socket.socket | None = None) -> None:
+        """`cameras`, `options`: the rig's `CameraSpec`s and degradations (the camera
+        process builds the same rig); `clock`: the vehicle's WallClock (its session epoch on
+        the host's monotonic clock turns arrival times into instants the camera process can
+        wait for);
         `listener`: the video port, to serve a restarted ground station."""
         self._clock = clock
         ctx = mp.get_context("spawn")  # a clean interpreter: no inherited threads or locks
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_worker_main, name="camera",
-                                 args=(child, video, options, seed, listener),
+                                 args=(child, video, cameras, options, seed, listener),
                                  daemon=True)
         self._proc.start()
         child.close()

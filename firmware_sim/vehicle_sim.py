@@ -45,12 +45,12 @@ from firmware_sim.mcu2.program import Mcu2
 from firmware_sim.rng import child_rng  # noqa: F401 - re-exported: sessions import it here
 from firmware_sim.telemetry_plan import telemetry_plan
 from firmware_sim.vehicle.airframe import draw_airframe
+from firmware_sim.vehicle.camera_rig import build_rig
 from firmware_sim.vehicle.dynamics import Aircraft
 from firmware_sim.vehicle.ideal_position_sensor import IdealPositionSensor
 from firmware_sim.vehicle.imu import Imu
 from firmware_sim.vehicle.pilot import HumanPilot
 from firmware_sim.vehicle.rotors import motor_maps, wrench_matrix
-from firmware_sim.vehicle.stereo_rig import RenderOptions, StereoRig
 from protocol import mavlink_mapping as mm
 from protocol import signing as mavsign
 from protocol.clock import ClockView, SimClock
@@ -153,7 +153,7 @@ class VehicleSim:
     """The aircraft and its two microcontrollers on one scheduler."""
 
     def __init__(self, cfg: Any, sched: Scheduler, out_dir: Path | None,
-                 frame_sink: Callable[[int, int, np.ndarray, np.ndarray], None] | None = None,
+                 frame_sink: Callable[[int, int, tuple, tuple], None] | None = None,
                  downlink_sink: Callable[[int, bytes], None] | None = None,
                  truth_sink: Callable[[bytes], None] | None = None,
                  signing_key: bytes | None = None) -> None:
@@ -300,17 +300,12 @@ class VehicleSim:
             self.ideal = IdealPositionSensor(ideal.noise_m, child_rng(seed, "ideal_sensor"))
             self.position_link = self._link("position_source",
                                             LinkConfig(propagation_us=ideal.latency_us))
-        else:
+        if cfg.video_streams:
             cam = cfg.camera
-            opts = RenderOptions(pixel_noise_px=cam.pixel_noise_px, image_noise=cam.image_noise,
-                                 blur_sigma_px=cam.blur_sigma_px,
-                                 brightness_gain=cam.brightness_gain,
-                                 brightness_offset=cam.brightness_offset)
-            self.rig = StereoRig.paper_default(options=opts)
+            self.rig = build_rig(cfg.cameras, cam.render_options())
             self.render_rng = child_rng(seed, "camera")
             self.video_link = self._link("video", cfg.video_link)
-            w, h = self.rig.left.width, self.rig.left.height
-            self.frame_bytes = 2 * w * h * cam.bytes_per_pixel
+            self.frame_bytes = self.rig.frame_bytes(cam.bytes_per_pixel)
             self.truth_at_exposure: dict[int, tuple[tuple[float, float, float],
                                                     np.ndarray]] = {}
 
@@ -335,7 +330,7 @@ class VehicleSim:
         if self.position_source == "ideal":
             s.add_periodic("position_source", cfg.ideal_sensor.period_us, self._ideal_fix,
                            phase_us=cfg.ideal_sensor.phase_us, priority=PRIO_SENSOR)
-        else:
+        if cfg.video_streams:
             s.add_periodic("camera", cfg.camera.period_us, self._expose,
                            phase_us=cfg.camera.phase_us, priority=PRIO_CAMERA)
         self.lateral_task = s.add_triggered("lateral_loop", self._lateral, priority=PRIO_CONTROL)
@@ -433,24 +428,23 @@ class VehicleSim:
         if len(self.truth_at_exposure) > 1000:  # fixes that never came back
             del self.truth_at_exposure[min(self.truth_at_exposure)]
         arrivals = self.video_link.send(t_us, self.frame_bytes)
+        images: tuple[np.ndarray, ...] | None = None
         if self.exposure_sink is not None:
+            # bookkeeping only below: the images travel on their own
             self.exposure_sink(t_us, p.rotation(), tuple(p.pos), blank, arrivals)
-            left = right = None  # bookkeeping only below: the images travel on their own
         else:
-            left, right = self.rig.render_pair(np.array(p.rotation()), np.array(p.pos),
-                                               self.render_rng)
+            images = self.rig.render(np.array(p.rotation()), np.array(p.pos), self.render_rng)
             if blank:  # injected: lens covered
-                left, right = np.zeros_like(left), np.zeros_like(right)
+                images = tuple(np.zeros_like(im) for im in images)
         for t in arrivals:
-            self.sched.at(t, self._frame_arrives, t_us, left, right, priority=PRIO_DELIVERY)
+            self.sched.at(t, self._frame_arrives, t_us, images, priority=PRIO_DELIVERY)
 
-    def _frame_arrives(self, exposure_us: int, left: np.ndarray | None,
-                       right: np.ndarray | None) -> None:
+    def _frame_arrives(self, exposure_us: int, images: tuple[np.ndarray, ...] | None) -> None:
         self.frame_arrival_us[exposure_us] = self.clock.now_us()
         if len(self.frame_arrival_us) > 1000:
             del self.frame_arrival_us[min(self.frame_arrival_us)]
-        if self.frame_sink is not None and left is not None:
-            self.frame_sink(exposure_us, self.clock.now_us(), left, right)
+        if self.frame_sink is not None and images is not None:
+            self.frame_sink(exposure_us, self.clock.now_us(), images, self.rig.camera_ids)
 
     def _log_fix(self, now_us: int, meas: PositionMeasurement) -> None:
         if self.fixes_csv:

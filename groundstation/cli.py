@@ -11,7 +11,7 @@
     groundstation calibrate --pairs DIR --pattern 9x6 --square 0.025 --out C.yaml
         Stereo calibration from chessboard pairs DIR/left_*.png, DIR/right_*.png; prints the
         RMS reprojection error.
-    groundstation run --calibration C.yaml (--video HOST:PORT | --cameras L,R | --pairs DIR)
+    groundstation run [--calibration C.yaml] (--video HOST:PORT | --cameras L,R | --pairs DIR)
                       (--modem CONN | --downlink CONN --uplink CONN) [--gcs CONN] [--out DIR]
         The ground PC as a process: frames from the simulator, two cameras (or video files)
         or recorded pairs; fixes up the modem (any connection string, e.g. a serial radio
@@ -331,7 +331,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(--cameras) or recorded pairs (--pairs); the modem on any connection string "
         "(--modem, e.g. a serial radio /dev/ttyUSB0,57600).",
         formatter_class=DefaultsHelpFormatter)
-    r.add_argument("--calibration", required=True, help="stereo calibration (OpenCV YAML)")
+    r.add_argument("--calibration",
+                   help="stereo calibration (OpenCV YAML); without one (--video only) the "
+                        "station receives, counts and records the frames of a rig that is "
+                        "not a stereo pair, and locates nothing")
     src = r.add_mutually_exclusive_group(required=True)
     src.add_argument("--video", metavar="HOST:PORT",
                      help="frames from the vehicle simulator's video stream (TCP)")
@@ -427,10 +430,14 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
         key = load_key_file(args.signing_key) if args.signing_key else None
     except SigningKeyError as exc:
         raise UsageError(str(exc)) from None
-    try:
-        calib = load_calibration(args.calibration)
-    except CalibrationError as exc:
-        raise UsageError(str(exc)) from None
+    calib = None
+    if args.calibration is not None:
+        try:
+            calib = load_calibration(args.calibration)
+        except CalibrationError as exc:
+            raise UsageError(str(exc)) from None
+    elif args.video is None:
+        raise UsageError("--cameras and --pairs need --calibration (a stereo rig)")
     video = None
     if args.video is not None:
         host, _, port = args.video.rpartition(":")
@@ -472,6 +479,7 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
         from groundstation.frame_source import FrameSourceError
 
         try:
+            assert calib is not None
             feed = open_local_feed(args.cameras, args.pairs, calib.image_size, host_clock_us,
                                    args.fps)
         except (FrameSourceError, ValueError) as exc:

@@ -1,4 +1,4 @@
-"""Where `groundstation run` takes its stereo pairs from: the simulator, cameras, or files.
+"""Where `groundstation run` takes its frames from: the simulator, cameras, or files.
 
 Three feeds behind one small interface — `fileno()` to wait on, `poll()` for what has
 arrived (a list of `FeedFrame`s; `None` in it marks the end of the input) and `close()`:
@@ -28,10 +28,10 @@ import numpy as np
 
 from groundstation.frame_source import (
     FRAME_PERIOD_US,
+    CameraFrame,
     CameraFrameSource,
     FileFrameSource,
     FrameSourceError,
-    StereoFrame,
 )
 from protocol.video_link import (
     Tick,
@@ -46,15 +46,23 @@ QUEUE_PAIRS = 2  # pairs a LocalFrameFeed holds before it drops the oldest
 
 @dataclass(frozen=True)
 class FeedFrame:
-    """A pair for vision: its exposure stamp, on the vehicle's clock (`vehicle_clock`) or
-    the ground PC's; `seq` for a lockstep answer."""
+    """A frame for vision — every camera's image with its id — and its exposure stamp, on
+    the vehicle's clock (`vehicle_clock`) or the ground PC's; `seq` for a lockstep answer."""
 
     exposure_us: int
-    left: np.ndarray
-    right: np.ndarray
+    images: tuple[np.ndarray, ...]
+    camera_ids: tuple[int, ...]
     vehicle_clock: bool
     seq: int = 0
     arrival_us: int = 0  # the simulator's modelled arrival at the ground PC (vehicle clock)
+
+    @property
+    def left(self) -> np.ndarray:
+        return self.images[0]
+
+    @property
+    def right(self) -> np.ndarray:
+        return self.images[1]
 
 
 class SimVideoFeed:
@@ -105,7 +113,7 @@ class SimVideoFeed:
         if not isinstance(rec, VideoFrame):
             self._on_foreign()
             return []
-        return [FeedFrame(rec.exposure_us, rec.left, rec.right, True, rec.seq,
+        return [FeedFrame(rec.exposure_us, rec.images, rec.camera_ids, True, rec.seq,
                           rec.arrival_us)]
 
     def done(self, seq: int, starts_us: list[int], next_us: int | None) -> None:
@@ -122,7 +130,7 @@ class LocalFrameFeed:
 
     vehicle_clock = False
 
-    def __init__(self, source: Iterable[StereoFrame], clock_us: Callable[[], int],
+    def __init__(self, source: Iterable[CameraFrame], clock_us: Callable[[], int],
                  period_us: int | None = None, name: str = "frames") -> None:
         """`period_us`: pace the source at this period (files); None: as fast as it comes
         (cameras block in grab until their next frame)."""
@@ -173,7 +181,7 @@ class LocalFrameFeed:
                     else:
                         next_us = now  # late: do not try to catch up
                 t = int(self.clock_us()) if self.period_us is not None else int(f.exposure_us)
-                self._put(FeedFrame(t, f.left, f.right, False))
+                self._put(FeedFrame(t, f.images, f.camera_ids, False))
         except FrameSourceError as exc:
             self.error = str(exc)
         except Exception as exc:  # noqa: BLE001 - reported by the station, never a traceback
@@ -260,8 +268,8 @@ def open_local_feed(cameras: str | None, pairs: str | None, image_size: tuple[in
     return LocalFrameFeed(_checked(src, image_size), clock_us, period, name="pairs")
 
 
-def _checked(source: Iterable[StereoFrame], image_size: tuple[int, int]
-             ) -> Iterable[StereoFrame]:
+def _checked(source: Iterable[CameraFrame], image_size: tuple[int, int]
+             ) -> Iterable[CameraFrame]:
     """The frames, refused (FrameSourceError) if they are not the calibration's size."""
     w, h = image_size
     for f in source:

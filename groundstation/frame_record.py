@@ -1,4 +1,4 @@
-"""Frame recordings: the stereo pairs the ground station received, as it received them.
+"""Frame recordings: the frames the ground station received, as it received them.
 
 `sitl run --record-frames` writes, on the ground station's side of the video link (so what is
 kept is what vision saw, and the vehicle's timing is untouched), a directory `DIR/frames/`:
@@ -12,12 +12,15 @@ kept is what vision saw, and the vehicle's timing is untouched), a directory `DI
                                   prior prior_psi_rad, prior_theta_rad, prior_phi_rad the
                                   pose fit used (empty unless `vision.pose = "attitude_prior"`)
     frames/000123_<exposure_us>_L.png, …_R.png
-                                  the pair, lossless 8-bit BGR PNG (OpenCV; SUB filter, zlib
+                                  a stereo pair (camera ids 0, 1); any other frame is one
+                                  file per camera, …_c<id>.png (one camera looking down:
+                                  …_c0.png). Lossless 8-bit PNG (OpenCV; SUB filter, zlib
                                   Huffman-only: the cameras' per-pixel sensor noise leaves
                                   nothing for LZ matching, so this is within 5 % of the
                                   smallest deflate and 2–4× faster)
     frames/meta.json              format version, the inlier threshold and `pose` method the
-                                  station used, the image size, counts and bytes written
+                                  station used, the image size, the camera ids of a frame,
+                                  counts and bytes written
 
 Size: a 320×240 pair with the default 2-grey-level sensor noise is ≈ 0.22 MB (the noise's
 entropy alone is ≈ 0.18 MB per pair); 30 s at 18 FPS (546 pairs) ≈ 120 MB, against 250 MB raw.
@@ -57,10 +60,22 @@ class RecordingError(ValueError):
     """A frame recording cannot be written or read (the message says which file and why)."""
 
 
-def frame_names(index: int, exposure_us: int) -> tuple[str, str]:
-    """File names of pair `index` (left, right)."""
+STEREO_TAGS = ("L", "R")
+
+
+def camera_tags(camera_ids: tuple[int, ...]) -> tuple[str, ...]:
+    """The file-name tag of each camera of a frame: L, R for a stereo pair (ids 0, 1), else
+    c<id>."""
+    if tuple(camera_ids) == (0, 1):
+        return STEREO_TAGS
+    return tuple(f"c{i}" for i in camera_ids)
+
+
+def frame_names(index: int, exposure_us: int, camera_ids: tuple[int, ...] = (0, 1)
+                ) -> tuple[str, ...]:
+    """File names of frame `index`, one per camera (a stereo pair: left, right)."""
     stem = f"{index:06d}_{exposure_us}"
-    return f"{stem}_L.png", f"{stem}_R.png"
+    return tuple(f"{stem}_{tag}.png" for tag in camera_tags(camera_ids))
 
 
 @dataclass(frozen=True)
@@ -74,9 +89,10 @@ class RecordedFrame:
     reason: str
     attitude_prior: tuple[float, float, float] | None  # (ψ, θ, φ) rad the fit used
 
-    def paths(self, frames_dir: Path) -> tuple[Path, Path]:
-        left, right = frame_names(self.index, self.exposure_us)
-        return frames_dir / left, frames_dir / right
+    def paths(self, frames_dir: Path, camera_ids: tuple[int, ...] = (0, 1)
+              ) -> tuple[Path, ...]:
+        return tuple(frames_dir / n for n in frame_names(self.index, self.exposure_us,
+                                                        camera_ids))
 
 
 def _num(v: float | None) -> str:
@@ -84,7 +100,8 @@ def _num(v: float | None) -> str:
 
 
 class FrameRecorder:
-    """Writes stereo pairs and the station's estimates to a frames directory.
+    """Writes frames (a stereo pair, or each camera's image) and the station's estimates to a
+    frames directory.
 
     Threaded (default), `record` copies the images and returns at once and a writer thread
     encodes them; `close` waits for the queue to drain and writes meta.json. An error while
@@ -96,10 +113,12 @@ class FrameRecorder:
                  image_size: tuple[int, int] | None = None, threaded: bool = True) -> None:
         self.dir = Path(frames_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
-        for stale in [*self.dir.glob("*_L.png"), *self.dir.glob("*_R.png")]:
+        for stale in [*self.dir.glob("*_L.png"), *self.dir.glob("*_R.png"),
+                      *self.dir.glob("*_c[0-9]*.png")]:
             stale.unlink()
         self.meta: dict = {"format": FORMAT, "inlier_threshold_px": float(inlier_threshold_px),
                            "image_size": list(image_size) if image_size else None,
+                           "camera_ids": None,
                            "pairs": 0, "located": 0, "bytes": 0, "writer_stalls": 0,
                            "complete": False}
         self._write_meta()
@@ -115,13 +134,15 @@ class FrameRecorder:
                                             daemon=True)
             self._thread.start()
 
-    def record(self, exposure_us: int, left: np.ndarray, right: np.ndarray,
-               position_m: tuple[float, float, float] | None, yaw_rad: float | None,
-               reason: str, attitude_prior: tuple[float, float, float] | None = None) -> None:
-        """Queue one pair (and the station's result for it) for writing."""
+    def record(self, exposure_us: int, images: tuple[np.ndarray, ...],
+               camera_ids: tuple[int, ...], position_m: tuple[float, float, float] | None,
+               yaw_rad: float | None, reason: str,
+               attitude_prior: tuple[float, float, float] | None = None) -> None:
+        """Queue one frame (and the station's result for it) for writing."""
         self._raise_pending()
-        item = (self._n, int(exposure_us), np.array(left, np.uint8, copy=True),
-                np.array(right, np.uint8, copy=True), position_m, yaw_rad, reason,
+        item = (self._n, int(exposure_us), tuple(np.array(im, np.uint8, copy=True)
+                                                  for im in images),
+                tuple(int(i) for i in camera_ids), position_m, yaw_rad, reason,
                 attitude_prior)
         self._n += 1
         if self._thread is None:
@@ -146,17 +167,23 @@ class FrameRecorder:
             except BaseException as exc:  # noqa: BLE001 — handed to the caller's thread
                 self._error = exc
 
-    def _write(self, n: int, exposure_us: int, left: np.ndarray, right: np.ndarray,
-               position_m: tuple[float, float, float] | None, yaw_rad: float | None,
-               reason: str, prior: tuple[float, float, float] | None) -> None:
-        for name, img in zip(frame_names(n, exposure_us), (left, right), strict=True):
+    def _write(self, n: int, exposure_us: int, images: tuple[np.ndarray, ...],
+               camera_ids: tuple[int, ...], position_m: tuple[float, float, float] | None,
+               yaw_rad: float | None, reason: str,
+               prior: tuple[float, float, float] | None) -> None:
+        if self.meta["camera_ids"] is None:
+            self.meta["camera_ids"] = list(camera_ids)
+        elif tuple(self.meta["camera_ids"]) != camera_ids:
+            raise RecordingError(f"frame {n}: cameras {camera_ids}, but the recording holds "
+                                 f"{tuple(self.meta['camera_ids'])}")
+        for name, img in zip(frame_names(n, exposure_us, camera_ids), images, strict=True):
             ok, buf = cv2.imencode(".png", img, _PNG_PARAMS)
             if not ok:
                 raise RecordingError(f"cannot encode {name} as PNG")
             (self.dir / name).write_bytes(buf.tobytes())
             self.meta["bytes"] += len(buf)
         if self.meta["image_size"] is None:
-            self.meta["image_size"] = [int(left.shape[1]), int(left.shape[0])]
+            self.meta["image_size"] = [int(images[0].shape[1]), int(images[0].shape[0])]
         p = position_m if position_m is not None else (None, None, None)
         q = prior if prior is not None else (None, None, None)
         self._csv.writerow([n, exposure_us, int(position_m is not None), *map(_num, p),
@@ -194,10 +221,16 @@ class Recording:
     meta: dict
     frames: list[RecordedFrame]
 
-    def read_pair(self, frame: RecordedFrame) -> tuple[np.ndarray, np.ndarray]:
-        """The pair as the station received it (BGR uint8); RecordingError if unreadable."""
+    @property
+    def camera_ids(self) -> tuple[int, ...]:
+        """The cameras of every frame (recordings before camera ids: the stereo pair)."""
+        ids = self.meta.get("camera_ids")
+        return (0, 1) if ids is None else tuple(int(i) for i in ids)
+
+    def read_frame(self, frame: RecordedFrame) -> tuple[np.ndarray, ...]:
+        """Each camera's image as the station received it; RecordingError if unreadable."""
         out = []
-        for p in frame.paths(self.dir):
+        for p in frame.paths(self.dir, self.camera_ids):
             if not p.is_file():
                 raise RecordingError(f"frame image missing: {p}")
             data = np.fromfile(str(p), dtype=np.uint8)
@@ -205,9 +238,17 @@ class Recording:
             if img is None or img.dtype != np.uint8 or img.ndim not in (2, 3):
                 raise RecordingError(f"cannot decode frame image (corrupt or not a PNG): {p}")
             out.append(img)
-        if out[0].shape != out[1].shape:
+        return tuple(out)
+
+    def read_pair(self, frame: RecordedFrame) -> tuple[np.ndarray, np.ndarray]:
+        """A stereo pair as the station received it (BGR uint8); RecordingError if
+        unreadable or not a pair."""
+        images = self.read_frame(frame)
+        if len(images) != 2:
+            raise RecordingError(f"frame {frame.index}: {len(images)} image(s), not a pair")
+        if images[0].shape != images[1].shape:
             raise RecordingError(f"pair {frame.index}: left and right images differ in size")
-        return out[0], out[1]
+        return images[0], images[1]
 
 
 def _opt(row: dict, key: str, where: str) -> float | None:

@@ -2,7 +2,8 @@
 
 The paper's ground PC received both webcams' frames over USB (seed 000, section IV); the
 ground station here accepts the same thing from three sources behind one small interface
-(iterate to get `StereoFrame`s, `close()` when done), the way python-can hides its backends:
+(iterate to get `CameraFrame`s — a stereo pair is one of two images — `close()` when done),
+the way python-can hides its backends:
 
 * `FileFrameSource` — recorded pairs (left_*.png / right_*.png), for offline runs and tests;
 * `CameraFrameSource` — two cameras through cv2.VideoCapture, for hardware in the loop;
@@ -32,12 +33,34 @@ class FrameSourceError(RuntimeError):
 
 
 @dataclass(frozen=True)
-class StereoFrame:
-    """One stereo pair: BGR uint8 images of equal size, stamped with the exposure time."""
+class CameraFrame:
+    """One exposure of a rig: each camera's BGR uint8 image and its id (0..n−1 unless
+    given), stamped with the exposure time. A stereo pair is cameras 0 (left) and 1 (right).
+    """
 
     exposure_us: int
-    left: np.ndarray
-    right: np.ndarray
+    images: tuple[np.ndarray, ...]
+    camera_ids: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "images", tuple(self.images))
+        if not self.camera_ids:
+            object.__setattr__(self, "camera_ids", tuple(range(len(self.images))))
+        if len(self.camera_ids) != len(self.images):
+            raise ValueError("one camera id per image")
+
+    @property
+    def left(self) -> np.ndarray:
+        return self.images[0]
+
+    @property
+    def right(self) -> np.ndarray:
+        return self.images[1]
+
+
+def stereo_frame(exposure_us: int, left: np.ndarray, right: np.ndarray) -> CameraFrame:
+    """A stereo pair as a frame (cameras 0 and 1)."""
+    return CameraFrame(exposure_us, (left, right))
 
 
 def read_image(path: str | Path) -> np.ndarray:
@@ -130,7 +153,7 @@ class FileFrameSource:
     def __len__(self) -> int:
         return len(self.left_paths)
 
-    def __iter__(self) -> Iterator[StereoFrame]:
+    def __iter__(self) -> Iterator[CameraFrame]:
         for k, (lp, rp) in enumerate(zip(self.left_paths, self.right_paths, strict=True)):
             left, right = read_image(lp), read_image(rp)
             if left.shape != right.shape:
@@ -138,7 +161,7 @@ class FileFrameSource:
                     f"image sizes differ: {lp} is {left.shape[1]}×{left.shape[0]}, "
                     f"{rp} is {right.shape[1]}×{right.shape[0]}"
                 )
-            yield StereoFrame(self.start_us + k * self.period_us, left, right)
+            yield stereo_frame(self.start_us + k * self.period_us, left, right)
 
     def close(self) -> None:
         """Nothing to release (files are read one pair at a time)."""
@@ -179,7 +202,7 @@ class CameraFrameSource:
             cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
             self._caps.append(cap)
 
-    def __iter__(self) -> Iterator[StereoFrame]:
+    def __iter__(self) -> Iterator[CameraFrame]:
         while True:
             t_us = int(self._clock())
             if not all([cap.grab() for cap in self._caps]):  # both, even if one fails
@@ -192,7 +215,7 @@ class CameraFrameSource:
                 if not ok or img is None:
                     raise FrameSourceError("a camera returned an empty frame")
                 imgs.append(img)
-            yield StereoFrame(t_us, imgs[0], imgs[1])
+            yield stereo_frame(t_us, imgs[0], imgs[1])
 
     def close(self) -> None:
         """Release the cameras."""
@@ -215,11 +238,11 @@ def _open_quietly(index: int | str) -> cv2.VideoCapture:
         log.setLogLevel(level)
 
 
-FrameLike = StereoFrame | tuple[int, np.ndarray, np.ndarray]
+FrameLike = CameraFrame | tuple[int, np.ndarray, np.ndarray]
 
 
 class CallableFrameSource:
-    """Frames from a function: fn(k) → StereoFrame, (exposure_us, left, right) or None (end).
+    """Frames from a function: fn(k) → CameraFrame, (exposure_us, left, right) or None (end).
 
     For in-process simulation: the session wraps the vehicle's stereo rig in a closure, so the
     ground station receives frames without knowing the simulator. `count` limits the frames.
@@ -229,15 +252,15 @@ class CallableFrameSource:
         self._fn = fn
         self._count = count
 
-    def __iter__(self) -> Iterator[StereoFrame]:
+    def __iter__(self) -> Iterator[CameraFrame]:
         k = 0
         while self._count is None or k < self._count:
             out = self._fn(k)
             if out is None:
                 return
-            if not isinstance(out, StereoFrame):
+            if not isinstance(out, CameraFrame):
                 t_us, left, right = out
-                out = StereoFrame(int(t_us), left, right)
+                out = stereo_frame(int(t_us), left, right)
             yield out
             k += 1
 

@@ -17,7 +17,9 @@ the vehicle). Replay runs every pair, in the order received, through a fresh
 
 Truth is read here only to score the replay after the fact: the pipeline never sees it, as in
 a live session. Different settings (`--inlier-threshold`, `--vertex-noise`, another
-calibration) show what they would have changed.
+calibration) show what they would have changed. A recording of another rig (one camera looking
+down, say: frames of one image) is read the same way, without a calibration; nothing in it is
+located.
 """
 
 from __future__ import annotations
@@ -67,13 +69,14 @@ class ReplayReport:
     """The replay's figures (what the CLI prints) and its rows (what replay.csv holds)."""
 
     session_dir: Path
-    calibration: Path
+    calibration: Path | None  # None: not a stereo recording (nothing to locate)
     inlier_threshold_px: float
     recorded_threshold_px: float | None
     rows: list[ReplayRow] = field(default_factory=list)
     wall_s: float = 0.0
     # "centroid": the rows hold the target centre in the body frame (truth likewise).
     pose: str = "6dof"
+    camera_ids: tuple[int, ...] = (0, 1)  # the cameras of each recorded frame
 
     @property
     def frames(self) -> int:
@@ -209,13 +212,20 @@ def replay_session(dir_: str | Path, calibration: str | Path | None = None,
     gives for `vertex_noise_px`, the one the station recorded using.
     """
     session, rec = find_recording(Path(dir_))
-    calib_path = Path(calibration) if calibration else session / "calibration.yaml"
-    if not calib_path.is_file():
-        raise RecordingError(f"calibration file not found: {calib_path} (give --calibration)")
-    try:
-        calib = load_calibration(calib_path)
-    except CalibrationError as exc:
-        raise RecordingError(str(exc)) from None
+    stereo = rec.camera_ids == (0, 1)
+    calib_path: Path | None = Path(calibration) if calibration else session / "calibration.yaml"
+    calib = None
+    if stereo:
+        assert calib_path is not None
+        if not calib_path.is_file():
+            raise RecordingError(f"calibration file not found: {calib_path} (give "
+                                 "--calibration)")
+        try:
+            calib = load_calibration(calib_path)
+        except CalibrationError as exc:
+            raise RecordingError(str(exc)) from None
+    else:
+        calib_path = None
     recorded_tau = rec.meta.get("inlier_threshold_px")
     if inlier_threshold_px is None and vertex_noise_px is None and recorded_tau is not None:
         tau = float(recorded_tau)
@@ -232,16 +242,20 @@ def replay_session(dir_: str | Path, calibration: str | Path | None = None,
     fixes = (read_sightings(session / "modem.tlog") if centroid
              else read_fixes(session / "fixes.csv"))
     report = ReplayReport(session, calib_path, tau,
-                          None if recorded_tau is None else float(recorded_tau), pose=pose)
-    w, h = calib.image_size
+                          None if recorded_tau is None else float(recorded_tau), pose=pose,
+                          camera_ids=rec.camera_ids)
     t0 = time.perf_counter()
     for fr in rec.frames:
-        left, right = rec.read_pair(fr)
-        if (left.shape[1], left.shape[0]) != (w, h):
-            raise RecordingError(f"pair {fr.index} is {left.shape[1]}×{left.shape[0]} but the "
-                                 f"calibration {calib_path} is for {w}×{h}")
+        images = rec.read_frame(fr)
+        if calib is not None:
+            w, h = calib.image_size
+            if any((im.shape[1], im.shape[0]) != (w, h) for im in images):
+                im = images[0] if (images[0].shape[1], images[0].shape[0]) != (w, h) \
+                    else images[1]
+                raise RecordingError(f"pair {fr.index} is {im.shape[1]}×{im.shape[0]} but "
+                                     f"the calibration {calib_path} is for {w}×{h}")
         prior = None if fr.attitude_prior is None else euler_zyx_to_R(*fr.attitude_prior)
-        res = vision.process(fr.exposure_us, left, right, prior)
+        res = vision.process_frame(fr.exposure_us, images, prior)
         if centroid:
             sg = res.sighting
             vec, yaw = (None if sg is None else sg.position_body_m), None
@@ -283,6 +297,12 @@ def format_report(report: ReplayReport) -> str:
 
     same = report.recorded_threshold_px is not None and \
         report.inlier_threshold_px == report.recorded_threshold_px
+    if report.calibration is None:
+        n = len(report.camera_ids)
+        return (f"replay of {report.session_dir}: {report.frames} frames of {n} image(s) "
+                f"(cameras {', '.join(map(str, report.camera_ids))}), read in "
+                f"{report.wall_s:.2f} s; not a stereo pair: none located "
+                f"({report.located('recorded')} by the station)")
     lines = [f"replay of {report.session_dir}: calibration {report.calibration}, inlier "
              f"threshold {report.inlier_threshold_px:.4g} px"
              + (" (as recorded)" if same else

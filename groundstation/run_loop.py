@@ -121,7 +121,7 @@ def host_clock_us() -> int:
     return time.monotonic_ns() // 1000
 
 
-def run_station(calib: StereoCalibration, params: VisionParams,
+def run_station(calib: StereoCalibration | None, params: VisionParams,
                 video: tuple[str, int] | None, modem: FramePort, lockstep: bool,
                 out: Path | None, target: TargetGeometry | None = None, gcs: str = "",
                 host_delay_ms: float = 0.0, record_frames: Path | None = None,
@@ -132,7 +132,8 @@ def run_station(calib: StereoCalibration, params: VisionParams,
                 uplink_params: UplinkParams | None = None) -> dict:
     """Serve one session; returns (and writes) the station's report.
 
-    Frames: `video` (HOST, PORT) of the simulator's stream, or `local_feed`, a
+    `calib` None: a rig that is not a stereo pair — its frames are counted and recorded,
+    nothing is located. Frames: `video` (HOST, PORT) of the simulator's stream, or `local_feed`, a
     `LocalFrameFeed` built by the caller (cameras or files; started here). `modem`: the
     ground end of the modem; `modem_config`, `uplink_params`: the modem's wire and the
     sender's limits (`[modem]`, `[uplink]`). `gcs` (e.g. "udpout:127.0.0.1:14550") is a
@@ -159,12 +160,13 @@ def run_station(calib: StereoCalibration, params: VisionParams,
         print(f"groundstation: WARNING: {SIGNING_OFF_WARNING}", file=sys.stderr, flush=True)
     if record_frames is not None:
         station.recorder = FrameRecorder(record_frames, station.vision.inlier_threshold_px,
-                                         calib.image_size)
+                                         calib.image_size if calib is not None else None)
     gcs_t = open_transport(gcs) if gcs else None
     feed: Any = local_feed
     if not local:
         assert video is not None
-        decoder = VideoStreamDecoder(station.ingress.video, calib.image_size)
+        decoder = VideoStreamDecoder(station.ingress.video,
+                                     calib.image_size if calib is not None else None)
         feed = SimVideoFeed.connect(*video, decoder,
                                     lambda: station.ingress.video.reject("unsupported"),
                                     stopped=lambda: stop.requested)
@@ -249,7 +251,7 @@ def run_station(calib: StereoCalibration, params: VisionParams,
                     last_frame = (rec.arrival_us, host_clock_us())
                 if host_delay_ms > 0:
                     time.sleep(host_delay_ms / 1000.0)
-                own = station.on_frame(rec.exposure_us, rec.left, rec.right)
+                own = station.on_frame(rec.exposure_us, rec.images, rec.camera_ids)
                 if lockstep:
                     send_at = rec.arrival_us + processing_us  # simulated time, as in-process
                     station.queue_own(send_at, own)

@@ -1,4 +1,4 @@
-"""The ground PC of seed 000 as a MAVLink node: stereo frames in, the target's position up.
+"""The ground PC of seed 000 as a MAVLink node: camera frames in, the target's position up.
 
 It turns each stereo pair into a measurement (`VisionProcessor`) and sends it with the frame's
 exposure time: by default the target's gravity centre relative to the aircraft as
@@ -12,7 +12,9 @@ at the sender's release times) only, so in lockstep sessions what it sends depen
 but simulated time — the flight cannot depend on how fast the host runs. Telemetry coming down
 (ATTITUDE, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW, HEARTBEAT) feeds its status (for the live
 view) and, with `vision.pose = "attitude_prior"`, the pose fit. It knows the aircraft only through
-frames and MAVLink: it never reads the simulator's truth.
+frames and MAVLink: it never reads the simulator's truth. Without a stereo calibration (a
+rig of one camera looking down, say) it still receives, counts and records every frame —
+its fixes then come from elsewhere (the ideal sensor).
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ class StationStatus:
 class GroundStation:
     """Vision + MAVLink on the ground side of the modem."""
 
-    def __init__(self, calib: StereoCalibration, target: TargetGeometry,
+    def __init__(self, calib: StereoCalibration | None, target: TargetGeometry,
                  params: VisionParams, clock_us: Callable[[], int] | None = None,
                  limits: PlausibilityLimits | None = None,
                  signing_key: bytes | None = None, ground_clock_frames: bool = False,
@@ -138,15 +140,17 @@ class GroundStation:
         offset, _ = min(self.timesync[-8:], key=lambda s: s[1])
         return int(ground_us + offset)
 
-    def on_frame(self, exposure_us: int, left: np.ndarray, right: np.ndarray
-                 ) -> list[tuple[bytes, str]]:
-        """Process one stereo pair; return the uplink frames it causes (in send order), each
-        with its message name — for `queue_own`."""
+    def on_frame(self, exposure_us: int, images: tuple[np.ndarray, ...],
+                 camera_ids: tuple[int, ...] | None = None) -> list[tuple[bytes, str]]:
+        """Process one frame of the rig (every camera's image, their ids: 0..n−1 by
+        default); return the uplink frames it causes (in send order), each with its message
+        name — for `queue_own`."""
         self.frames += 1
+        ids = tuple(range(len(images))) if camera_ids is None else tuple(camera_ids)
         prior = None
         if self.params.pose == "attitude_prior" and self.status.attitude is not None:
             prior = euler_zyx_to_R(*self.status.attitude)
-        res = self.vision.process(exposure_us, left, right, prior)
+        res = self.vision.process_frame(exposure_us, tuple(images), prior)
         self.results.append(res)
         self.cpu_ms.append(res.cpu_ms)
         if self.recorder is not None:
@@ -159,7 +163,7 @@ class GroundStation:
             else:
                 m = res.measurement
                 vec, yaw = (m.position_m if m else None), (m.yaw_rad if m else None)
-            self.recorder.record(exposure_us, left, right, vec, yaw, res.reason,
+            self.recorder.record(exposure_us, tuple(images), ids, vec, yaw, res.reason,
                                  self.status.attitude if prior is not None else None)
         msgs = []
         st = self.status

@@ -59,7 +59,7 @@ class VisionProcessor:
     image is searched whenever the box does not hold the complete target).
     """
 
-    def __init__(self, calib: StereoCalibration, target: TargetGeometry,
+    def __init__(self, calib: StereoCalibration | None, target: TargetGeometry,
                  inlier_threshold_px: float | None = None, *,
                  vertex_noise_px: float | None = None,
                  attitude_prior_std_rad: float = math.radians(DEFAULT_ATTITUDE_PRIOR_STD_DEG),
@@ -69,7 +69,8 @@ class VisionProcessor:
         (default 0.6 px, τ = 1.97 px) — the chi-square rule of `stereo_pipeline`. Give σ for
         the cameras' real pixel noise, not both. `attitude_prior_std_rad`: the σ given to an
         attitude prior passed to `process` (0: taken as exact; see
-        `stereo_pipeline.locate_from_points`)."""
+        `stereo_pipeline.locate_from_points`). `calib` None: a station without a stereo rig
+        (one camera looking down, say) — every frame is counted, none located."""
         self.calib = calib
         self.target = target
         # "centroid": a pair counts as located when it gives the target's gravity centre (a
@@ -81,7 +82,7 @@ class VisionProcessor:
         self.located = 0
         self.not_found: dict[str, int] = {}
         # Each camera's lens model for the detector (edges are fitted undistorted).
-        self._lenses = [(calib.K1, calib.D1), (calib.K2, calib.D2)]
+        self._lenses = [(calib.K1, calib.D1), (calib.K2, calib.D2)] if calib else []
         self._boxes: list[tuple[int, int, int, int] | None] = [None, None]
         # Tracking (detection.track_target_vertices_many): the previous pair's vertices seed
         # the next pair's refinement; a full detection runs on any miss and at least every
@@ -126,6 +127,19 @@ class VisionProcessor:
                           if dl.found and dr is not None and dr.found else None)
         return dl, dr
 
+    def process_frame(self, exposure_us: int, images: tuple[np.ndarray, ...],
+                      attitude_prior: np.ndarray | None = None) -> VisionResult:
+        """One frame of the rig: a stereo pair goes through `process`; any other frame (or
+        any frame without a stereo calibration) is counted, not located."""
+        if self.calib is not None and len(images) == 2:
+            return self.process(exposure_us, images[0], images[1], attitude_prior)
+        self.frames += 1
+        reason = f"not found: no stereo pair ({len(images)} image(s), " + \
+            ("no stereo calibration)" if self.calib is None else "not two)")
+        key = reason.split(":", 1)[-1].strip()
+        self.not_found[key] = self.not_found.get(key, 0) + 1
+        return VisionResult(exposure_us, None, None, reason, 0.0)
+
     def process(self, exposure_us: int, left: np.ndarray, right: np.ndarray,
                 attitude_prior: np.ndarray | None = None) -> VisionResult:
         """Locate the aircraft in one stereo pair.
@@ -136,6 +150,8 @@ class VisionProcessor:
         while with the IMU's attitude the lateral error is ≈ 2 mm — the paper's split too:
         vision for position, the IMU for attitude.
         """
+        if self.calib is None:
+            return self.process_frame(exposure_us, (left, right), attitude_prior)
         t0 = time.perf_counter()
         self.frames += 1
         dl, dr = self._detect(left, right)

@@ -1,11 +1,14 @@
-"""The video link's framing: stereo frames from the vehicle's cameras to the ground PC.
+"""The video link's framing: frames from the vehicle's camera rig to the ground PC.
 
-Frames are too large for UDP datagrams (2 × 320 × 240 × 3 bytes), so they travel on a TCP
-stream (loopback, or a network in hardware-in-the-loop set-ups). Little-endian records:
+Frames are too large for UDP datagrams (2 × 320 × 240 × 3 bytes for the stereo pair), so they
+travel on a TCP stream (loopback, or a network in hardware-in-the-loop set-ups). A FRAME holds
+one exposure of every camera of the rig — N images, each with its camera's id (its index in
+the rig: the stereo pair is 0 = left, 1 = right) and its own size. Little-endian records:
 
-    FRAME  "SVF1" u32 seq, i64 exposure_us, i64 arrival_us, u16 width, u16 height,
-           u8 channels, 3 pad bytes, then left and right images (width·height·channels each,
-           row-major BGR uint8)
+    FRAME  "SVF2" u32 seq, i64 exposure_us, i64 arrival_us, u8 n, 3 pad bytes,
+           then n × (u8 camera_id, u8 channels, u16 width, u16 height),
+           then the n images in that order (width·height·channels each, row-major BGR or
+           grey uint8)
     DONE   "SVA2" u32 seq, u16 n, i64 next_us, then n × i64 start_us
                                                  (ground → vehicle, lockstep only: "for
            record seq my modem sender started n uplink datagrams, the i-th at start_us[i]
@@ -30,17 +33,19 @@ import numpy as np
 
 from protocol.rejections import IngressLedger
 
-FRAME = b"SVF1"
+FRAME = b"SVF2"  # SVF1 was the two-image stereo FRAME (no camera ids): refused now
 DONE = b"SVA2"
 TICK = b"SVT1"
 END = b"SVE1"
-_FRAME_HDR = struct.Struct("<4sIqqHHB3x")
+_FRAME_HDR = struct.Struct("<4sIqqB3x")
+_IMAGE_HDR = struct.Struct("<BBHH")
 _DONE = struct.Struct("<4sIHq")
 _START = struct.Struct("<q")
 _TICK = struct.Struct("<4sIq")
 _END = struct.Struct("<4sI")
 MAX_DONE_DATAGRAMS = 4096
 MAX_SIDE = 4096
+MAX_IMAGES = 255
 
 
 class VideoLinkError(ConnectionError):
@@ -49,23 +54,71 @@ class VideoLinkError(ConnectionError):
 
 @dataclass
 class VideoFrame:
+    """One exposure of the rig: its images and their cameras' ids, in the same order."""
+
     seq: int
     exposure_us: int
     arrival_us: int
-    left: np.ndarray
-    right: np.ndarray
+    images: tuple[np.ndarray, ...]
+    camera_ids: tuple[int, ...]
+
+    @property
+    def left(self) -> np.ndarray:
+        """A stereo pair's left image (camera 0)."""
+        return self.images[0]
+
+    @property
+    def right(self) -> np.ndarray:
+        """A stereo pair's right image (camera 1)."""
+        return self.images[1]
 
 
-def encode_frame(seq: int, exposure_us: int, arrival_us: int, left: np.ndarray,
-                 right: np.ndarray) -> bytes:
-    """One FRAME record."""
-    h, w = left.shape[:2]
-    c = 1 if left.ndim == 2 else left.shape[2]
-    if right.shape != left.shape:
-        raise ValueError("left and right images differ in shape")
-    hdr = _FRAME_HDR.pack(FRAME, seq & 0xFFFFFFFF, exposure_us, arrival_us, w, h, c)
-    return hdr + np.ascontiguousarray(left, np.uint8).tobytes() + \
-        np.ascontiguousarray(right, np.uint8).tobytes()
+def _image_header(img: np.ndarray, camera_id: int) -> bytes:
+    if img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] not in (1, 3)):
+        raise ValueError(f"camera {camera_id}: an image is HxW or HxWx1/3, not {img.shape}")
+    h, w = img.shape[:2]
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise ValueError(f"camera {camera_id}: image {w}x{h} beyond {MAX_SIDE} px")
+    return _IMAGE_HDR.pack(camera_id, 1 if img.ndim == 2 else img.shape[2], w, h)
+
+
+def encode_frame(seq: int, exposure_us: int, arrival_us: int,
+                 images: tuple[np.ndarray, ...] | list[np.ndarray],
+                 camera_ids: tuple[int, ...] | None = None) -> bytes:
+    """One FRAME record: every camera's image of one exposure (ids: 0..n−1 by default)."""
+    ids = tuple(range(len(images))) if camera_ids is None else tuple(camera_ids)
+    if not 0 < len(images) <= MAX_IMAGES or len(ids) != len(images):
+        raise ValueError(f"a FRAME holds 1..{MAX_IMAGES} images, one id each "
+                         f"({len(images)} images, {len(ids)} ids)")
+    if any(not 0 <= i <= 255 for i in ids):
+        raise ValueError(f"camera ids are one byte: {ids}")
+    hdr = _FRAME_HDR.pack(FRAME, seq & 0xFFFFFFFF, exposure_us, arrival_us, len(images))
+    heads = b"".join(_image_header(img, i) for img, i in zip(images, ids, strict=True))
+    body = b"".join(np.ascontiguousarray(img, np.uint8).tobytes() for img in images)
+    return hdr + heads + body
+
+
+Layout = list[tuple[int, tuple[int, ...], int]]
+
+
+def _image_layout(heads: bytes, n: int) -> Layout | None:
+    """[(camera id, array shape, bytes)] of a FRAME's n image headers; None if one is out of
+    range."""
+    out = []
+    for k in range(n):
+        cid, c, w, h = _IMAGE_HDR.unpack_from(heads, k * _IMAGE_HDR.size)
+        if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE and c in (1, 3)):
+            return None
+        out.append((cid, (h, w) if c == 1 else (h, w, c), w * h * c))
+    return out
+
+
+def _images(layout: Layout, body: bytes) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
+    images, off = [], 0
+    for _, shape, size in layout:
+        images.append(np.frombuffer(body, np.uint8, size, off).reshape(shape))
+        off += size
+    return tuple(images), tuple(cid for cid, _, _ in layout)
 
 
 @dataclass
@@ -126,15 +179,12 @@ def read_record(sock: socket.socket) -> Record:
     magic = _recv_exact(sock, 4)
     if magic == FRAME:
         rest = _recv_exact(sock, _FRAME_HDR.size - 4)
-        _, seq, exp, arr, w, h, c = _FRAME_HDR.unpack(magic + rest)
-        if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE and c in (1, 3)):
-            raise VideoLinkError(f"bad frame header {w}x{h}x{c}")
-        n = w * h * c
-        data = _recv_exact(sock, 2 * n)
-        shape = (h, w) if c == 1 else (h, w, c)
-        left = np.frombuffer(data[:n], np.uint8).reshape(shape)
-        right = np.frombuffer(data[n:], np.uint8).reshape(shape)
-        return VideoFrame(seq, exp, arr, left, right)
+        _, seq, exp, arr, n = _FRAME_HDR.unpack(magic + rest)
+        layout = _image_layout(_recv_exact(sock, n * _IMAGE_HDR.size), n) if n else None
+        if layout is None:
+            raise VideoLinkError(f"bad frame header ({n} images)")
+        images, ids = _images(layout, _recv_exact(sock, sum(sz for _, _, sz in layout)))
+        return VideoFrame(seq, exp, arr, images, ids)
     if magic == DONE:
         _, seq, n, next_us = _DONE.unpack(magic + _recv_exact(sock, _DONE.size - 4))
         if n > MAX_DONE_DATAGRAMS:
@@ -153,11 +203,12 @@ class VideoStreamDecoder:
     """Bytes of the video stream in, records out — resynchronising, never raising.
 
     `read_record` trusts the stream; this decoder is for a receiver that must survive a
-    corrupted or hostile one (the ground station): an unknown record, a header whose size is
-    not `image_size` (w, h) (when given) or out of range, or a frame stamped before the
-    previous one is counted in `ledger` (``video.bad_frame``, ``video.out_of_range``,
-    ``video.stale_timestamp``) and skipped; after a bad record the decoder scans forward
-    byte by byte for the next record marker. A frame is one input; so is each bad record.
+    corrupted or hostile one (the ground station): an unknown record, a FRAME with no image,
+    an image whose size is not `image_size` (w, h) (when given) or out of range, or a frame
+    stamped before the previous one is counted in `ledger` (``video.bad_frame``,
+    ``video.out_of_range``, ``video.stale_timestamp``) and skipped; after a bad record the
+    decoder scans forward byte by byte for the next record marker. A frame is one input; so
+    is each bad record.
     """
 
     def __init__(self, ledger: IngressLedger | None = None,
@@ -175,6 +226,37 @@ class VideoStreamDecoder:
         i = self._buf.find(b"SV", 1)  # every record marker starts "SV"
         del self._buf[:i if i > 0 else max(1, len(self._buf) - 1)]
 
+    def _frame(self, buf: bytearray) -> VideoFrame | None | bool:
+        """The FRAME at the start of `buf`, taken off it: the frame, None (a bad or refused
+        one, counted), or False (incomplete: wait for more bytes)."""
+        if len(buf) < _FRAME_HDR.size:
+            return False
+        _, seq, exp, arr, n = _FRAME_HDR.unpack_from(buf)
+        heads_end = _FRAME_HDR.size + n * _IMAGE_HDR.size
+        if len(buf) < heads_end:
+            return False
+        layout = _image_layout(bytes(buf[_FRAME_HDR.size:heads_end]), n) if n else None
+        if layout is None or (self.image_size is not None and any(
+                (shape[1], shape[0]) != tuple(self.image_size) for _, shape, _ in layout)):
+            self._bad("bad_frame")
+            return None
+        end = heads_end + sum(size for _, _, size in layout)
+        if len(buf) < end:
+            return False
+        body = bytes(buf[heads_end:end])
+        del buf[:end]
+        self._resyncing = False
+        if exp < 0 or arr < exp:
+            self.ledger.reject("out_of_range")
+            return None
+        if self._last_exposure is not None and exp <= self._last_exposure:
+            self.ledger.reject("stale_timestamp")
+            return None
+        self._last_exposure = exp
+        self.ledger.accept()
+        images, ids = _images(layout, body)
+        return VideoFrame(seq, exp, arr, images, ids)
+
     def feed(self, data: bytes) -> list[Record]:
         """Append stream bytes; return the complete records (None = END) in order."""
         buf = self._buf
@@ -183,31 +265,11 @@ class VideoStreamDecoder:
         while len(buf) >= 4:
             magic = bytes(buf[:4])
             if magic == FRAME:
-                if len(buf) < _FRAME_HDR.size:
+                rec = self._frame(buf)
+                if rec is False:
                     break
-                _, seq, exp, arr, w, h, c = _FRAME_HDR.unpack_from(buf)
-                size_ok = self.image_size is None or (w, h) == tuple(self.image_size)
-                if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE and c in (1, 3) and size_ok):
-                    self._bad("bad_frame")
-                    continue
-                n = w * h * c
-                if len(buf) < _FRAME_HDR.size + 2 * n:
-                    break
-                body = bytes(buf[_FRAME_HDR.size:_FRAME_HDR.size + 2 * n])
-                del buf[:_FRAME_HDR.size + 2 * n]
-                self._resyncing = False
-                if exp < 0 or arr < exp:
-                    self.ledger.reject("out_of_range")
-                    continue
-                if self._last_exposure is not None and exp <= self._last_exposure:
-                    self.ledger.reject("stale_timestamp")
-                    continue
-                self._last_exposure = exp
-                shape = (h, w) if c == 1 else (h, w, c)
-                left = np.frombuffer(body[:n], np.uint8).reshape(shape)
-                right = np.frombuffer(body[n:], np.uint8).reshape(shape)
-                self.ledger.accept()
-                out.append(VideoFrame(seq, exp, arr, left, right))
+                if rec is not None:
+                    out.append(rec)
             elif magic == DONE:
                 if len(buf) < _DONE.size:
                     break

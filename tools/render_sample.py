@@ -28,9 +28,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from firmware_sim.vehicle.stereo_rig import RenderOptions, StereoRig
+from firmware_sim.vehicle.camera_rig import build_rig
+from firmware_sim.vehicle.image_model import RenderOptions
+from firmware_sim.vehicle.stereo_rig import StereoRig
 from groundstation.vision.calibration import save_calibration
+from protocol.config import ConfigError
 from protocol.frames import euler_zyx_to_R
+from tools.config import load_config
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -47,6 +51,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--pixel-noise", type=float, default=0.0, help="vertex noise σ (px)")
     ap.add_argument("--image-noise", type=float, default=0.0, help="sensor noise σ (grey)")
     ap.add_argument("--seed", type=int, default=1, help="random seed")
+    ap.add_argument("--config", help="session TOML whose camera rig renders (default: the "
+                    "paper's stereo pair)")
     ap.add_argument("--frames", type=int, default=1,
                     help="with N > 1, also DIR/left.avi and DIR/right.avi of N pairs")
     args = ap.parse_args(argv)
@@ -55,10 +61,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
     try:
-        rig = StereoRig.paper_default(RenderOptions(pixel_noise_px=args.pixel_noise,
-                                                    image_noise=args.image_noise))
-    except ValueError as exc:
+        rig = build_rig(load_config(args.config).cameras,
+                        RenderOptions(pixel_noise_px=args.pixel_noise,
+                                      image_noise=args.image_noise))
+    except (ConfigError, ValueError) as exc:
         print(f"render_sample: error: {exc}", file=sys.stderr)
+        return 2
+    if not isinstance(rig, StereoRig):
+        print("render_sample: error: the configured rig is not a stereo pair", file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

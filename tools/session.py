@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from firmware_sim.ingress_report import ingress_block, vehicle_ledgers
+from firmware_sim.vehicle.stereo_rig import StereoRig
 from firmware_sim.vehicle_sim import TRUTH_COLUMNS, VehicleSim, child_rng
 from groundstation.frame_record import FrameRecorder
 from groundstation.station import GroundStation
@@ -29,11 +30,17 @@ from protocol.clock import SimClock, s_to_us
 from protocol.modem_sender import WakeTimer
 from protocol.scheduler import Scheduler
 from protocol.shutdown import StopRequest
+from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
 from tools.timing_report import build_timing, records_rate_hz, timing_samples
 
 __all__ = ["InProcessSession", "TRUTH_COLUMNS", "build_summary", "child_rng", "write_timing"]
+
+
+def stereo_calibration(rig: object) -> StereoCalibration | None:
+    """The exact calibration a stereo rig gives the ground station (None for another rig)."""
+    return rig.calibration() if isinstance(rig, StereoRig) else None
 
 
 def latency_stats_ms(lat_us: np.ndarray) -> dict:
@@ -65,20 +72,25 @@ class InProcessSession:
         self.vehicle = VehicleSim(cfg, self.sched, self.out, frame_sink=self._frame_to_station,
                                   downlink_sink=self._downlink_to_station,
                                   signing_key=signing_key)
-        if self.vehicle.position_source == "stereo":
-            self.station = GroundStation(self.vehicle.rig.calibration(), TargetGeometry(),
-                                         cfg.vision, limits=cfg.plausibility,
-                                         signing_key=signing_key, modem=cfg.modem,
-                                         uplink=cfg.uplink)
-            self.vision_task = self.sched.add_triggered("vision", self._vision)
+        if cfg.video_streams:
+            # The ground PC receives the rig's frames; with a stereo pair it locates the
+            # target (a rig of another shape is recorded and counted, its fixes come from
+            # the ideal sensor).
+            calib = stereo_calibration(self.vehicle.rig)
+            self.station = GroundStation(calib, TargetGeometry(), cfg.vision,
+                                         limits=cfg.plausibility, signing_key=signing_key,
+                                         modem=cfg.modem, uplink=cfg.uplink)
+            self.vision_task = self.sched.add_triggered("vision", self._vision,
+                                                        computer="ground_pc")
             self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
-            if self.out:  # what the station used, for `groundstation replay`
-                save_calibration(self.out / "calibration.yaml", self.vehicle.rig.calibration())
+            if self.out and calib is not None:  # what the station used, for replay
+                save_calibration(self.out / "calibration.yaml", calib)
         self._gcs_pending: list[bytes] = []
         if record_frames:
             if self.station is None or self.out is None:
-                raise ValueError("recording frames needs a session directory and "
-                                 "session.position_source = \"stereo\"")
+                raise ValueError("recording frames needs a session directory and the cameras "
+                                 "(session.position_source = \"stereo\" or camera.video = "
+                                 "\"on\")")
             self.station.recorder = FrameRecorder(self.out / "frames",
                                                   self.station.vision.inlier_threshold_px,
                                                   threaded=False)
@@ -101,21 +113,21 @@ class InProcessSession:
         return self.vehicle.links
 
     # -- the ground side in this process ---------------------------------------------------
-    def _frame_to_station(self, exposure_us: int, arrival_us: int, left: np.ndarray,
-                          right: np.ndarray) -> None:
-        self.sched.trigger(self.vision_task, arrival_us, (exposure_us, left, right))
+    def _frame_to_station(self, exposure_us: int, arrival_us: int,
+                          images: tuple[np.ndarray, ...], camera_ids: tuple[int, ...]) -> None:
+        self.sched.trigger(self.vision_task, arrival_us, (exposure_us, images, camera_ids))
 
     def gcs_send(self, datagram: bytes) -> None:
         """A datagram from a GCS on the station's router port (it rides with the next
         frame, as in lockstep); in-process sessions have no GCS socket."""
         self._gcs_pending.append(datagram)
 
-    def _vision(self, t_us: int, frame: tuple[int, np.ndarray, np.ndarray]) -> None:
+    def _vision(self, t_us: int, frame: tuple[int, tuple, tuple[int, ...]]) -> None:
         """Ground PC: locate; after the modelled processing time the frames go to the
         station's modem sender, with what the GCS sent since the last frame."""
         assert self.station is not None
-        exposure, left, right = frame
-        own = self.station.on_frame(exposure, left, right)
+        exposure, images, camera_ids = frame
+        own = self.station.on_frame(exposure, images, camera_ids)
         send_at = t_us + int(round(self.cfg.vision.processing_ms * 1000))
         self.station.queue_own(send_at, own)
         for d in self._gcs_pending:

@@ -23,9 +23,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from firmware_sim.vehicle.stereo_rig import StereoRig
-from groundstation.vision.calibration import save_calibration
-from tools.two_process import SessionFailed, free_port
+from tools.two_process import SessionFailed, free_port, rig_calibration
 
 
 def wait_for(cond: Callable[[], bool], timeout_s: float, what: str,
@@ -51,8 +49,7 @@ class SplitSession:
         self.p_radio = free_port(socket.SOCK_DGRAM)
         self.p_ground = free_port(socket.SOCK_DGRAM)
         self.p_video = free_port(socket.SOCK_STREAM)
-        self.calib = out / "calibration.yaml"
-        save_calibration(self.calib, StereoRig.paper_default().calibration())
+        self.calib_args = rig_calibration(out, None, self.overrides)
         self.vehicle: subprocess.Popen | None = None
         self.stations: list[subprocess.Popen] = []
         self._logs: list = []
@@ -75,8 +72,8 @@ class SplitSession:
     def start_station(self) -> subprocess.Popen:
         """Start a new `groundstation run` on the session's ports."""
         (self.out / "status.json").unlink(missing_ok=True)
-        cmd = [sys.executable, "-m", "groundstation.cli", "run", "--calibration",
-               str(self.calib), "--video", f"127.0.0.1:{self.p_video}",
+        cmd = [sys.executable, "-m", "groundstation.cli", "run", *self.calib_args,
+               "--video", f"127.0.0.1:{self.p_video}",
                "--downlink", f"udpin:127.0.0.1:{self.p_ground}",
                "--uplink", f"udpout:127.0.0.1:{self.p_radio}", "--out", str(self.out),
                "--gcs", self.gcs]

@@ -20,7 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-from firmware_sim.vehicle.stereo_rig import StereoRig
 from groundstation.vision.calibration import save_calibration
 from protocol.shutdown import StopRequest, exit_status, supervised_env
 from tools.session_dir import clear_session_dir
@@ -33,6 +32,27 @@ STOP_GRACE_S = 20.0
 
 class SessionFailed(RuntimeError):
     """A child process of the session failed."""
+
+
+def rig_calibration(out: Path, config: str | None, overrides: list[str]) -> list[str]:
+    """Write DIR/calibration.yaml for the configured camera rig (a stereo pair's exact
+    calibration, what the station loads); the station's `--calibration` arguments (none for
+    a rig that is not a stereo pair: the station then records its frames, locates nothing).
+    """
+    from firmware_sim.vehicle.camera_rig import PAPER_STEREO, build_rig
+    from firmware_sim.vehicle.stereo_rig import StereoRig
+    from protocol.config import ConfigError
+    from tools.config import load_config
+
+    try:
+        cameras = load_config(config, overrides).cameras
+    except ConfigError:  # the children say what is wrong with it, naming the key
+        cameras = PAPER_STEREO
+    rig = build_rig(cameras)
+    if not isinstance(rig, StereoRig):
+        return []
+    save_calibration(out / "calibration.yaml", rig.calibration())
+    return ["--calibration", str(out / "calibration.yaml")]
 
 
 def free_port(kind: int) -> int:
@@ -74,12 +94,11 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     if ports is not None:
         ports.update(radio=p_radio, ground=p_ground)
     p_video = free_port(socket.SOCK_STREAM)
-    calib = out / "calibration.yaml"
-    save_calibration(calib, StereoRig.paper_default().calibration())
+    calib_args = rig_calibration(out, config, overrides)
     common = (["--config", config] if config else []) + \
         [a for o in overrides for a in ("--set", o)]
     py = sys.executable
-    gs_cmd = [py, "-m", "groundstation.cli", "run", "--calibration", str(calib),
+    gs_cmd = [py, "-m", "groundstation.cli", "run", *calib_args,
               "--video", f"127.0.0.1:{p_video}", "--downlink", f"udpin:127.0.0.1:{p_ground}",
               "--uplink", f"udpout:127.0.0.1:{p_radio}?bind=127.0.0.1:{p_station_radio}",
               "--out", str(out), "--gcs", gcs, "--no-status"] + \

@@ -19,11 +19,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 G = 9.80665
+#: The vehicle compositions `[vehicle] kind` chooses from (`firmware_sim.kinds`).
+VEHICLE_KINDS = ("octorotor",)
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Component geometry, masses and aerodynamic coefficients (SI)."""
+    """Which aircraft (`kind`: its composition of plant, sensors and computers,
+    `firmware_sim.kinds`) and, for the octorotor, its component geometry, masses and
+    aerodynamic coefficients (SI)."""
+
+    kind: str = "octorotor"
 
     # Carbon-fibre cross: two slender rods of length l = 2·l_c (eq. 39).
     cross_mass_kg: float = 0.20
@@ -52,6 +58,8 @@ class VehicleParams:
     gravity_m_s2: float = G
 
     def __post_init__(self) -> None:
+        if self.kind not in VEHICLE_KINDS:
+            raise ValueError(f"kind must be one of {VEHICLE_KINDS}, not {self.kind!r}")
         for name, value in self.__dict__.items():
             values = value if isinstance(value, tuple) else (value,)
             if any(isinstance(v, float) and v < 0 for v in values):

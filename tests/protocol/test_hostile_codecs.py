@@ -11,6 +11,7 @@ import math
 
 import can
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
@@ -138,7 +139,7 @@ def test_can_float_frames_never_pass_nan_or_absurd_values(a: float, b: float) ->
 
 def _video_frame(seq: int, exposure: int) -> bytes:
     img = np.full((3, 4), seq % 256, np.uint8)
-    return encode_frame(seq, exposure, exposure + 10, img, img)
+    return encode_frame(seq, exposure, exposure + 10, [img, img])
 
 
 @FAST
@@ -161,7 +162,7 @@ def test_video_decoder_resyncs_after_garbage(garbage: bytes, cut: int) -> None:
 @given(st.binary(max_size=600))
 def test_video_decoder_never_raises_on_arbitrary_bytes(data: bytes) -> None:
     dec = VideoStreamDecoder(image_size=(4, 3))
-    for rec in dec.feed(b"SVF1" + data) + dec.feed(data):
+    for rec in dec.feed(b"SVF2" + data) + dec.feed(data):
         if isinstance(rec, VideoFrame):
             assert rec.left.shape[:2] == (3, 4) and rec.exposure_us >= 0
     assert set(dec.ledger.rejected) <= {"bad_frame", "out_of_range", "stale_timestamp"}
@@ -171,9 +172,32 @@ def test_video_decoder_refuses_frames_out_of_order_and_of_the_wrong_size() -> No
     dec = VideoStreamDecoder(image_size=(4, 3))
     big = np.zeros((5, 5), np.uint8)
     recs = dec.feed(_video_frame(1, 5000) + _video_frame(2, 4000)
-                    + encode_frame(3, 6000, 6000, big, big) + _video_frame(4, 7000))
+                    + encode_frame(3, 6000, 6000, [big, big]) + _video_frame(4, 7000))
     assert [r.seq for r in recs] == [1, 4]
     assert dec.ledger.rejected == {"stale_timestamp": 1, "bad_frame": 1}
+
+
+def test_a_frame_carries_n_images_with_their_camera_ids() -> None:
+    """One camera looking down, or three of different sizes: each image comes back with its
+    camera's id, shape and bytes; the stereo FRAME of before (SVF1) is refused."""
+    down = np.arange(12, dtype=np.uint8).reshape(3, 4)
+    colour = np.arange(5 * 6 * 3, dtype=np.uint8).reshape(5, 6, 3)
+    one = encode_frame(7, 1000, 1010, [down], camera_ids=(4,))
+    three = encode_frame(8, 2000, 2010, [down, colour, down[::-1]], camera_ids=(0, 1, 2))
+    dec = VideoStreamDecoder()
+    a, b = dec.feed(one + three)
+    assert a.camera_ids == (4,) and len(a.images) == 1 and (a.images[0] == down).all()
+    assert b.camera_ids == (0, 1, 2) and b.images[1].shape == (5, 6, 3)
+    assert (b.images[1] == colour).all() and (b.images[2] == down[::-1]).all()
+    assert (b.left == down).all() and b.right is b.images[1]
+    assert dec.ledger.accepted == 2
+    old = b"SVF1" + bytes(40)
+    assert VideoStreamDecoder().feed(old) == []
+    with pytest.raises(ValueError, match="1..255 images"):
+        encode_frame(1, 0, 0, [])
+    # The station's size check applies to every image of a frame.
+    dec = VideoStreamDecoder(image_size=(4, 3))
+    assert dec.feed(three) == [] and dec.ledger.rejected == {"bad_frame": 1}
 
 
 def test_lockstep_records_round_trip_and_resync() -> None:

@@ -18,10 +18,10 @@ from firmware_sim.vehicle.stereo_rig import R_BODY_CAMERA_DEFAULT, StereoRig
 from groundstation.cli import main
 from groundstation.frame_source import (
     CallableFrameSource,
+    CameraFrame,
     CameraFrameSource,
     FileFrameSource,
     FrameSourceError,
-    StereoFrame,
 )
 from groundstation.vision.calibration import load_calibration, save_calibration
 from protocol.frames import euler_zyx_to_R
@@ -336,9 +336,9 @@ def test_callable_frame_source() -> None:
 
     frames = list(CallableFrameSource(simulated))
     assert [f.exposure_us for f in frames] == [0, 55_000, 110_000]
-    assert all(isinstance(f, StereoFrame) and f.left.shape == (240, 320, 3) for f in frames)
+    assert all(isinstance(f, CameraFrame) and f.left.shape == (240, 320, 3) for f in frames)
     blank = np.zeros((2, 2, 3), np.uint8)
-    src = CallableFrameSource(lambda k: StereoFrame(k, blank, blank), count=5)
+    src = CallableFrameSource(lambda k: CameraFrame(k, (blank, blank)), count=5)
     assert [f.exposure_us for f in src] == [0, 1, 2, 3, 4]
 
 
