@@ -40,7 +40,7 @@ def judging_cost_us(n: int = 20_000) -> float:
     inputs = [gen.next()[0] for _ in range(n)]
     t0 = time.perf_counter()
     for d in inputs:
-        v._uplink_arrives(d, 0)
+        v.radio.arrives(d, 0)
     cost = (time.perf_counter() - t0) / n * 1e6
     v.close()
     return cost

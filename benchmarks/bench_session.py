@@ -87,7 +87,7 @@ def _record(duration_s: float) -> tuple[Any, dict[str, list]]:
             return f(*args)
         setattr(obj, name, wrapped)
 
-    spy(v.imu, "sample", lambda t, r, sf, R: rec["imu"].append((t, list(r), list(sf), R)))
+    spy(v.imu.imu, "sample", lambda t, r, sf, R: rec["imu"].append((t, list(r), list(sf), R)))
     spy(v.mcu1.estimator, "update", lambda smp: rec["att"].append(smp))
     spy(v.mcu1.mixer, "thrusts", lambda *a: rec["mix"].append(a))
     flt = v.mcu2.filter

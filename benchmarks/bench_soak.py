@@ -127,9 +127,9 @@ def soak(duration_s: float, source: str = "stereo", memory: str = "rss",
         sess = InProcessSession(cfg, out)
         sched, vehicle = sess.sched, sess.vehicle
         sc = cfg.scenario
-        tee = _TeeHover(vehicle.truth.hover, lambda: HoverAccumulator(
+        tee = _TeeHover(vehicle.probe.truth.hover, lambda: HoverAccumulator(
             sc.setpoint_m, 0.0, cfg.session.settle_tolerance_m))
-        vehicle.truth.hover = tee  # type: ignore[assignment]
+        vehicle.probe.truth.hover = tee  # type: ignore[assignment]
         nominal = {name: t.period_us for name, t in sched.tasks.items() if t.records is not None}
         trig = cfg.camera.period_us if source == "stereo" else cfg.ideal_sensor.period_us
         nominal = {k: (v if v is not None else trig) for k, v in nominal.items()}

@@ -3,8 +3,9 @@
 A GCS judges a vehicle by three messages: HEARTBEAT (armed, MAV_STATE, flight mode),
 SYS_STATUS (which sensors and controllers are present, enabled and healthy — MAVSDK, for
 one, reads "calibrated" and "armable" from these bits) and EXTENDED_SYS_STATE (on the
-ground, in the air, landing). This module derives them from the MCUs' own state — never from
-the simulator's truth — so that they follow the emulated sensors and failsafes:
+ground, in the air, landing). This module derives them from the MCUs' status records
+(`protocol.records.Mcu1Status`, `Mcu2Status`) — never from the simulator's truth, never from
+the MCUs' objects — so that they follow the emulated sensors and failsafes:
 
 * IMU (gyro, accelerometer, magnetometer: one serial frame) and everything that needs it
   (AHRS, rate/attitude/yaw control, the pre-arm check) turn unhealthy when MCU1's IMU
@@ -31,9 +32,11 @@ state only, so in-process and lockstep logs stay bit-identical.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from protocol.mavlink_mapping import sensor_mask
+from protocol.records import Mcu1Status, Mcu2Status
 from protocol.telemetry_records import ExtendedSysState, Heartbeat, SystemStatus
 
 _IMU = sensor_mask("3d_gyro", "3d_accel", "3d_mag")
@@ -50,90 +53,95 @@ POSITION_SENSOR = {"stereo": sensor_mask("vision_position"),
                    "ideal": sensor_mask("external_ground_truth")}
 
 
-class VehicleHealth:
-    """Health, landed state and flight mode of one vehicle, from its MCUs' state.
+@dataclass(frozen=True)
+class LinkHealth:
+    """The radio's side of SYS_STATUS: the modem lost (its link monitor), sequence-gap losses,
+    frames received and bad frames on the uplink."""
 
-    `mcu1`, `mcu2`: the MCU programs (`firmware_sim.mcu1.program.Mcu1`, `...mcu2...Mcu2`);
-    `link_monitor`: the radio's `LinkMonitor`; `radio`: its `MavlinkEndpoint` (sequence-gap
-    loss and bad frames become SYS_STATUS drop_rate_comm / errors_comm).
+    lost: bool
+    lost_frames: int
+    received_frames: int
+    bad_frames: int
+
+
+class VehicleHealth:
+    """Health, landed state and flight mode of one vehicle, from its computers' records.
+
+    `mcu1(now_us)`, `mcu2()`: the MCUs' status records (MCU1's at its clock's `now_us`);
+    `link()`: the radio's `LinkHealth` (sequence-gap loss and bad frames become SYS_STATUS
+    drop_rate_comm / errors_comm).
     """
 
-    def __init__(self, mcu1: Any, mcu2: Any, link_monitor: Any, radio: Any,
-                 position_source: str) -> None:
+    def __init__(self, mcu1: Callable[[int], Mcu1Status], mcu2: Callable[[], Mcu2Status],
+                 link: Callable[[], LinkHealth], position_source: str) -> None:
         self.mcu1 = mcu1
         self.mcu2 = mcu2
-        self.link_monitor = link_monitor
-        self.radio = radio
+        self.link = link
         self.position = POSITION_SENSOR[position_source]
         self.present = _IMU | _ATTITUDE | _CONTROL | _PREARM | self.position
         self.mode = "guided"
         self._sent: tuple[int, int, str] | None = None  # (enabled, health, landed) last sent
 
     # -- the pieces -------------------------------------------------------------------------
-    def imu_ok(self) -> bool:
-        return not self.mcu1.imu_fs.failed
-
-    def position_ok(self) -> bool:
+    @staticmethod
+    def position_ok(m2: Mcu2Status) -> bool:
         """Lateral servoing on fresh fixes (not before the first fix, not while holding)."""
-        fs = self.mcu2.vision_fs
-        return fs.lateral_servo and fs.last_fix_us is not None
+        return m2.lateral_servo and m2.has_fix
 
-    def altitude_fresh(self, mcu1_now_us: int) -> bool:
-        alt = self.mcu1.altitude
-        return alt is not None and mcu1_now_us - alt.t_us <= self.mcu1.altitude_stale_s * 1e6
-
-    def flight_mode(self) -> str:
+    def flight_mode(self, m1: Mcu1Status, m2: Mcu2Status) -> str:
         """land / alt_hold / guided (see the module docstring); kept while disarmed."""
-        if self.mcu1.armed:
-            if self.mcu1.landing:
+        if m1.armed:
+            if m1.landing:
                 self.mode = "land"
-            elif not self.position_ok() and self.mcu2.vision_fs.last_fix_us is not None:
+            elif not self.position_ok(m2) and m2.has_fix:
                 self.mode = "alt_hold"
             else:
                 self.mode = "guided"
         return self.mode
 
-    def landed_state(self) -> str:
-        if not self.mcu1.armed:
+    @staticmethod
+    def landed_state(m1: Mcu1Status) -> str:
+        if not m1.armed:
             return "on_ground"
-        return "landing" if self.mcu1.landing else "in_air"
+        return "landing" if m1.landing else "in_air"
 
-    def failsafe_active(self) -> bool:
-        fs = self.mcu2.vision_fs
-        return (not self.imu_ok() or self.link_monitor.lost
-                or (fs.last_fix_us is not None and not fs.lateral_servo))
+    def failsafe_active(self, m1: Mcu1Status, m2: Mcu2Status) -> bool:
+        return (not m1.imu_ok or self.link().lost
+                or (m2.has_fix and not m2.lateral_servo))
 
     # -- the messages -----------------------------------------------------------------------
-    def heartbeat(self) -> Heartbeat:
-        armed = self.mcu1.armed
-        state = ("critical" if self.failsafe_active() else "active") if armed else "standby"
-        return Heartbeat("octorotor", armed=armed, state=state, flight_mode=self.flight_mode())
+    def heartbeat(self, mcu1_now_us: int = 0) -> Heartbeat:
+        m1, m2 = self.mcu1(mcu1_now_us), self.mcu2()
+        state = ("critical" if self.failsafe_active(m1, m2) else "active") if m1.armed \
+            else "standby"
+        return Heartbeat("octorotor", armed=m1.armed, state=state,
+                         flight_mode=self.flight_mode(m1, m2))
 
     def system_status(self, mcu1_now_us: int) -> SystemStatus:
-        armed = self.mcu1.armed
+        m1, m2 = self.mcu1(mcu1_now_us), self.mcu2()
         enabled = _IMU | _AHRS | _PREARM | self.position
-        if armed:
-            enabled |= _CONTROL if self.position_ok() else _CONTROL & ~_XY
+        if m1.armed:
+            enabled |= _CONTROL if self.position_ok(m2) else _CONTROL & ~_XY
         health = _MOTORS
-        if self.imu_ok():
-            health |= _IMU | _PREARM | (_ATTITUDE if self.mcu1.estimator.initialised
+        if m1.imu_ok:
+            health |= _IMU | _PREARM | (_ATTITUDE if m1.attitude_initialised
                                         else _ATTITUDE & ~_AHRS)
-        if self.position_ok():
+        if self.position_ok(m2):
             health |= self.position | _XY
-        if self.altitude_fresh(mcu1_now_us):
+        if m1.altitude_fresh:
             health |= _Z
-        lost = self.radio.lost
-        received = sum(s.received for s in self.radio.sources.values())
+        ln = self.link()
+        lost, received = ln.lost_frames, ln.received_frames
         return SystemStatus(sensors_present=self.present, sensors_enabled=enabled,
                             sensors_health=health,
                             drop_rate_comm=lost / (lost + received) if lost + received else 0.0,
-                            errors_comm=self.radio.bad_frames)
+                            errors_comm=ln.bad_frames)
 
     def messages(self, mcu1_now_us: int, every_second: bool) -> list[object]:
         """The records to send now: SYS_STATUS and EXTENDED_SYS_STATE at the 1 Hz tick or
         when the health bits or the landed state changed since they were last sent."""
         status = self.system_status(mcu1_now_us)
-        landed = self.landed_state()
+        landed = self.landed_state(self.mcu1(mcu1_now_us))
         key = (status.sensors_enabled, status.sensors_health, landed)
         if not every_second and key == self._sent:
             return []
@@ -142,4 +150,4 @@ class VehicleHealth:
 
     def can_arm(self) -> bool:
         """The pre-arm check a GCS sees as MAV_SYS_STATUS_PREARM_CHECK: a working IMU."""
-        return self.imu_ok()
+        return self.mcu1(0).imu_ok

@@ -1,7 +1,7 @@
 """The vehicle's ingress ledgers (`protocol.rejections`) for summary.json.
 
 Four ingresses on the aircraft: the modem uplink into MCU2's radio from its paired ground
-radio (``modem_up``, judged datagram by datagram and message by message in `VehicleSim`) and
+radio (``modem_up``, judged datagram by datagram and message by message in `mcu2.radio`) and
 from any other transmitter on the channel (``modem_up_unpaired``, judged the same way), the
 IMU serial line into MCU1 (``imu``: a candidate frame is one input — CRC failures, and
 samples beyond the IMU failsafe's limits, are rejections) and the CAN bus into both MCUs
@@ -18,7 +18,7 @@ from protocol.rejections import IngressLedger
 
 def vehicle_ledgers(vehicle: Any) -> list[IngressLedger]:
     """The ``modem_up``, ``modem_up_unpaired``, ``imu`` and ``can`` ledgers of a
-    `VehicleSim`."""
+    vehicle (`firmware_sim.vehicle_sim.build_vehicle`)."""
     m1, m2 = vehicle.mcu1, vehicle.mcu2
     imu = IngressLedger("imu")
     imu.reject("crc", m1.decoder.crc_errors)
@@ -32,7 +32,7 @@ def vehicle_ledgers(vehicle: Any) -> list[IngressLedger]:
     delivered = sum(lk.stats.delivered for name, lk in vehicle.links.items()
                     if name.startswith("can_"))
     can.accept(max(0, delivered - can.rejected_total))
-    return [vehicle.uplink_ledger, vehicle.unpaired_ledger, imu, can]
+    return [vehicle.radio.uplink_ledger, vehicle.radio.unpaired_ledger, imu, can]
 
 
 def ingress_block(ledgers: list[IngressLedger]) -> dict[str, dict[str, int]]:

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from firmware_sim.render_worker import RenderProcess
-from firmware_sim.vehicle_sim import VehicleSim
+from firmware_sim.vehicle_sim import build_vehicle
 from protocol.clock import SimClock, WallClock, s_to_us
 from protocol.frame_port import FramePort
 from protocol.modem_sender import WakeTimer
@@ -78,10 +78,10 @@ class VehicleProcess:
         self.seq = 0
         self.frames_sent = 0
         self.truth_tx = open_transport(truth) if truth else None
-        self.vehicle = VehicleSim(cfg, self.sched, out, frame_sink=self._frame,
-                                  downlink_sink=self._downlink,
-                                  truth_sink=self.truth_tx.write if self.truth_tx else None,
-                                  signing_key=signing_key)
+        self.vehicle = build_vehicle(cfg, self.sched, out, frame_sink=self._frame,
+                                     downlink_sink=self._downlink,
+                                     truth_sink=self.truth_tx.write if self.truth_tx else None,
+                                     signing_key=signing_key)
         if mode == "realtime":
             # The radio's input is taken the moment it arrives: the scheduler waits on the
             # socket between deadlines (Scheduler.io_wait) instead of a polling task.

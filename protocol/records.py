@@ -105,3 +105,26 @@ class FailsafeCommand:
 
     t_us: int
     action: str  # "land" | "disarm"
+
+
+@dataclass(frozen=True, slots=True)
+class Mcu1Status:
+    """What MCU1 (the autopilot) tells the radio about itself, for HEARTBEAT and SYS_STATUS:
+    armed, landing, IMU working (its failsafe has not declared it failed), attitude filter
+    initialised, MCU2's altitude fresh (≤ its staleness limit at `t_us`, MCU1's clock)."""
+
+    t_us: int
+    armed: bool
+    landing: bool
+    imu_ok: bool
+    attitude_initialised: bool
+    altitude_fresh: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Mcu2Status:
+    """What MCU2 tells the radio about its lateral servoing: on fresh fixes (not holding),
+    and whether any fix has come yet."""
+
+    lateral_servo: bool
+    has_fix: bool

@@ -22,7 +22,7 @@ import numpy as np
 
 from firmware_sim.ingress_report import ingress_block, vehicle_ledgers
 from firmware_sim.vehicle.stereo_rig import StereoRig
-from firmware_sim.vehicle_sim import TRUTH_COLUMNS, VehicleSim, child_rng
+from firmware_sim.vehicle_sim import TRUTH_COLUMNS, Vehicle, build_vehicle, child_rng
 from groundstation.frame_record import FrameRecorder
 from groundstation.station import GroundStation
 from groundstation.vision.calibration import save_calibration
@@ -69,9 +69,10 @@ class InProcessSession:
         self.clock = SimClock()
         self.sched = Scheduler(self.clock)
         self.station: GroundStation | None = None
-        self.vehicle = VehicleSim(cfg, self.sched, self.out, frame_sink=self._frame_to_station,
-                                  downlink_sink=self._downlink_to_station,
-                                  signing_key=signing_key)
+        self.vehicle = build_vehicle(cfg, self.sched, self.out,
+                                     frame_sink=self._frame_to_station,
+                                     downlink_sink=self._downlink_to_station,
+                                     signing_key=signing_key)
         if cfg.video_streams:
             # The ground PC receives the rig's frames; with a stereo pair it locates the
             # target (a rig of another shape is recorded and counted, its fixes come from
@@ -183,7 +184,7 @@ class InProcessSession:
                              ended=getattr(self, "ended", None))
 
 
-def write_timing(out: Path, mode: str, cfg: SessionConfig, vehicle: VehicleSim,
+def write_timing(out: Path, mode: str, cfg: SessionConfig, vehicle: Vehicle,
                  sched: Scheduler, modem: dict | None = None) -> dict:
     """Write DIR/timing.json (see tools/timing_report.py); returns it. `modem`: the
     summary's ``modem`` block (the transmit queues), copied into it."""
@@ -205,7 +206,7 @@ def station_report(station: GroundStation) -> dict:
             "uplink": station.uplink.report(), **station.ingress.report()}
 
 
-def rejection_blocks(vehicle: VehicleSim, station: dict | None = None) -> dict:
+def rejection_blocks(vehicle: Vehicle, station: dict | None = None) -> dict:
     """summary.json's ``rejected{"<ingress>.<cause>": n}`` (protocol/rejections.py),
     ``ingress{name: {inputs, accepted, rejected}}`` and whether uplink signing was on.
 
@@ -223,20 +224,20 @@ def rejection_blocks(vehicle: VehicleSim, station: dict | None = None) -> dict:
         rejected.update(station.get("rejected", {}))
         ingress.update(station.get("ingress", {}))
     return {"rejected": dict(sorted(rejected.items())), "ingress": ingress,
-            "signing": vehicle.signing}
+            "signing": vehicle.radio.signing}
 
 
-def modem_block(vehicle: VehicleSim, station: dict | None = None) -> dict:
+def modem_block(vehicle: Vehicle, station: dict | None = None) -> dict:
     """summary.json / timing.json ``modem``: the two ends' transmit queues per class —
     frames and bytes offered / sent / dropped by cause, queueing delay p50/p99
     (`protocol.modem_sender.ModemSender.report`) — and the downlink's telemetry budget.
     ``up`` is the ground station's (None without one, e.g. the ideal position source)."""
     return {"up": station.get("uplink") if station is not None else None,
-            "down": vehicle.downlink_queue.report(),
-            "telemetry_plan": vehicle.telemetry_plan.report()}
+            "down": vehicle.radio.downlink_queue.report(),
+            "telemetry_plan": vehicle.radio.telemetry_plan.report()}
 
 
-def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Scheduler,
+def build_summary(mode: str, cfg: SessionConfig, vehicle: Vehicle, sched: Scheduler,
                   wall_s: float, station: dict | None = None, ended: dict | None = None) -> dict:
     """summary.json for any mode, from the vehicle's records and the station's report.
 
@@ -245,7 +246,7 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
     # Session time flown = the plant's own time: on a wall clock the clock reads a little
     # more by the time the summary is built.
     sim = vehicle.plant.t_us / 1e6
-    hover = vehicle.truth.hover.figures()  # accumulated row by row (bounded memory)
+    hover = vehicle.probe.truth.hover.figures()  # accumulated row by row (bounded memory)
     def rate(name: str) -> float:
         rec = sched.tasks[name].records
         return records_rate_hz(rec) if rec is not None else 0.0
@@ -262,7 +263,7 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
         "position_source": vehicle.position_source,
         "hover": hover,
         # MCU1's attitude estimate against truth at each IMU sample it used (deg, per axis).
-        "attitude_error_deg": vehicle.attitude_errors.figures(180.0 / math.pi),
+        "attitude_error_deg": vehicle.probe.attitude_errors.figures(180.0 / math.pi),
         # How the true airframe differs from the MCUs' nominal model ([plant]).
         "plant": vehicle.airframe.deviations(cfg.vehicle),
         "rates_hz": {
@@ -278,8 +279,8 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
             "can_rejected": m1.can_rejected + m2.can_rejected,
             "position_fixes_used": m2.used_fixes,
             "position_fixes_too_old": m2.filter.rejected_old,
-            "uplink_messages": dict(vehicle.uplink_counts),
-            "uplink_internal_errors": vehicle.uplink_internal_errors,
+            "uplink_messages": dict(vehicle.radio.uplink_counts),
+            "uplink_internal_errors": vehicle.radio.internal_errors,
             "imu_implausible": m1.imu_fs.implausible,
         },
         # Failsafe transitions in order: {time_s, source, cause, action[, detection_latency_s]}
@@ -292,8 +293,8 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
                          "bytes": lk.stats.bytes, "overflow": lk.stats.overflow}
                   for name, lk in vehicle.links.items()},
         "modem": modem_block(vehicle, station),
-        "latency_ms": {"modem": latency_stats_ms(vehicle.modem_up.latencies_us()),
-                       "modem_down": latency_stats_ms(vehicle.modem_down.latencies_us())},
+        "latency_ms": {"modem": latency_stats_ms(vehicle.radio.modem_up.latencies_us()),
+                       "modem_down": latency_stats_ms(vehicle.radio.modem_down.latencies_us())},
     }
     rates = out["rates_hz"]
     if vehicle.position_source == "ideal":
@@ -303,7 +304,7 @@ def build_summary(mode: str, cfg: SessionConfig, vehicle: VehicleSim, sched: Sch
     rates["camera"] = rate("camera")
     if "vision" in sched.tasks:
         rates["vision"] = rate("vision")
-    err = vehicle.vision_errors.figures()  # every fix's error, folded or raw
+    err = vehicle.probe.vision_errors.figures()  # every fix's error, folded or raw
     vis = {"frames": None, "located": None, "not_found": {}, "processing_ms": None}
     if station is not None:
         vis.update({k: station[k] for k in ("frames", "located", "not_found",

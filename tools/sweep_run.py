@@ -190,7 +190,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         cfg = load_config(spec.config_path, spec.overrides())
         session = InProcessSession(cfg, spec.out_dir)
         summary = session.run()
-        e2e = end_to_end_timing(session.vehicle.end_to_end)["total"]
+        e2e = end_to_end_timing(session.vehicle.probe.end_to_end)["total"]
         fig = summary_figures(summary, e2e)
     except Exception as e:  # a failing run is a row, never the end of a sweep
         last = traceback.extract_tb(e.__traceback__)[-1:]

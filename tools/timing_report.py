@@ -190,8 +190,8 @@ def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
                 axis=1)
     for name, lk in vehicle.links.items():
         out[f"latency_us/{name}"] = lk.latencies_us()
-    if vehicle.end_to_end:
-        a = np.asarray(vehicle.end_to_end, dtype=np.int64)
+    if vehicle.probe.end_to_end:
+        a = np.asarray(vehicle.probe.end_to_end, dtype=np.int64)
         out["end_to_end_us/stages"] = np.diff(a, axis=1)  # 5 stage columns, see STAGES
         out["end_to_end_us/total"] = a[:, 5] - a[:, 0]
     return out
@@ -220,6 +220,6 @@ def build_timing(mode: str, cfg: Any, vehicle: Any, sched: Scheduler) -> dict[st
         "sim_time_s": vehicle.plant.t_us / 1e6,  # the plant's time: the session flown
         "tasks": tasks,
         "links": link_timing(vehicle.links),
-        "end_to_end_ms": end_to_end_timing(vehicle.end_to_end),
+        "end_to_end_ms": end_to_end_timing(vehicle.probe.end_to_end),
         "computers": computers,
     }

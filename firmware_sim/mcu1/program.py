@@ -42,9 +42,11 @@ from protocol.frames import wrap_pi
 from protocol.records import (
     AccelerationEstimate,
     AltitudeEstimate,
+    AttitudeEstimate,
     FailsafeCommand,
     ImuSample,
     LateralCommand,
+    Mcu1Status,
 )
 
 
@@ -109,6 +111,22 @@ class Mcu1:
         self.rc_throttle: tuple[int, float] | None = None
         self.rc_stale_s = 0.5
         self.on_event: EventSink = on_event or (lambda cause, action, latency=None: None)
+
+    # -- what MCU1 tells the others (typed records, never its objects) ---------------------
+    def attitude_estimate(self) -> AttitudeEstimate | None:
+        """The filter's latest estimate, stamped with its IMU sample's time (None before
+        the filter has started)."""
+        est = self.estimator
+        if not est.initialised:
+            return None
+        return AttitudeEstimate(est.t_us, est.euler, est.euler_rates)  # type: ignore[arg-type]
+
+    def status(self, now_us: int) -> Mcu1Status:
+        """Armed, landing and the health of its inputs at `now_us` (MCU1's clock)."""
+        alt = self.altitude
+        fresh = alt is not None and now_us - alt.t_us <= self.altitude_stale_s * 1e6
+        return Mcu1Status(now_us, self.armed, self.landing, not self.imu_fs.failed,
+                          self.estimator.initialised, fresh)
 
     # -- inputs ----------------------------------------------------------------------------
     def on_imu_bytes(self, now_us: int, data: bytes) -> None:

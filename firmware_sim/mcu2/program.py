@@ -37,10 +37,12 @@ from protocol.frames import euler_zyx_to_R
 from protocol.records import (
     AttitudeEstimate,
     FailsafeCommand,
+    Mcu2Status,
     PositionMeasurement,
     TargetSighting,
     VerticalCommand,
 )
+from protocol.telemetry_records import LocalPosition
 
 
 class Mcu2:
@@ -91,6 +93,18 @@ class Mcu2:
         self.vision_fs = VisionFailsafe(int(round(fs.vision_stale_s * 1e6)),
                                         int(round(fs.vision_descend_s * 1e6)), fs.enabled)
         self.on_event: EventSink = on_event or (lambda cause, action, latency=None: None)
+
+    # -- what MCU2 tells the others (typed records) --------------------------------------
+    def status(self) -> Mcu2Status:
+        """Lateral servoing on fresh fixes, and whether a fix has come yet."""
+        fs = self.vision_fs
+        return Mcu2Status(fs.lateral_servo, fs.last_fix_us is not None)
+
+    def local_position(self, t_us: int) -> LocalPosition | None:
+        """The filter's latest estimate (position, velocity), stamped `t_us`; None before
+        any fix."""
+        e = self.last_estimate
+        return None if e is None else LocalPosition(t_us, e.position, e.velocity)
 
     def on_can(self, now_us: int, msg: can.Message) -> None:
         """CAN receive from MCU1: its attitude (for the yaw rotation)."""

@@ -44,7 +44,7 @@ def test_in_process_fuzz_changes_nothing_and_every_input_is_counted() -> None:
     for attr in ("pos", "vel", "q", "rates"):  # the same final state, bit for bit
         assert np.array_equal(np.asarray(getattr(loud.plant, attr)),
                               np.asarray(getattr(quiet.plant, attr)))
-    assert loud.vehicle.mcu1.armed and loud.vehicle.params2["SP_X"] == 0.0
+    assert loud.vehicle.mcu1.armed and loud.vehicle.services.params2["SP_X"] == 0.0
     ing = summary["ingress"]["modem_up"]
     assert ing == {"inputs": N, "accepted": 0, "rejected": N}
     assert summary["links"]["modem_up"]["delivered"] == N

@@ -28,7 +28,7 @@ def test_land_command_lands_and_disarms(tmp_path):
     assert np.all(d["pwm1_us"][-100:] == 1000)  # motors stopped
     # A gentle descent: never faster than 1 m/s down.
     assert d["vz_m_s"].min() > -1.0
-    assert s.vehicle.uplink_counts.get("COMMAND_LONG") == 1
+    assert s.vehicle.radio.uplink_counts.get("COMMAND_LONG") == 1
     # The accepted command is an event, with its sender, before the land detector's disarm.
     ev = [(e["cause"], e["action"], e.get("detail")) for e in summary["events"]]
     assert ev[0] == ("command", "land", {"from": "255:190"})

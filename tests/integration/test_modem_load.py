@@ -40,9 +40,9 @@ def _vehicle_verdicts(frames: list[bytes]) -> list[tuple[str, ...]]:
     s.clock.sleep_until(ARRIVAL_US)
     out = []
     for f in frames:
-        ledger = v.uplink_ledger
+        ledger = v.radio.uplink_ledger
         before_acc, before_rej = ledger.accepted, Counter(ledger.rejected)
-        v._uplink_arrives(f, 0)
+        v.radio.arrives(f, 0)
         new = Counter(ledger.rejected) - before_rej
         out.append(("accepted",) * (ledger.accepted - before_acc) + tuple(sorted(new.elements())))
     return out

@@ -73,8 +73,8 @@ def test_only_correctly_signed_commands_take_effect() -> None:
     observed: dict[str, object] = {}
 
     def snapshot() -> None:
-        observed.update(armed=v.mcu1.armed, sp_x=v.params2["SP_X"],
-                        fixes=v.uplink_counts.get("VISION_POSITION_ESTIMATE", 0))
+        observed.update(armed=v.mcu1.armed, sp_x=v.services.params2["SP_X"],
+                        fixes=v.radio.uplink_counts.get("VISION_POSITION_ESTIMATE", 0))
 
     plan.append((3_000_000, _disarm(good)))
     for t, frame in plan:

@@ -96,7 +96,7 @@ def test_9600_baud_modem_serialises_each_target_sighting_by_its_length(tmp_path)
                                  "modem.propagation_us=0"])
     s = InProcessSession(cfg, tmp_path)
     s.run()
-    recs = s.vehicle.modem_up.records
+    recs = s.vehicle.radio.modem_up.records
     assert recs
     for r in recs:
         assert r.tx_end_us - r.tx_start_us == -(-r.nbytes * 10 * 1_000_000 // 9600)

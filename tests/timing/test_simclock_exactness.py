@@ -211,7 +211,7 @@ def test_modem_downlink_delivers_each_message_at_its_modelled_time_with_jitter(i
     # which starts each frame when the wire is free: the link model never queues them again.
     queued_in_link = sum(r.tx_start_us > r.send_us for r in down.records)
     waited = [c["queue_delay_ms"]["max"] or 0.0
-              for c in ideal.vehicle.downlink_queue.report()["classes"].values()]
+              for c in ideal.vehicle.radio.downlink_queue.report()["classes"].values()]
     assert n > IDEAL_S * 15 and queued_in_link == 0 and max(waited) > 0
     # The jitter really was there (the check above could not pass by accident).
     extra = np.array([r.deliver_us - r.tx_end_us - down.config.propagation_us
@@ -248,12 +248,13 @@ def test_stereo_fix_latency_is_exactly_the_modelled_path(stereo) -> None:
     modem serialisation of that fix's own frame + modem propagation, for every fix."""
     cfg = stereo.cfg
     v = stereo.vehicle
-    video = serialisation_us(v.frame_bytes, cfg.video_link.bits_per_byte, cfg.video_link.baud)
+    video = serialisation_us(v.cameras.frame_bytes, cfg.video_link.bits_per_byte,
+                             cfg.video_link.baud)
     processing = int(round(cfg.vision.processing_ms * 1000))
     sent_size: dict[int, int] = {}
-    for r in v.modem_up.records:  # the fix is the first datagram sent for its frame
+    for r in v.radio.modem_up.records:  # the fix is the first datagram sent for its frame
         sent_size.setdefault(r.send_us, r.nbytes)
-    paths = np.array(v.end_to_end, dtype=np.int64)
+    paths = np.array(v.probe.end_to_end, dtype=np.int64)
     assert len(paths) >= 0.95 * STEREO_S / 0.055
     for exp, arrival, sent, delivered, start, end in paths:
         modem = serialisation_us(sent_size[sent], cfg.modem.bits_per_byte, cfg.modem.baud)
