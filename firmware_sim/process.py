@@ -24,17 +24,17 @@ the channel, which have their own airtime and buffer (`VehicleSim.radio_receive`
 from __future__ import annotations
 
 import gc
-import json
 import select
 import socket
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from firmware_sim.render_worker import RenderProcess
+from firmware_sim.summary import vehicle_summary, write_summary, write_timing
+from firmware_sim.vehicle_config import VehicleConfig
 from firmware_sim.vehicle_sim import build_vehicle
 from protocol.clock import SimClock, WallClock, s_to_us
 from protocol.frame_port import FramePort
@@ -54,7 +54,7 @@ class LockstepError(RuntimeError):
 class VehicleProcess:
     """Runs one session of the vehicle side against a ground station on sockets."""
 
-    def __init__(self, cfg: Any, mode: str, out: Path, radio: str, ground: str,
+    def __init__(self, cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: str,
                  video_port_listener: socket.socket | None, truth: str = "",
                  signing_key: bytes | None = None, radio_peer: str = "") -> None:
         """`radio_peer`: HOST:PORT the paired ground radio (the station) sends from; ""
@@ -212,12 +212,12 @@ def _host_port(s: str) -> tuple[str, int]:
     return host, int(port)
 
 
-def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
-                video_listener: socket.socket | None, summary_fn: Any,
-                timing_fn: Any = None, truth: str = "",
+def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: str,
+                video_listener: socket.socket | None, truth: str = "",
                 signing_key: bytes | None = None, stop: StopRequest | None = None,
                 radio_peer: str = "") -> dict:
-    """Accept the station, fly the session, write summary.json; return it.
+    """Accept the station, fly the session, write summary.json and timing.json; return the
+    summary.
 
     `stop` (SIGINT/SIGTERM, `protocol.shutdown`): the flight ends at the next event, the
     camera process is stopped, the logs closed, and the summary says ``"ended":
@@ -230,12 +230,46 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
         print("vehicle: WARNING: MAVLink signing is OFF: uplink commands are not "
               "authenticated (--signing-key FILE on both sides)", file=sys.stderr, flush=True)
     stop.on_stop(vp.sched.stop)
+    _connect(vp, stop)
+    wall0 = time.perf_counter()
+    try:
+        if not stop.requested:
+            vp.sched.run_until(s_to_us(cfg.session.duration_s))
+    except (LockstepError, OSError):
+        if not stop.requested:  # the station went away because it was told to stop too
+            raise
+    finally:
+        after_end = _wind_down(vp)
+    summary = vehicle_summary(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0,
+                              ended=stop.summary_block(cfg.session.duration_s))
+    summary["frames_sent"] = vp.frames_sent
+    # Uplink datagrams that reached the radio's socket after the session's end (never in
+    # the modem model): what was in flight, not lost — for the fuzz's accounting.
+    summary["counters"]["radio_after_end"] = after_end
+    if vp.camera is not None:
+        summary["camera_process"] = vp.camera.stats
+    if isinstance(vp.clock, WallClock):
+        # Where session time 0 sits on the host's monotonic clock: lets the supervisor check
+        # the offset the ground station measures by TIMESYNC against the true one.
+        summary["wall_clock_epoch_monotonic_us"] = vp.clock.epoch_monotonic_us
+    write_timing(out, mode, cfg, vp.vehicle, vp.sched)
+    write_summary(out, summary)
+    how = f"interrupted ({stop.reason})" if stop.requested else "done"
+    print(f"vehicle: {mode} session {how}, {summary['sim_time_s']:.1f} s of "
+          f"{cfg.session.duration_s:g} s simulated; {out / 'summary.json'} written",
+          file=sys.stderr, flush=True)
+    return summary
+
+
+def _connect(vp: VehicleProcess, stop: StopRequest) -> None:
+    """Before the flight: the station's video connection (and the camera process in
+    realtime), then session time 0 on a wall clock."""
     if vp.listener is None:
         # No simulated cameras served (`--video-port 0`): the fixes come from a real rig's
         # ground station; the camera task only keeps its bookkeeping, nothing is rendered.
         vp.vehicle.exposure_sink = lambda *a: None
-    elif cfg.video_streams:
-        if vp.accept_ground_station(stop=stop) and mode == "realtime":
+    elif vp.cfg.video_streams:
+        if vp.accept_ground_station(stop=stop) and vp.mode == "realtime":
             vp.start_camera_process()
     if isinstance(vp.clock, WallClock):
         # Everything built so far lives for the whole session: out of the cyclic garbage
@@ -248,46 +282,22 @@ def run_vehicle(cfg: Any, mode: str, out: Path, radio: str, ground: str,
         # put host times on the session clock.
         print(f"vehicle: session clock zero at host monotonic {vp.clock.epoch_monotonic_us} "
               "µs", file=sys.stderr, flush=True)
-    wall0 = time.perf_counter()
-    try:
-        if not stop.requested:
-            vp.sched.run_until(s_to_us(cfg.session.duration_s))
-    except (LockstepError, OSError):
-        if not stop.requested:  # the station went away because it was told to stop too
-            raise
-    finally:
-        if vp.camera is not None:
-            camera_stats = vp.camera.close()
-            vp.frames_sent = int(camera_stats.get("frames_sent", 0))
-        after_end = {"paired": 0, "unpaired": 0}
-        if vp.video is not None:
-            try:
-                vp.video.sendall(encode_end())
-                after_end = vp.drain_after_end()
-            except OSError:
-                pass
-            vp.video.close()
-        vp.vehicle.close()
-        vp.port.close()
-    summary = summary_fn(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0,
-                         ended=stop.summary_block(cfg.session.duration_s))
-    summary["frames_sent"] = vp.frames_sent
-    # Uplink datagrams that reached the radio's socket after the session's end (never in
-    # the modem model): what was in flight, not lost — for the fuzz's accounting.
-    summary["counters"]["radio_after_end"] = after_end
+
+
+def _wind_down(vp: VehicleProcess) -> dict[str, int]:
+    """After the flight: the camera process stopped, END to the station, the logs and
+    sockets closed; the uplink datagrams that came after the end (`drain_after_end`)."""
     if vp.camera is not None:
-        summary["camera_process"] = vp.camera.stats
-    if isinstance(vp.clock, WallClock):
-        # Where session time 0 sits on the host's monotonic clock: lets the supervisor check
-        # the offset the ground station measures by TIMESYNC against the true one.
-        summary["wall_clock_epoch_monotonic_us"] = vp.clock.epoch_monotonic_us
-    if timing_fn is not None:
-        timing_fn(out, mode, cfg, vp.vehicle, vp.sched)
-    with open(out / "summary.json", "w", encoding="utf-8") as f:
-        json.dump(summary, f, indent=2)
-        f.write("\n")
-    how = f"interrupted ({stop.reason})" if stop.requested else "done"
-    print(f"vehicle: {mode} session {how}, {summary['sim_time_s']:.1f} s of "
-          f"{cfg.session.duration_s:g} s simulated; {out / 'summary.json'} written",
-          file=sys.stderr, flush=True)
-    return summary
+        camera_stats = vp.camera.close()
+        vp.frames_sent = int(camera_stats.get("frames_sent", 0))
+    after_end = {"paired": 0, "unpaired": 0}
+    if vp.video is not None:
+        try:
+            vp.video.sendall(encode_end())
+            after_end = vp.drain_after_end()
+        except OSError:
+            pass
+        vp.video.close()
+    vp.vehicle.close()
+    vp.port.close()
+    return after_end

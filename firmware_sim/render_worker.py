@@ -24,9 +24,13 @@ import multiprocessing as mp
 import os
 import socket
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # the camera process imports only what it renders with (start-up time)
+    from firmware_sim.vehicle.camera_rig import CameraSpec
+    from firmware_sim.vehicle.image_model import RenderOptions
 
 #: Spin (µs) before a frame's arrival time after the coarse sleep.
 SPIN_US = 300
@@ -46,7 +50,8 @@ def _accept(listener: socket.socket) -> socket.socket | None:
     return s
 
 
-def _worker_main(conn: Any, video: socket.socket, cameras: Any, options: Any, seed: int,
+def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...],
+                 options: RenderOptions, seed: int,
                  listener: socket.socket | None = None) -> None:
     """The camera process: render each requested exposure, send it at its arrival.
 
@@ -144,7 +149,8 @@ def _worker_main(conn: Any, video: socket.socket, cameras: Any, options: Any, se
 class RenderProcess:
     """The vehicle's handle on the camera process (`exposure_sink` of `VehicleSim`)."""
 
-    def __init__(self, video: socket.socket, cameras: Any, options: Any, seed: int,
+    def __init__(self, video: socket.socket, cameras: tuple[CameraSpec, ...],
+                 options: RenderOptions, seed: int,
                  clock: Any, start_timeout_s: float = 60.0,
                  listener: socket.socket | None = None) -> None:
         """`cameras`, `options`: the rig's `CameraSpec`s and degradations (the camera

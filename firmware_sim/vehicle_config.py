@@ -15,6 +15,7 @@ the errors of `protocol.config` (the dotted key named; unknown keys refused).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,13 @@ from firmware_sim.vehicle.camera_rig import MAX_CAMERAS, PAPER_STEREO, CameraSpe
 from firmware_sim.vehicle.imu import ImuParams
 from firmware_sim.vehicle.params import RotorParams, VehicleParams
 from firmware_sim.vehicle.pilot import PilotParams
-from protocol.config import ConfigError, apply_overrides, build, load_toml
+from protocol.config import (
+    GROUND_STATION_SECTIONS,
+    ConfigError,
+    apply_overrides,
+    build,
+    load_toml,
+)
 from protocol.config_aliases import expand_aliases
 from protocol.link import LinkConfig, default_modem
 from protocol.plausibility import PlausibilityLimits
@@ -166,12 +173,16 @@ def load_vehicle_config(path: str | Path | None = None, overrides: list[str] | N
     """Embedded defaults ← TOML file ← `--set` overrides; raises ConfigError naming the key.
 
     Overrides may use the convenience keys of `protocol/config_aliases.py`. `cls`: the tree
-    to build (a session's, which adds the ground station's sections, is a subclass).
+    to build (a session's, which adds the ground station's sections, is a subclass). A
+    session file's ground-station tables (`GROUND_STATION_SECTIONS`) that `cls` does not
+    hold are left to the station; any other unknown table is an error.
     """
     data: dict[str, Any] = dict(table or {})
     if path is not None:
         data = load_toml(path)
     data = apply_overrides(data, expand_aliases(overrides or []))  # modem.latency_ms, …
+    own = {f.name for f in dataclasses.fields(cls)}
+    data = {k: v for k, v in data.items() if k in own or k not in GROUND_STATION_SECTIONS}
     cfg = build(cls, data)
     if not isinstance(cfg, cls):  # pragma: no cover - build always returns cls
         raise ConfigError("config", "not a vehicle configuration")

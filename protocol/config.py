@@ -16,6 +16,10 @@ import typing
 from pathlib import Path
 from typing import Any
 
+#: The ground station's own tables in a session TOML (`groundstation/config.py`): the vehicle's
+#: loader leaves them to the station, which validates them (and ignores the vehicle's).
+GROUND_STATION_SECTIONS = ("vision", "uplink")
+
 
 class ConfigError(ValueError):
     """A bad configuration: unknown key, wrong type or out-of-range value (names the key)."""

@@ -17,8 +17,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from firmware_sim.timing_report import STAGES
 from tools.hover_figures import hover_note
-from tools.timing_report import STAGES
 
 PIPED_WIDTH = 200  # columns of the tables when the output is not a terminal
 

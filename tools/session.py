@@ -13,14 +13,12 @@ as in lockstep. The session directory gets `truth.csv`, `modem.tlog` (vehicle si
 
 from __future__ import annotations
 
-import json
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from firmware_sim.ingress_report import ingress_block, vehicle_ledgers
+from firmware_sim.summary import vehicle_summary, write_summary, write_timing
 from firmware_sim.vehicle.stereo_rig import StereoRig
 from firmware_sim.vehicle_sim import TRUTH_COLUMNS, Vehicle, build_vehicle, child_rng
 from groundstation.frame_record import FrameRecorder
@@ -33,7 +31,6 @@ from protocol.shutdown import StopRequest
 from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
-from tools.timing_report import build_timing, records_rate_hz, timing_samples
 
 __all__ = ["InProcessSession", "TRUTH_COLUMNS", "build_summary", "child_rng", "write_timing"]
 
@@ -41,15 +38,6 @@ __all__ = ["InProcessSession", "TRUTH_COLUMNS", "build_summary", "child_rng", "w
 def stereo_calibration(rig: object) -> StereoCalibration | None:
     """The exact calibration a stereo rig gives the ground station (None for another rig)."""
     return rig.calibration() if isinstance(rig, StereoRig) else None
-
-
-def latency_stats_ms(lat_us: np.ndarray) -> dict:
-    """mean, p50, p99, max of latencies given in µs, in ms (None when empty)."""
-    if len(lat_us) == 0:
-        return {"mean": None, "p50": None, "p99": None, "max": None}
-    ms = lat_us / 1000.0
-    return {"mean": float(ms.mean()), "p50": float(np.percentile(ms, 50)),
-            "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
 
 
 class InProcessSession:
@@ -171,146 +159,48 @@ class InProcessSession:
         self.ended = (stop or StopRequest()).summary_block(self.cfg.session.duration_s)
         summary = self.summary(time.perf_counter() - wall0)
         if self.out:
-            with open(self.out / "summary.json", "w", encoding="utf-8") as f:
-                json.dump(summary, f, indent=2)
-                f.write("\n")
+            write_summary(self.out, summary)
             write_timing(self.out, self.mode, self.cfg, self.vehicle, self.sched,
                          summary.get("modem"))
         return summary
 
     def summary(self, wall_s: float) -> dict:
-        report = station_report(self.station) if self.station is not None else None
+        report = station_report(self.station, self.cfg.vision.processing_ms) \
+            if self.station is not None else None
         return build_summary(self.mode, self.cfg, self.vehicle, self.sched, wall_s, report,
                              ended=getattr(self, "ended", None))
 
 
-def write_timing(out: Path, mode: str, cfg: SessionConfig, vehicle: Vehicle,
-                 sched: Scheduler, modem: dict | None = None) -> dict:
-    """Write DIR/timing.json (see tools/timing_report.py); returns it. `modem`: the
-    summary's ``modem`` block (the transmit queues), copied into it."""
-    timing = build_timing(mode, cfg, vehicle, sched)
-    timing["modem"] = modem if modem is not None else modem_block(vehicle)
-    with open(out / "timing.json", "w", encoding="utf-8") as f:
-        json.dump(timing, f, indent=2)
-        f.write("\n")
-    np.savez_compressed(out / "timing_samples.npz", **timing_samples(vehicle, sched))
-    return timing
-
-
-def station_report(station: GroundStation) -> dict:
+def station_report(station: GroundStation, processing_ms: float) -> dict:
     """The ground station's own figures (what `groundstation run` writes to a file)."""
     v = station.vision
     cpu = station.cpu_ms.figures()  # every frame's processing time (nan when none)
     return {"frames": v.frames, "located": v.located, "not_found": dict(v.not_found),
             "processing_ms": {"median": cpu["p50"], "p99": cpu["p99"]},
+            "modelled_processing_ms": processing_ms,
             "uplink": station.uplink.report(), **station.ingress.report()}
 
 
-def rejection_blocks(vehicle: Vehicle, station: dict | None = None) -> dict:
-    """summary.json's ``rejected{"<ingress>.<cause>": n}`` (protocol/rejections.py),
-    ``ingress{name: {inputs, accepted, rejected}}`` and whether uplink signing was on.
-
-    ``mcu2_filter.too_old`` is not an ingress: a fix that passed the checks but is older than
-    the position filter's time (out of order) and was not folded in.
-    """
-    from protocol.rejections import merged
-
-    ledgers = vehicle_ledgers(vehicle)
-    rejected = merged(ledgers)
-    if vehicle.mcu2.filter.rejected_old:
-        rejected["mcu2_filter.too_old"] = vehicle.mcu2.filter.rejected_old
-    ingress = ingress_block(ledgers)
-    if station is not None:
-        rejected.update(station.get("rejected", {}))
-        ingress.update(station.get("ingress", {}))
-    return {"rejected": dict(sorted(rejected.items())), "ingress": ingress,
-            "signing": vehicle.radio.signing}
+VISION_KEYS = ("frames", "located", "not_found", "processing_ms", "modelled_processing_ms")
 
 
-def modem_block(vehicle: Vehicle, station: dict | None = None) -> dict:
-    """summary.json / timing.json ``modem``: the two ends' transmit queues per class —
-    frames and bytes offered / sent / dropped by cause, queueing delay p50/p99
-    (`protocol.modem_sender.ModemSender.report`) — and the downlink's telemetry budget.
-    ``up`` is the ground station's (None without one, e.g. the ideal position source)."""
-    return {"up": station.get("uplink") if station is not None else None,
-            "down": vehicle.radio.downlink_queue.report(),
-            "telemetry_plan": vehicle.radio.telemetry_plan.report()}
+def merge_station(summary: dict, station: dict) -> dict:
+    """The vehicle's summary with the station's report merged in: vision's figures (into
+    ``vision``, where the vehicle scored the fixes), the station's ingresses into
+    ``rejected`` and ``ingress``, its modem sender as ``modem.up``."""
+    if "vision" in summary:
+        summary["vision"].update({k: station.get(k) for k in VISION_KEYS if k in station})
+    rejected = dict(summary.get("rejected", {}))
+    rejected.update(station.get("rejected", {}))
+    summary["rejected"] = dict(sorted(rejected.items()))
+    summary.setdefault("ingress", {}).update(station.get("ingress", {}))
+    summary.setdefault("modem", {})["up"] = station.get("uplink")
+    return summary
 
 
 def build_summary(mode: str, cfg: SessionConfig, vehicle: Vehicle, sched: Scheduler,
                   wall_s: float, station: dict | None = None, ended: dict | None = None) -> dict:
-    """summary.json for any mode, from the vehicle's records and the station's report.
-
-    `ended`: how the session ended (`StopRequest.summary_block`: "completed" or
-    "interrupted", by what, and the planned duration; `sim_time_s` is the time reached)."""
-    # Session time flown = the plant's own time: on a wall clock the clock reads a little
-    # more by the time the summary is built.
-    sim = vehicle.plant.t_us / 1e6
-    hover = vehicle.probe.truth.hover.figures()  # accumulated row by row (bounded memory)
-    def rate(name: str) -> float:
-        rec = sched.tasks[name].records
-        return records_rate_hz(rec) if rec is not None else 0.0
-
-    m1, m2 = vehicle.mcu1, vehicle.mcu2
-    out: dict = {
-        "mode": mode,
-        "seed": cfg.session.seed,
-        "sim_time_s": sim,
-        "wall_time_s": wall_s,
-        "real_time_factor": sim / wall_s if wall_s > 0 else math.inf,
-        **(ended or {"ended": "completed", "planned_duration_s": cfg.session.duration_s}),
-        "setpoint_m": list(cfg.scenario.setpoint_m),
-        "position_source": vehicle.position_source,
-        "hover": hover,
-        # MCU1's attitude estimate against truth at each IMU sample it used (deg, per axis).
-        "attitude_error_deg": vehicle.probe.attitude_errors.figures(180.0 / math.pi),
-        # How the true airframe differs from the MCUs' nominal model ([plant]).
-        "plant": vehicle.airframe.deviations(cfg.vehicle),
-        "rates_hz": {
-            "physics": rate("physics"),
-            "imu": rate("imu"),
-            "attitude_loop": rate("attitude_loop"),
-            "lateral_loop": rate("lateral_loop"),
-        },
-        "counters": {
-            "imu_frames": m1.decoder.frames,
-            "imu_crc_errors": m1.decoder.crc_errors,
-            "imu_stale_releases": m1.stale_imu,
-            "can_rejected": m1.can_rejected + m2.can_rejected,
-            "position_fixes_used": m2.used_fixes,
-            "position_fixes_too_old": m2.filter.rejected_old,
-            "uplink_messages": dict(vehicle.radio.uplink_counts),
-            "uplink_internal_errors": vehicle.radio.internal_errors,
-            "imu_implausible": m1.imu_fs.implausible,
-        },
-        # Failsafe transitions in order: {time_s, source, cause, action[, detection_latency_s]}
-        # (docs/failsafes.md); empty when nothing failed.
-        "events": vehicle.events.to_json(),
-        "armed_at_end": m1.armed,
-        **rejection_blocks(vehicle, station),
-        "links": {name: {"sent": lk.stats.sent, "delivered": lk.stats.delivered,
-                         "lost": lk.stats.lost, "duplicated": lk.stats.duplicated,
-                         "bytes": lk.stats.bytes, "overflow": lk.stats.overflow}
-                  for name, lk in vehicle.links.items()},
-        "modem": modem_block(vehicle, station),
-        "latency_ms": {"modem": latency_stats_ms(vehicle.radio.modem_up.latencies_us()),
-                       "modem_down": latency_stats_ms(vehicle.radio.modem_down.latencies_us())},
-    }
-    rates = out["rates_hz"]
-    if vehicle.position_source == "ideal":
-        rates["position_source"] = rate("position_source")
-        return out
-    rates["position_source"] = rate("camera")
-    rates["camera"] = rate("camera")
-    if "vision" in sched.tasks:
-        rates["vision"] = rate("vision")
-    err = vehicle.probe.vision_errors.figures()  # every fix's error, folded or raw
-    vis = {"frames": None, "located": None, "not_found": {}, "processing_ms": None}
-    if station is not None:
-        vis.update({k: station[k] for k in ("frames", "located", "not_found",
-                                             "processing_ms")})
-    vis.update({"rms_error_m": err["rms"],
-                "p99_error_m": err["p99"],
-                "modelled_processing_ms": cfg.vision.processing_ms})
-    out["vision"] = vis
-    return out
+    """summary.json of a session: the vehicle's (`firmware_sim.summary.vehicle_summary`)
+    with the station's report merged in when there is one."""
+    summary = vehicle_summary(mode, cfg, vehicle, sched, wall_s, ended)
+    return merge_station(summary, station) if station is not None else summary

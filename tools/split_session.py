@@ -61,7 +61,7 @@ class SplitSession:
 
     def start_vehicle(self) -> None:
         """Start `firmware-sim --mode realtime` (it waits for a station's video connection)."""
-        cmd = [sys.executable, "-m", "tools.vehicle_main", "--mode", "realtime",
+        cmd = [sys.executable, "-m", "firmware_sim.cli", "--mode", "realtime",
                "--radio", f"udpin:127.0.0.1:{self.p_radio}",
                "--ground", f"udpout:127.0.0.1:{self.p_ground}",
                "--video-port", str(self.p_video), "--out", str(self.out)] + \

@@ -181,9 +181,9 @@ def crashed_row(spec: RunSpec, error: str, wall_s: float | None = None) -> dict[
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
     """Fly one run in this process; its row (never raises on a failing session)."""
+    from firmware_sim.timing_report import end_to_end_timing
     from tools.config import load_config
     from tools.session import InProcessSession
-    from tools.timing_report import end_to_end_timing
 
     wall0 = time.perf_counter()
     try:

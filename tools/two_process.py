@@ -103,7 +103,7 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
               "--uplink", f"udpout:127.0.0.1:{p_radio}?bind=127.0.0.1:{p_station_radio}",
               "--out", str(out), "--gcs", gcs, "--no-status"] + \
         (["--lockstep"] if mode == "lockstep" else []) + common + list(station_args or [])
-    veh_cmd = [py, "-m", "tools.vehicle_main", "--mode", mode,
+    veh_cmd = [py, "-m", "firmware_sim.cli", "--mode", mode,
                "--radio", f"udpin:127.0.0.1:{p_radio}",
                "--radio-peer", f"127.0.0.1:{p_station_radio}",
                "--ground", f"udpout:127.0.0.1:{p_ground}", "--video-port", str(p_video),
@@ -224,15 +224,10 @@ def _merge(out: Path, mode: str) -> dict:
     if summary.get("incomplete"):
         summary["groundstation"] = gs
         return summary
-    v = summary.setdefault("vision", {})
-    for k in ("frames", "located", "not_found", "processing_ms"):
-        v[k] = gs.get(k)
+    from tools.session import merge_station
+
+    merge_station(summary, gs)
     summary["groundstation"] = gs
-    rejected = dict(summary.get("rejected", {}))
-    rejected.update(gs.get("rejected", {}))
-    summary["rejected"] = dict(sorted(rejected.items()))
-    summary.setdefault("ingress", {}).update(gs.get("ingress", {}))
-    summary.setdefault("modem", {})["up"] = gs.get("uplink")  # the station's sender
     ts = gs.get("timesync", {})
     timing_file = out / "timing.json"
     if timing_file.exists():

@@ -66,7 +66,7 @@ def test_cameras_from_video_files_and_a_serial_modem_reach_a_vehicle(tmp_path, s
     cable = NullModem()
     vout, gout = tmp_path / "vehicle", tmp_path / "station"
     vehicle = subprocess.Popen(
-        [sys.executable, "-m", "tools.vehicle_main", "--mode", "realtime", "--radio",
+        [sys.executable, "-m", "firmware_sim.cli", "--mode", "realtime", "--radio",
          f"{cable.a.slave_path},57600", "--video-port", "0", "--out", str(vout),
          "--set", "session.duration_s=600"], cwd=ROOT, stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True)

@@ -161,7 +161,7 @@ def test_a_signal_to_one_child_ends_the_session(tmp_path):
     try:
         _wait_flying(p, out)
         procs = _session_procs(p.pid)
-        vehicle = next(c for c in procs if "tools.vehicle_main" in " ".join(c.cmdline()))
+        vehicle = next(c for c in procs if "firmware_sim.cli" in " ".join(c.cmdline()))
         t0 = time.monotonic()
         vehicle.send_signal(signal.SIGTERM)
         stdout, stderr = p.communicate(timeout=60)

@@ -56,7 +56,7 @@ def vehicle_pid(out: Path, timeout_s: float = 30.0) -> int:
     """The pid of *our* vehicle process for `out` (a child of this test process)."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        if (entry := child_proc("tools.vehicle_main", out)) is not None:
+        if (entry := child_proc("firmware_sim.cli", out)) is not None:
             return int(entry.name)
         time.sleep(0.02)
     raise AssertionError("the vehicle process did not show up")

@@ -157,7 +157,7 @@ def test_a_late_ground_station_does_not_delay_the_first_releases(tmp_path) -> No
                 time.sleep(0.002)
             os.kill(int(gs.name), signal.SIGSTOP)
             try:
-                while (veh := child_proc("tools.vehicle_main", out)) is None:
+                while (veh := child_proc("firmware_sim.cli", out)) is None:
                     assert time.monotonic() < end
                     time.sleep(0.01)
                 cmd = (veh / "cmdline").read_bytes().split(b"\0")

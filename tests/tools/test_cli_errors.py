@@ -18,8 +18,9 @@ from pathlib import Path
 
 import pytest
 
+from firmware_sim import cli as vehicle_main
 from groundstation import cli as gs_cli
-from tools import link_emulator, sitl_cli, vehicle_main
+from tools import link_emulator, sitl_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_sim.vehicle_config import VehicleConfig
 from protocol.scheduler import ReleaseRecords, Scheduler
 from protocol.stats import IntHistogram, decode_log_bins, dist_from_hist, encode_log_bins
 
@@ -201,7 +202,8 @@ STAGES = ("capture_usb", "vision_processing", "modem", "wait_for_lateral_loop",
           "loop_execution")
 
 
-def build_timing(mode: str, cfg: Any, vehicle: Any, sched: Scheduler) -> dict[str, Any]:
+def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
+                 sched: Scheduler) -> dict[str, Any]:
     """The whole timing.json for a session (vehicle side: it owns the clock)."""
     tasks = task_timing(sched, cfg.camera.period_us if vehicle.position_source == "stereo"
                         else cfg.ideal_sensor.period_us)
