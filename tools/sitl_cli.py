@@ -130,9 +130,10 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
                     probe_transport(conn, flag)
                 except ValueError as e:
                     raise ArgumentError(str(e)) from None
-    if args.record_frames and cfg.session.position_source != "stereo":
+    if args.record_frames and not cfg.video_streams:
         raise ConfigError("session.position_source",
-                          "--record-frames needs the stereo ground station")
+                          "--record-frames needs the cameras (session.position_source = "
+                          "\"stereo\" or camera.video = \"on\")")
     key = None
     if args.signing_key:
         from protocol.signing import SigningKeyError, load_key_file
