@@ -220,28 +220,8 @@ class Mcu1:
         s = self.latest_imu
         if s is None or not self.armed:
             return
-        if self.landing and self._last_loop_us is not None:
-            # z_d ramps on below the ground (to −touchdown_push_m) so the aircraft really sets
-            # down instead of creeping towards z = 0 on the altitude law's tail.
-            self.z_d = max(-self.touchdown_push_m, self.z_d - self.descent_rate_m_s
-                           * (now_us - self._last_loop_us) * 1e-6)
-            if self.z_d <= 0.0 and self._ground_since_us is None:
-                self._ground_since_us = now_us
-            alt = self.altitude
-            # Land detector: the altitude estimate says ground, or the setpoint has been on
-            # the ground for `land_timeout_s` (near the ground the target can leave the
-            # cameras' view and the vision altitude go stale).
-            # The timeout never disarms while a fresh altitude still says "in the air" (a
-            # landing without attitude feedback lags its setpoint).
-            fresh = alt is not None and now_us - alt.t_us <= self.altitude_stale_s * 1e6
-            if self._ground_since_us is not None and (
-                    (fresh and alt.z_m < 0.03)
-                    or (now_us - self._ground_since_us >= self.land_timeout_s * 1e6
-                        and not (fresh and alt.z_m > self.airborne_m))):
-                self.set_armed(False)
-                self.send_can(now_us, can_frames.failsafe_frame("disarm"))
-                self.on_event("landed", "disarm", None)
-                return
+        if self.landing and self._last_loop_us is not None and self._landing_step(now_us):
+            return
         dt = 0.0 if self._last_loop_us is None else \
             min(0.1, max(0.0, (now_us - self._last_loop_us) * 1e-6))
         self._last_loop_us = now_us
@@ -255,29 +235,82 @@ class Mcu1:
             self._used_imu_t = s.t_us
         euler = self.estimator.euler
         _, theta, phi = euler
+        tau = self._attitude_torque(euler, dt, imu_ok)
+        u = self._altitude_thrust(now_us, dt, euler, s, imu_ok)
+        tilt = max(math.cos(theta) * math.cos(phi), 0.5)
+        self.last_tilt_comp = tilt
+        fz = u / tilt
+        self._last_wrench = (fz, tau)
+        self._mix(fz, tau)
+        self.seq += 1
+        self.send_can(now_us, can_frames.attitude_frame(euler[0], theta, phi, self.seq))
+        # What the thrust asks of the vertical motion (drag cancelled by (69)'s +k_dz ż):
+        # MCU2's filter predicts z with it over the fixes' latency (its acceleration bias
+        # takes what the nominal mass and thrust get wrong).
+        alt = self.altitude
+        self.send_can(now_us, can_frames.vertical_frame(
+            u / self.mass - self.g
+            - (self.kdz * alt.vz_m_s / self.mass if alt is not None else 0.0)))
+
+    def _landing_step(self, now_us: int) -> bool:
+        """Lower the setpoint and run the land detector; True when it disarmed."""
+        # z_d ramps on below the ground (to −touchdown_push_m) so the aircraft really sets
+        # down instead of creeping towards z = 0 on the altitude law's tail.
+        self.z_d = max(-self.touchdown_push_m, self.z_d - self.descent_rate_m_s
+                       * (now_us - self._last_loop_us) * 1e-6)
+        if self.z_d <= 0.0 and self._ground_since_us is None:
+            self._ground_since_us = now_us
+        alt = self.altitude
+        # Land detector: the altitude estimate says ground, or the setpoint has been on
+        # the ground for `land_timeout_s` (near the ground the target can leave the
+        # cameras' view and the vision altitude go stale).
+        # The timeout never disarms while a fresh altitude still says "in the air" (a
+        # landing without attitude feedback lags its setpoint).
+        fresh = alt is not None and now_us - alt.t_us <= self.altitude_stale_s * 1e6
+        if self._ground_since_us is not None and (
+                (fresh and alt.z_m < 0.03)
+                or (now_us - self._ground_since_us >= self.land_timeout_s * 1e6
+                    and not (fresh and alt.z_m > self.airborne_m))):
+            self.set_armed(False)
+            self.send_can(now_us, can_frames.failsafe_frame("disarm"))
+            self.on_event("landed", "disarm", None)
+            return True
+        return False
+
+    def _attitude_torque(self, euler: tuple[float, float, float], dt: float,
+                         imu_ok: bool) -> tuple[float, float, float]:
+        """The attitude law (linearising torque of the SPD law with its trims), or with no
+        attitude feedback the trims' learnt torques open loop."""
         g = self.gains
-        t_att, t_pos = g.integral_times()
-        if imu_ok:
-            a, sigma_a = g.attitude_law()
-            kp = self._trim_gains()
-            for tr in self.attitude_trim:
-                tr.integral_time_s = t_att
-            trim = tuple(tr.value(k) for tr, k in zip(self.attitude_trim, kp, strict=True))
-            t_tilde = attitude_spd(euler, self.estimator.euler_rates, self.psi_d, a, sigma_a,
-                                   trim)  # type: ignore[arg-type]
-            errors = (wrap_pi(euler[0] - self.psi_d), theta, phi)
-            for tr, e, rate, k, out in zip(self.attitude_trim, errors, self.estimator.euler_rates,
-                                           kp, t_tilde, strict=True):
-                tr.update(e, dt, k, abs(out) >= sigma_a, rate)
-            tau = linearising_torque(t_tilde, euler, self.estimator.rates, self.J, self.kf)
-        else:
+        t_att, _ = g.integral_times()
+        if not imu_ok:
             # No attitude feedback: only the trims' learnt torques, open loop — the constant
             # disturbances (centre of mass, motor spread) they cancelled still act, and
             # without them the aircraft tips within seconds; rotor friction damps the rates.
             trim = tuple(tr.value(k) for tr, k in zip(
                 self.attitude_trim, self._trim_gains(), strict=True))
-            tau = linearising_torque(trim, euler, (0.0, 0.0, 0.0), self.J, self.kf)
-        # Altitude (69) on MCU2's estimate, extrapolated to now; hover thrust until it exists.
+            return linearising_torque(trim, euler, (0.0, 0.0, 0.0), self.J, self.kf)
+        _, theta, phi = euler
+        a, sigma_a = g.attitude_law()
+        kp = self._trim_gains()
+        for tr in self.attitude_trim:
+            tr.integral_time_s = t_att
+        trim = tuple(tr.value(k) for tr, k in zip(self.attitude_trim, kp, strict=True))
+        t_tilde = attitude_spd(euler, self.estimator.euler_rates, self.psi_d, a, sigma_a,
+                               trim)  # type: ignore[arg-type]
+        errors = (wrap_pi(euler[0] - self.psi_d), theta, phi)
+        for tr, e, rate, k, out in zip(self.attitude_trim, errors, self.estimator.euler_rates,
+                                       kp, t_tilde, strict=True):
+            tr.update(e, dt, k, abs(out) >= sigma_a, rate)
+        return linearising_torque(t_tilde, euler, self.estimator.rates, self.J, self.kf)
+
+    def _altitude_thrust(self, now_us: int, dt: float, euler: tuple[float, float, float],
+                         s: ImuSample, imu_ok: bool) -> float:
+        """The collective thrust: the pilot's throttle, the altitude law (69) on MCU2's
+        estimate extrapolated to now, the blind hold on the accelerometer when it went
+        stale, or hover thrust until an estimate exists."""
+        g = self.gains
+        _, t_pos = g.integral_times()
         u = self.mass * self.g
         alt = self.altitude
         age = (now_us - alt.t_us) * 1e-6 if alt is not None else math.inf
@@ -308,16 +341,4 @@ class Mcu1:
         elif self.landing:
             # Neither altitude nor IMU: sink on open-loop thrust.
             u = self.mass * self.g * self.blind_descent_thrust
-        tilt = max(math.cos(theta) * math.cos(phi), 0.5)
-        self.last_tilt_comp = tilt
-        fz = u / tilt
-        self._last_wrench = (fz, tau)
-        self._mix(fz, tau)
-        self.seq += 1
-        self.send_can(now_us, can_frames.attitude_frame(euler[0], theta, phi, self.seq))
-        # What the thrust asks of the vertical motion (drag cancelled by (69)'s +k_dz ż):
-        # MCU2's filter predicts z with it over the fixes' latency (its acceleration bias
-        # takes what the nominal mass and thrust get wrong).
-        self.send_can(now_us, can_frames.vertical_frame(
-            u / self.mass - self.g
-            - (self.kdz * alt.vz_m_s / self.mass if alt is not None else 0.0)))
+        return u

@@ -173,35 +173,8 @@ class Aircraft:
         `t_us` (the scheduler's release time) is accepted and ignored, so that the step can
         be a periodic task's callable itself; the plant keeps its own time `self.t_us`.
         """
-        (dt, h, m, g, mg, nkdx, nkdy, nkdz, kfx, kfy, kfz, Jx, Jy, Jz, Jzy, Jxz,
-         Jyx) = self._consts
-        # Rotor speeds: exact first-order lag towards the PWM command; thrusts f_i = k_i ω_i².
-        o0, o1, o2, o3, o4, o5, o6, o7 = self.omega
-        c0, c1, c2, c3, c4, c5, c6, c7 = self.omega_cmd
-        a0, a1, a2, a3, a4, a5, a6, a7 = self.alpha
-        k0, k1, k2, k3, k4, k5, k6, k7 = self.k
-        o0 += (c0 - o0) * a0
-        o1 += (c1 - o1) * a1
-        o2 += (c2 - o2) * a2
-        o3 += (c3 - o3) * a3
-        o4 += (c4 - o4) * a4
-        o5 += (c5 - o5) * a5
-        o6 += (c6 - o6) * a6
-        o7 += (c7 - o7) * a7
-        self.omega = [o0, o1, o2, o3, o4, o5, o6, o7]
-        f0, f1, f2, f3 = k0 * o0 * o0, k1 * o1 * o1, k2 * o2 * o2, k3 * o3 * o3
-        f4, f5, f6, f7 = k4 * o4 * o4, k5 * o5 * o5, k6 * o6 * o6, k7 * o7 * o7
-        # Body wrench W f, unrolled over the non-zero entries of W (`_sparse_wrench`), summed
-        # in rotor order.
-        (x4, x6, y5, y7, z0, z1, z2, z3, z4, z5, z6, z7, p0, p1, p2, p3, p4, p5, p6, p7,
-         q0, q1, q2, q3, q4, q5, q6, q7, r0, r1, r2, r3, r4, r5, r6, r7) = self._wrench_coef
-        fbx = x4 * f4 + x6 * f6
-        fby = y5 * f5 + y7 * f7
-        fbz = z0 * f0 + z1 * f1 + z2 * f2 + z3 * f3 + z4 * f4 + z5 * f5 + z6 * f6 + z7 * f7
-        tx = p0 * f0 + p1 * f1 + p2 * f2 + p3 * f3 + p4 * f4 + p5 * f5 + p6 * f6 + p7 * f7
-        ty = q0 * f0 + q1 * f1 + q2 * f2 + q3 * f3 + q4 * f4 + q5 * f5 + q6 * f6 + q7 * f7
-        tz = r0 * f0 + r1 * f1 + r2 * f2 + r3 * f3 + r4 * f4 + r5 * f5 + r6 * f6 + r7 * f7
-
+        dt, h, m, g, mg, nkdx, nkdy, nkdz = self._consts[:8]
+        fbx, fby, fbz, tx, ty, tz, hz = self._rotors_and_wrench()
         qw, qx, qy, qz = self.q
         # R (eq. 24) from the quaternion, body → inertial (as `_rotation`, inlined).
         xx, yy, zz = qx * qx, qy * qy, qz * qz
@@ -229,38 +202,7 @@ class Aircraft:
         vy += ay * dt
         vz += az * dt
 
-        p, q, r = self.rates
-        # Gyroscopic torque τ_g = Ω × H_rotors = (q h_z, −p h_z, 0), H along body z from the
-        # main rotors.
-        g0, g1, g2, g3 = self._gyro_coef
-        hz = g0 * o0 + g1 * o1 + g2 * o2 + g3 * o3
-        # J Ω̇ = τ − Ω × JΩ − τ_g − τ_f  (37), (47), integrated by the midpoint rule (RK2):
-        # forward Euler would pump energy into a free tumble (+0.3 % in 10 s at 1 kHz).
-        pd = (tx - (q * r * Jzy) - q * hz - kfx * p) / Jx
-        qd = (ty - (r * p * Jxz) + p * hz - kfy * q) / Jy
-        rd = (tz - (p * q * Jyx) - kfz * r) / Jz
-        pm, qm, rm = p + pd * h, q + qd * h, r + rd * h
-        pd = (tx - (qm * rm * Jzy) - qm * hz - kfx * pm) / Jx
-        qd = (ty - (rm * pm * Jxz) + pm * hz - kfy * qm) / Jy
-        rd = (tz - (pm * qm * Jyx) - kfz * rm) / Jz
-        pn, qn, rn = p + pd * dt, q + qd * dt, r + rd * dt
-
-        # Rotation by the step's mean rate: q ← q ⊗ exp(Ω̄ dt / 2), Ω̄ = (Ω₀ + Ω₁) / 2.
-        wx, wy, wz = 0.5 * (p + pn), 0.5 * (q + qn), 0.5 * (r + rn)
-        p, q, r = pn, qn, rn
-        wn = _sqrt(wx * wx + wy * wy + wz * wz)
-        if wn > 1e-12:
-            half = wn * h
-            s = _sin(half) / wn
-            ew, ex, ey, ez = _cos(half), wx * s, wy * s, wz * s
-            qw, qx, qy, qz = (
-                qw * ew - qx * ex - qy * ey - qz * ez,
-                qw * ex + qx * ew + qy * ez - qz * ey,
-                qw * ey - qx * ez + qy * ew + qz * ex,
-                qw * ez + qx * ey - qy * ex + qz * ew,
-            )
-            n = 1.0 / _sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            self.q = [qw * n, qx * n, qy * n, qz * n]
+        p, q, r = self._rotate(tx, ty, tz, hz, qw, qx, qy, qz)
 
         # Ground contact: the aircraft cannot sink below z = 0; resting on it, it stays put.
         if pos[2] <= 0.0:
@@ -276,6 +218,76 @@ class Aircraft:
         self.vel = [vx, vy, vz]
         self.rates = [p, q, r]
         self.t_us += self.dt_us
+
+    def _rotors_and_wrench(self) -> tuple[float, float, float, float, float, float, float]:
+        """Rotor speeds one step on (exact first-order lag towards the PWM command), and the
+        body wrench of their thrusts f_i = k_i ω_i²: (F_B, τ, h_z), h_z the main rotors'
+        angular momentum along body z."""
+        o0, o1, o2, o3, o4, o5, o6, o7 = self.omega
+        c0, c1, c2, c3, c4, c5, c6, c7 = self.omega_cmd
+        a0, a1, a2, a3, a4, a5, a6, a7 = self.alpha
+        k0, k1, k2, k3, k4, k5, k6, k7 = self.k
+        o0 += (c0 - o0) * a0
+        o1 += (c1 - o1) * a1
+        o2 += (c2 - o2) * a2
+        o3 += (c3 - o3) * a3
+        o4 += (c4 - o4) * a4
+        o5 += (c5 - o5) * a5
+        o6 += (c6 - o6) * a6
+        o7 += (c7 - o7) * a7
+        self.omega = [o0, o1, o2, o3, o4, o5, o6, o7]
+        f0, f1, f2, f3 = k0 * o0 * o0, k1 * o1 * o1, k2 * o2 * o2, k3 * o3 * o3
+        f4, f5, f6, f7 = k4 * o4 * o4, k5 * o5 * o5, k6 * o6 * o6, k7 * o7 * o7
+        # Body wrench W f, unrolled over the non-zero entries of W (`_sparse_wrench`), summed
+        # in rotor order.
+        (x4, x6, y5, y7, z0, z1, z2, z3, z4, z5, z6, z7, p0, p1, p2, p3, p4, p5, p6, p7,
+         q0, q1, q2, q3, q4, q5, q6, q7, r0, r1, r2, r3, r4, r5, r6, r7) = self._wrench_coef
+        fbx = x4 * f4 + x6 * f6
+        fby = y5 * f5 + y7 * f7
+        fbz = z0 * f0 + z1 * f1 + z2 * f2 + z3 * f3 + z4 * f4 + z5 * f5 + z6 * f6 + z7 * f7
+        tx = p0 * f0 + p1 * f1 + p2 * f2 + p3 * f3 + p4 * f4 + p5 * f5 + p6 * f6 + p7 * f7
+        ty = q0 * f0 + q1 * f1 + q2 * f2 + q3 * f3 + q4 * f4 + q5 * f5 + q6 * f6 + q7 * f7
+        tz = r0 * f0 + r1 * f1 + r2 * f2 + r3 * f3 + r4 * f4 + r5 * f5 + r6 * f6 + r7 * f7
+        # Gyroscopic torque τ_g = Ω × H_rotors = (q h_z, −p h_z, 0), H along body z from the
+        # main rotors.
+        g0, g1, g2, g3 = self._gyro_coef
+        hz = g0 * o0 + g1 * o1 + g2 * o2 + g3 * o3
+        return fbx, fby, fbz, tx, ty, tz, hz
+
+    def _rotate(self, tx: float, ty: float, tz: float, hz: float, qw: float, qx: float,
+                qy: float, qz: float) -> tuple[float, float, float]:
+        """One step of the rotational motion: the new body rates, and the attitude
+        quaternion (from q_w..q_z at the step's start) turned by their mean."""
+        dt, h = self._consts[0], self._consts[1]
+        kfx, kfy, kfz, Jx, Jy, Jz, Jzy, Jxz, Jyx = self._consts[8:]
+        p, q, r = self.rates
+        # J Ω̇ = τ − Ω × JΩ − τ_g − τ_f  (37), (47), integrated by the midpoint rule (RK2):
+        # forward Euler would pump energy into a free tumble (+0.3 % in 10 s at 1 kHz).
+        pd = (tx - (q * r * Jzy) - q * hz - kfx * p) / Jx
+        qd = (ty - (r * p * Jxz) + p * hz - kfy * q) / Jy
+        rd = (tz - (p * q * Jyx) - kfz * r) / Jz
+        pm, qm, rm = p + pd * h, q + qd * h, r + rd * h
+        pd = (tx - (qm * rm * Jzy) - qm * hz - kfx * pm) / Jx
+        qd = (ty - (rm * pm * Jxz) + pm * hz - kfy * qm) / Jy
+        rd = (tz - (pm * qm * Jyx) - kfz * rm) / Jz
+        pn, qn, rn = p + pd * dt, q + qd * dt, r + rd * dt
+
+        # Rotation by the step's mean rate: q ← q ⊗ exp(Ω̄ dt / 2), Ω̄ = (Ω₀ + Ω₁) / 2.
+        wx, wy, wz = 0.5 * (p + pn), 0.5 * (q + qn), 0.5 * (r + rn)
+        wn = _sqrt(wx * wx + wy * wy + wz * wz)
+        if wn > 1e-12:
+            half = wn * h
+            s = _sin(half) / wn
+            ew, ex, ey, ez = _cos(half), wx * s, wy * s, wz * s
+            qw, qx, qy, qz = (
+                qw * ew - qx * ex - qy * ey - qz * ez,
+                qw * ex + qx * ew + qy * ez - qz * ey,
+                qw * ey - qx * ez + qy * ew + qz * ex,
+                qw * ez + qx * ey - qy * ex + qz * ew,
+            )
+            n = 1.0 / _sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            self.q = [qw * n, qx * n, qy * n, qz * n]
+        return pn, qn, rn
 
     @property
     def specific_force(self) -> list[float]:
