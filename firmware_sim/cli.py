@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         stop.restore()
 
 
-def _main(argv: list[str] | None, stop: Any) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="firmware-sim", description=__doc__.split("\n\n")[0],
                                  formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--mode", choices=["lockstep", "realtime"], required=True)
@@ -64,7 +64,45 @@ def _main(argv: list[str] | None, stop: Any) -> int:
     ap.add_argument("--config", help="TOML file (default: embedded paper defaults)")
     ap.add_argument("--set", dest="overrides", action="append", default=[],
                     metavar="SECTION.KEY=VALUE", help="override one config value")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _check_args(args: argparse.Namespace, out: Path) -> socket.socket | None:
+    """Everything the command line names, checked before anything starts: no directory is
+    created and no port stays bound when one of them is bad (ValueError naming the flag).
+    Returns the video port's listening socket (None for --video-port 0)."""
+    from protocol.transports import probe_transport
+
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} exists and is not a directory")
+    for flag, conn in (("--radio", args.radio), ("--ground", args.ground),
+                       ("--truth", args.truth)):
+        if conn:
+            probe_transport(conn, flag)
+    if args.radio_peer:
+        host, _, port = args.radio_peer.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError(f"--radio-peer: expected HOST:PORT, not {args.radio_peer!r}")
+    if not 0 <= args.video_port < 65536:
+        raise ValueError(f"--video-port: {args.video_port} is not a TCP port (1..65535, "
+                         "or 0 for none)")
+    if args.mode == "lockstep" and not (
+            args.radio.startswith(("udpin:", "udp:", "udpout:")) and args.ground):
+        raise ValueError("--radio: lockstep needs a UDP modem (--radio udpin:… with "
+                         "--ground udpout:…): it counts the station's datagrams per frame")
+    if args.mode == "lockstep" and args.video_port == 0:
+        raise ValueError("--video-port: lockstep needs the simulated cameras (not 0)")
+    if not args.video_port:
+        return None
+    try:
+        return socket.create_server((args.video_host, args.video_port))
+    except OSError as e:
+        raise ValueError(f"--video-port: cannot listen on {args.video_host}:"
+                         f"{args.video_port}: {e.strerror or e}") from None
+
+
+def _main(argv: list[str] | None, stop: Any) -> int:
+    args = _parser().parse_args(argv)
     from firmware_sim.process import run_vehicle
     from firmware_sim.vehicle_config import load_vehicle_config
     from protocol.signing import SigningKeyError, load_key_file
@@ -79,38 +117,9 @@ def _main(argv: list[str] | None, stop: Any) -> int:
     except SigningKeyError as e:
         print(f"firmware-sim: {e}", file=sys.stderr)
         return 2
-    # Everything the command line names is checked before anything starts: no directory is
-    # created and no port stays bound when one of them is bad (exit 2, naming the flag).
-    from protocol.transports import probe_transport
-
     out = Path(args.out)
     try:
-        if out.exists() and not out.is_dir():
-            raise ValueError(f"--out: {out} exists and is not a directory")
-        for flag, conn in (("--radio", args.radio), ("--ground", args.ground),
-                           ("--truth", args.truth)):
-            if conn:
-                probe_transport(conn, flag)
-        if args.radio_peer:
-            host, _, port = args.radio_peer.rpartition(":")
-            if not host or not port.isdigit() or not 0 < int(port) < 65536:
-                raise ValueError(f"--radio-peer: expected HOST:PORT, not {args.radio_peer!r}")
-        if not 0 <= args.video_port < 65536:
-            raise ValueError(f"--video-port: {args.video_port} is not a TCP port (1..65535, "
-                             "or 0 for none)")
-        if args.mode == "lockstep" and not (
-                args.radio.startswith(("udpin:", "udp:", "udpout:")) and args.ground):
-            raise ValueError("--radio: lockstep needs a UDP modem (--radio udpin:… with "
-                             "--ground udpout:…): it counts the station's datagrams per frame")
-        if args.mode == "lockstep" and args.video_port == 0:
-            raise ValueError("--video-port: lockstep needs the simulated cameras (not 0)")
-        listener = None
-        if args.video_port:
-            try:
-                listener = socket.create_server((args.video_host, args.video_port))
-            except OSError as e:
-                raise ValueError(f"--video-port: cannot listen on {args.video_host}:"
-                                 f"{args.video_port}: {e.strerror or e}") from None
+        listener = _check_args(args, out)
     except ValueError as e:
         print(f"firmware-sim: {e}", file=sys.stderr)
         return 2

@@ -350,10 +350,8 @@ def _ledger(ing: dict, name: str) -> dict:
     return {"inputs": 0, "accepted": 0, "rejected": 0, **ing.get(name, {})}
 
 
-def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
-          gen_s: float, signing: bool) -> dict:
-    """The fuzz figures and whether each check passed (see the module docstring)."""
-    rej = summary.get("rejected", {})
+def _tally(summary: dict, sent: Counter) -> dict:
+    """Where the inputs went, from the summary's ledgers and link counters."""
     ing = summary.get("ingress", {})
     gs = summary.get("groundstation", {})
     links = summary["links"]
@@ -363,15 +361,10 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
     up_classes = ((summary.get("modem") or {}).get("up") or {}).get("classes", {})
     gcs_q = up_classes.get("gcs", {})
     own_sent = sum(up_classes.get(c, {}).get("sent", 0) for c in ("position_fix", "station"))
-    hover = summary["hover"]
     station_sent = gs.get("uplink_datagrams", 0)
     up, unp, gcs = (_ledger(ing, n) for n in ("modem_up", "modem_up_unpaired", "gcs"))
     # GCS-port frames the station admitted: forwarded, dropped by its sender, still queued.
     gcs_dropped = sum(gcs_q.get("dropped", {}).values()) + gcs_q.get("queued_at_end", 0)
-    forwarded = gcs_q.get("sent", 0)
-    chance_gcs = up["accepted"] - own_sent  # forwarded frames the vehicle took
-    chance_radio = unp["accepted"]
-    hostile = sent["radio"] + sent["gcs"]
     # Datagrams the kernel dropped before a process read them (a stalled process with a full
     # socket buffer): never judged, so counted apart — the fuzz's at the radio and GCS ports
     # and the station's own uplink. What reached the radio's socket after the session's end
@@ -381,29 +374,53 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
     radio_dropped = sent["radio"] - other["sent"] - after["unpaired"]
     gcs_read = gs.get("gcs_in", sent["gcs"])  # datagrams the station read from its GCS port
     gcs_dropped_kernel = sent["gcs"] - gcs_read
-    dropped = radio_dropped + gcs_dropped_kernel + (station_sent - paired["sent"]
-                                                    - after["paired"])
+    return {"paired": paired, "other": other, "up_classes": up_classes, "gcs_q": gcs_q,
+            "own_sent": own_sent, "station_sent": station_sent, "up": up, "unp": unp,
+            "gcs": gcs, "gcs_dropped": gcs_dropped, "forwarded": gcs_q.get("sent", 0),
+            "after": after, "radio_dropped": radio_dropped, "gcs_read": gcs_read,
+            "gcs_dropped_kernel": gcs_dropped_kernel,
+            "dropped": radio_dropped + gcs_dropped_kernel
+            + (station_sent - paired["sent"] - after["paired"])}
+
+
+def _checks(summary: dict, sent: Counter, t: dict) -> dict[str, bool]:
+    """Each accounting check of the module docstring, on the tallies `t`."""
+    rej = summary.get("rejected", {})
+    hover = summary["hover"]
+    up, unp, gcs, other = t["up"], t["unp"], t["gcs"], t["other"]
+    hostile = sent["radio"] + sent["gcs"]
+    return {
+        "hover": all(hover.get(k) is not None and hover[k] <= v
+                     for k, v in HOVER_BOUNDS.items()),
+        "every_uplink_judged": up["inputs"] == t["paired"]["delivered"]
+        and unp["inputs"] == other["delivered"],
+        "every_gcs_input_judged": gcs["inputs"] == t["gcs_read"],
+        "every_admitted_gcs_frame_accounted": t["gcs_q"].get("offered", 0) == gcs["accepted"]
+        and gcs["accepted"] == t["forwarded"] + t["gcs_dropped"],
+        # ... and the station wrote exactly what its sender started (own + forwarded).
+        "nothing_refused_crossed_the_modem": total_for(rej, "modem_up") == 0
+        and t["station_sent"] == t["own_sent"] + t["forwarded"],
+        "hostile_adds_up": hostile == (unp["inputs"] + other["lost"] + gcs["inputs"]
+                                       + t["after"]["unpaired"] + t["radio_dropped"]
+                                       + t["gcs_dropped_kernel"]),
+        "no_internal_errors": summary["counters"].get("uplink_internal_errors", 0) == 0,
+    }
+
+
+def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
+          gen_s: float, signing: bool) -> dict:
+    """The fuzz figures and whether each check passed (see the module docstring)."""
+    t = _tally(summary, sent)
+    hover = summary["hover"]
+    hostile = sent["radio"] + sent["gcs"]
+    chance_gcs = t["up"]["accepted"] - t["own_sent"]  # forwarded frames the vehicle took
+    chance_radio = t["unp"]["accepted"]
     starved = starvation_signs(summary)
     # A process stalled long enough for its socket buffer to overflow (kernel drops), for a
     # failsafe to see its own IMU go stale or for a frame to be rendered 200 ms late did not
     # keep real time: the host was starved.
-    kept_up = not starved and dropped == 0
-    checks = {
-        "hover": all(hover.get(k) is not None and hover[k] <= v
-                     for k, v in HOVER_BOUNDS.items()),
-        "every_uplink_judged": up["inputs"] == paired["delivered"]
-        and unp["inputs"] == other["delivered"],
-        "every_gcs_input_judged": gcs["inputs"] == gcs_read,
-        "every_admitted_gcs_frame_accounted": gcs_q.get("offered", 0) == gcs["accepted"]
-        and gcs["accepted"] == forwarded + gcs_dropped,
-        # ... and the station wrote exactly what its sender started (own + forwarded).
-        "nothing_refused_crossed_the_modem": total_for(rej, "modem_up") == 0
-        and station_sent == own_sent + forwarded,
-        "hostile_adds_up": hostile == (unp["inputs"] + other["lost"] + gcs["inputs"]
-                                       + after["unpaired"] + radio_dropped
-                                       + gcs_dropped_kernel),
-        "no_internal_errors": summary["counters"].get("uplink_internal_errors", 0) == 0,
-    }
+    kept_up = not starved and t["dropped"] == 0
+    checks = _checks(summary, sent, t)
     exp_radio, free_radio = expected_causes(cats["radio"], signing)
     return {
         "modem_capacity_Bps": ((summary.get("modem") or {}).get("down") or {}).get(
@@ -411,24 +428,26 @@ def check(summary: dict, sent: Counter, cats: dict[str, Counter], span_s: float,
         "inputs_sent": dict(sent), "hostile_total": hostile,
         "send_span_s": span_s, "inputs_per_s": hostile / span_s if span_s > 0 else 0.0,
         "generate_inputs_per_s": hostile / gen_s if gen_s > 0 else 0.0,
-        "rejected": rej, "valid_by_chance": chance_gcs + chance_radio,
+        "rejected": summary.get("rejected", {}), "valid_by_chance": chance_gcs + chance_radio,
         "valid_by_chance_gcs": chance_gcs, "valid_by_chance_radio": chance_radio,
-        "legit_uplink": own_sent,
-        "radio_port": {"judged": unp["inputs"], "transmitter_overflow": other["overflow"],
-                       "kernel_dropped": radio_dropped, "after_end": after["unpaired"]},
-        "station_uplink_after_end": after["paired"],
-        "gcs_port": {"judged": gcs["inputs"], "admitted": gcs["accepted"],
-                     "forwarded": forwarded, "dropped_by_sender": gcs_dropped,
-                     "kernel_dropped": gcs_dropped_kernel},
+        "legit_uplink": t["own_sent"],
+        "radio_port": {"judged": t["unp"]["inputs"],
+                       "transmitter_overflow": t["other"]["overflow"],
+                       "kernel_dropped": t["radio_dropped"],
+                       "after_end": t["after"]["unpaired"]},
+        "station_uplink_after_end": t["after"]["paired"],
+        "gcs_port": {"judged": t["gcs"]["inputs"], "admitted": t["gcs"]["accepted"],
+                     "forwarded": t["forwarded"], "dropped_by_sender": t["gcs_dropped"],
+                     "kernel_dropped": t["gcs_dropped_kernel"]},
         "uplink_classes": {n: {k: c.get(k) for k in ("offered", "sent", "dropped",
                                                       "queue_delay_ms")}
-                           for n, c in up_classes.items()},
+                           for n, c in t["up_classes"].items()},
         "expected_radio_causes": dict(exp_radio), "radio_random_inputs": free_radio,
         "hover": {k: hover.get(k) for k in ("settle_time_s", "rms_xy_m", "rms_z_m",
                                             "max_tilt_deg", "final_position_m")},
         "vision_located": summary.get("vision", {}).get("located"),
         "position_fixes_used": summary["counters"].get("position_fixes_used"),
-        "loopback_dropped": dropped, "host_kept_real_time": kept_up,
+        "loopback_dropped": t["dropped"], "host_kept_real_time": kept_up,
         "host_starvation_events": starved,
         "checks": checks,
         # Hover is required when the host kept real time; the rest always.

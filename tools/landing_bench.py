@@ -402,27 +402,7 @@ def write_plots(res: BenchResult, out_dir) -> list[str]:
     sweep(res.depth, "z_max", "z_max (f); plane at (100 + z_max)/2", "landing_bench_depth.png",
           f"Depth sensitivity (Fig. 4.1): z_min = 100 f, σ = {res.config.depth_noise_px:g} px")
 
-    fig, axs = plt.subplots(len(res.config.axis_noise_px), 4, figsize=(15, 6.5), squeeze=False)
-    for i, s in enumerate(res.config.axis_noise_px):
-        rows = [r for r in res.axes if r["sigma_px"] == s]
-        labels = [f"T{r['T']}W{r['W']}" for r in rows]
-        xs = np.arange(len(rows))
-        for ax, (a, b, lab) in zip(axs[i], panels, strict=True):
-            ax.bar(xs - 0.2, [r[a] for r in rows], 0.4, label="planar")
-            ax.bar(xs + 0.2, [r[b] for r in rows], 0.4, label="8-point")
-            ax.set_xticks(xs, labels, rotation=90, fontsize=7)
-            ax.set_yscale("log")
-            ax.set_title(f"{lab}, σ = {s:g} px", fontsize=9)
-            ax.grid(True, axis="y", alpha=0.3)
-    axs[0][0].legend(fontsize=8)
-    fig.suptitle("Motion sensitivity (Figs. 4.3, 4.4): translation along T, rotation about W",
-                 fontsize=10)
-    fig.tight_layout()
-    path = out / "landing_bench_axes.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    paths.append(str(path))
-
+    paths.append(_axes_plot(plt, res, panels, out))
     if res.cost:
         fig, ax = plt.subplots(figsize=(6, 4))
         ms = [r["m"] for r in res.cost]
@@ -442,3 +422,27 @@ def write_plots(res: BenchResult, out_dir) -> list[str]:
         plt.close(fig)
         paths.append(str(path))
     return paths
+
+
+def _axes_plot(plt, res: BenchResult, panels: list, out) -> str:  # noqa: ANN001
+    """The motion-axis sweep as bars, one row per noise level; returns its path."""
+    fig, axs = plt.subplots(len(res.config.axis_noise_px), 4, figsize=(15, 6.5), squeeze=False)
+    for i, s in enumerate(res.config.axis_noise_px):
+        rows = [r for r in res.axes if r["sigma_px"] == s]
+        labels = [f"T{r['T']}W{r['W']}" for r in rows]
+        xs = np.arange(len(rows))
+        for ax, (a, b, lab) in zip(axs[i], panels, strict=True):
+            ax.bar(xs - 0.2, [r[a] for r in rows], 0.4, label="planar")
+            ax.bar(xs + 0.2, [r[b] for r in rows], 0.4, label="8-point")
+            ax.set_xticks(xs, labels, rotation=90, fontsize=7)
+            ax.set_yscale("log")
+            ax.set_title(f"{lab}, σ = {s:g} px", fontsize=9)
+            ax.grid(True, axis="y", alpha=0.3)
+    axs[0][0].legend(fontsize=8)
+    fig.suptitle("Motion sensitivity (Figs. 4.3, 4.4): translation along T, rotation about W",
+                 fontsize=10)
+    fig.tight_layout()
+    path = out / "landing_bench_axes.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return str(path)
