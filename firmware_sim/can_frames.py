@@ -136,3 +136,28 @@ def decode(msg: can.Message, t_us: int
             raise Rejected("bad_frame", f"bad failsafe frame {data.hex()}")
         return FailsafeCommand(t_us, action)
     raise Rejected("unknown_id", f"unknown CAN id 0x{msg.arbitration_id:x}")
+
+
+class CanInbox:
+    """A computer's CAN receive: frames decoded into records, what it refuses counted by
+    cause (the summary's ``rejected{can.*}``) — a malformed frame or one meant for the
+    other computer never reaches its program."""
+
+    def __init__(self) -> None:
+        self.rejected = 0
+        self.causes: dict[str, int] = {}
+
+    def decode(self, msg: can.Message, now_us: int
+               ) -> (LateralCommand | AltitudeEstimate | AttitudeEstimate
+                     | AccelerationEstimate | VerticalCommand | FailsafeCommand | None):
+        """The frame's record, or None (counted) when it is refused."""
+        try:
+            return decode(msg, now_us)
+        except ValueError as err:
+            self.refuse(getattr(err, "cause", "bad_frame"))
+            return None
+
+    def refuse(self, cause: str) -> None:
+        """Count a refused frame (e.g. ``wrong_target``: a record for the other computer)."""
+        self.rejected += 1
+        self.causes[cause] = self.causes.get(cause, 0) + 1

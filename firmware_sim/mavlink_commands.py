@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from firmware_sim.mavlink_params import addressed_to
+from firmware_sim.mavlink_component import AddressedComponent
 from protocol.frames import mavlink_euler_to_paper, ned_to_paper
 from protocol.mavlink_mapping import (
     ARM_FORCE_MAGIC,
@@ -122,7 +122,7 @@ def msg_to_position_target(msg: Message) -> PositionTarget:
     )
 
 
-class CommandHandler:
+class CommandHandler(AddressedComponent):
     """COMMAND_LONG and SET_POSITION_TARGET_LOCAL_NED for one component (see the module doc).
 
     Callbacks (all optional): `can_arm()` → whether the pre-arm checks pass; `on_arm(armed)`
@@ -143,10 +143,7 @@ class CommandHandler:
         armed: bool = False,
         status_text: bool = True,
     ) -> None:
-        if not 0 < sysid <= 255 or not 0 < compid <= 255:
-            raise ValueError(f"sysid/compid must be 1..255, got {sysid}/{compid}")
-        self.sysid = sysid
-        self.compid = compid
+        super().__init__(sysid, compid)
         self.can_arm = can_arm
         self.on_arm = on_arm
         self.on_land = on_land
@@ -156,7 +153,6 @@ class CommandHandler:
         self._handlers: dict[int, CommandFn] = {MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm}
         if on_land is not None:
             self._handlers[MAV_CMD_NAV_LAND] = self._land
-        self.ignored = 0
         self.commands = 0
         self.setpoints_accepted = 0
         self.setpoints_rejected = 0
@@ -180,12 +176,6 @@ class CommandHandler:
         return []
 
     # -- COMMAND_LONG --------------------------------------------------------------------
-
-    def _for_us(self, target_system: int, target_component: int) -> bool:
-        if addressed_to(target_system, target_component, self.sysid, self.compid):
-            return True
-        self.ignored += 1
-        return False
 
     def _command(self, cmd: CommandLong) -> list[Message]:
         if not self._for_us(cmd.target_system, cmd.target_component):

@@ -36,6 +36,7 @@ from typing import Literal
 from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_sim.config import ControlGains
+from firmware_sim.mavlink_component import AddressedComponent
 from protocol.frames import wrap_pi
 from protocol.mavlink_mapping import (
     PARAM_ID_LEN,
@@ -333,12 +334,7 @@ class ParamTable:
         return (pos[0], pos[1], pos[2]), yaw
 
 
-def addressed_to(target_system: int, target_component: int, sysid: int, compid: int) -> bool:
-    """Whether a message with these targets is for component (sysid, compid); 0 = broadcast."""
-    return target_system in (0, sysid) and target_component in (0, compid)
-
-
-class ParamServer:
+class ParamServer(AddressedComponent):
     """The parameter protocol of one component, answering from a `ParamTable`.
 
     `handle(msg)` returns the messages to send back (unsent, possibly none):
@@ -357,13 +353,9 @@ class ParamServer:
 
     def __init__(self, table: ParamTable, sysid: int, compid: int, *,
                  status_text: bool = True) -> None:
-        if not 0 < sysid <= 255 or not 0 < compid <= 255:
-            raise ValueError(f"sysid/compid must be 1..255, got {sysid}/{compid}")
+        super().__init__(sysid, compid)
         self.table = table
-        self.sysid = sysid
-        self.compid = compid
         self.status_text = status_text
-        self.ignored = 0
         self.sets_accepted = 0
         self.sets_rejected = 0
 
@@ -395,12 +387,6 @@ class ParamServer:
                 return []
             return self._set(pset.name, pset.value, int(msg.param_type))
         return []
-
-    def _for_us(self, target_system: int, target_component: int) -> bool:
-        if addressed_to(target_system, target_component, self.sysid, self.compid):
-            return True
-        self.ignored += 1
-        return False
 
     def _read(self, name: str, index: int) -> list[Message]:
         if index >= 0:

@@ -80,8 +80,7 @@ class Mcu1:
         self.lateral = LateralCommand(0, 0.0, 0.0)
         self.altitude: AltitudeEstimate | None = None
         self.stale_imu = 0
-        self.can_rejected = 0
-        self.can_causes: dict[str, int] = {}  # rejections by cause (summary rejected{})
+        self.can_inbox = can_frames.CanInbox()  # rejections by cause (summary rejected{})
         self.seq = 0
         self.last_pwm: list[int] = []
         self.last_tilt_comp = 1.0
@@ -151,14 +150,20 @@ class Mcu1:
         bias: `AttitudeEstimator.align`)."""
         self.estimator.align(samples)
 
+    @property
+    def can_rejected(self) -> int:
+        """CAN frames this computer refused."""
+        return self.can_inbox.rejected
+
+    @property
+    def can_causes(self) -> dict[str, int]:
+        """Refused CAN frames by cause."""
+        return self.can_inbox.causes
+
     def on_can(self, now_us: int, msg: can.Message) -> None:
         """CAN receive from MCU2: lateral forces, altitude and acceleration estimates."""
-        try:
-            rec = can_frames.decode(msg, now_us)
-        except ValueError as err:
-            self.can_rejected += 1
-            cause = getattr(err, "cause", "bad_frame")
-            self.can_causes[cause] = self.can_causes.get(cause, 0) + 1
+        rec = self.can_inbox.decode(msg, now_us)
+        if rec is None:
             return
         if isinstance(rec, LateralCommand):
             self.lateral = rec
@@ -172,8 +177,7 @@ class Mcu1:
             if self.armed and not self.landing:
                 self.land()  # MCU2's vision failsafe: no fixes for too long
         else:
-            self.can_rejected += 1  # a frame meant for the other MCU
-            self.can_causes["wrong_target"] = self.can_causes.get("wrong_target", 0) + 1
+            self.can_inbox.refuse("wrong_target")  # a frame meant for the other MCU
 
     def apply_params(self, table: object) -> None:
         """A MAVLink PARAM_SET changed MCU1's table: take the new gains and setpoint at once

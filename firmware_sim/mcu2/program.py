@@ -81,8 +81,7 @@ class Mcu2:
         self.u = (0.0, 0.0)
         self.last_estimate: PositionEstimate | None = None
         self.last_pwm: list[int] = []
-        self.can_rejected = 0
-        self.can_causes: dict[str, int] = {}  # rejections by cause (summary rejected{})
+        self.can_inbox = can_frames.CanInbox()  # rejections by cause (summary rejected{})
         self.armed = True
         self.used_fixes = 0
         # Trim of the x and y loops (control/trim.py), integrated between fixes.
@@ -106,14 +105,20 @@ class Mcu2:
         e = self.last_estimate
         return None if e is None else LocalPosition(t_us, e.position, e.velocity)
 
+    @property
+    def can_rejected(self) -> int:
+        """CAN frames this computer refused."""
+        return self.can_inbox.rejected
+
+    @property
+    def can_causes(self) -> dict[str, int]:
+        """Refused CAN frames by cause."""
+        return self.can_inbox.causes
+
     def on_can(self, now_us: int, msg: can.Message) -> None:
         """CAN receive from MCU1: its attitude (for the yaw rotation)."""
-        try:
-            rec = can_frames.decode(msg, now_us)
-        except ValueError as err:
-            self.can_rejected += 1
-            cause = getattr(err, "cause", "bad_frame")
-            self.can_causes[cause] = self.can_causes.get(cause, 0) + 1
+        rec = self.can_inbox.decode(msg, now_us)
+        if rec is None:
             return
         if isinstance(rec, AttitudeEstimate):
             self.euler = rec.euler_rad
@@ -127,8 +132,7 @@ class Mcu2:
         elif isinstance(rec, FailsafeCommand) and rec.action == "disarm":
             self.set_armed(False)  # MCU1 landed: all motors off
         else:
-            self.can_rejected += 1  # a frame meant for the other MCU
-            self.can_causes["wrong_target"] = self.can_causes.get("wrong_target", 0) + 1
+            self.can_inbox.refuse("wrong_target")  # a frame meant for the other MCU
 
     def body_forces(self, fx: float, fy: float) -> tuple[float, float]:
         """Body-frame (u_x, u_y) whose inertial horizontal force, together with the main
