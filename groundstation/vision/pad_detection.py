@@ -48,6 +48,7 @@ returns a detection whose `reason` starts with "not found:".
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -77,7 +78,9 @@ class PadDetectionParams:
     hole_ratio_factor: the H's and marker's area, as fractions of the pad's, may differ from
         the model's by this factor (perspective changes area ratios a little).
     min_window_half, max_window_half: half-length (px) of the refinement windows across an edge.
-    min_samples: fewest clean windows a side needs (a line needs two).
+    min_samples: fewest clean windows a side of the border or the H needs (a line needs two).
+    min_marker_samples: the same for the marker's sides; with fewer its corners are left out
+        (NaN) — at 5–6 m its sides are 7–9 px long.
     max_refine_shift_px: largest move of a corner from its coarse contour estimate.
     border_margin_px: a pad contour this close to the image edge is partly out of view.
     """
@@ -89,6 +92,7 @@ class PadDetectionParams:
     min_window_half: int = 2
     max_window_half: int = 5
     min_samples: int = 2
+    min_marker_samples: int = 3
     max_refine_shift_px: float = 5.0
     border_margin_px: int = 2
 
@@ -161,22 +165,50 @@ def _clockwise(P: Array) -> Array:
     return P if _signed_area2(P) > 0 else P[::-1].copy()
 
 
-def _polygon(contour: Array, n: int, convex_hull: bool) -> Array | None:
-    """n vertices (n, 2) float approximating a contour within the area tolerance, else None."""
+def _polygon(contour: Array, n: int, convex_hull: bool,
+             accept: Callable[[Array], bool] | None = None) -> Array | None:
+    """n vertices (n, 2) float approximating a contour (Douglas–Peucker), else None.
+
+    Tolerances from 0.5 px up to 8 % of the perimeter are tried in turn; the first
+    approximation with n vertices that `accept` (if given) approves is returned.
+    """
     c = cv2.convexHull(contour) if convex_hull else contour
     peri = cv2.arcLength(c, True)
     if peri <= 0:
         return None
-    for eps_px in (0.7, 1.0, 1.5, 2.0, 3.0):
-        for eps in (eps_px, eps_px + 0.004 * peri):
-            approx = cv2.approxPolyDP(c, eps, True)
-            if len(approx) == n:
-                return approx.reshape(n, 2).astype(np.float64)
-    for frac in (0.01, 0.02, 0.03, 0.05):
-        approx = cv2.approxPolyDP(c, frac * peri, True)
-        if len(approx) == n:
-            return approx.reshape(n, 2).astype(np.float64)
+    eps_list = [0.5 + 0.25 * k for k in range(15)] + [f * peri for f in (0.01, 0.02, 0.03,
+                                                                             0.05, 0.08)]
+    tried: set[bytes] = set()
+    for eps in eps_list:
+        approx = cv2.approxPolyDP(c, eps, True).reshape(-1, 2).astype(np.float64)
+        if len(approx) < n:
+            break
+        if len(approx) > n + 3:
+            continue
+        V = _drop_to(approx, n)
+        key = V.tobytes()
+        if key in tried:
+            continue
+        tried.add(key)
+        if accept is None or accept(V):
+            return V
     return None
+
+
+def _drop_to(V: Array, n: int) -> Array:
+    """Remove the vertices spanning the smallest triangles with their neighbours until n remain.
+
+    Douglas–Peucker on a small polygon's pixel contour can keep both ends of a cut corner
+    (a one-pixel chamfer) at every tolerance that keeps the true corners; such a vertex spans
+    a far smaller triangle with its neighbours than a true corner does.
+    """
+    V = V.copy()
+    while len(V) > n:
+        a = np.roll(V, 1, axis=0) - V
+        b = np.roll(V, -1, axis=0) - V
+        area = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+        V = np.delete(V, int(np.argmin(area)), axis=0)
+    return V
 
 
 def _convex_pattern(P: Array) -> tuple[bool, ...]:
@@ -185,6 +217,13 @@ def _convex_pattern(P: Array) -> tuple[bool, ...]:
     b = np.roll(P, -1, axis=0) - P
     cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]  # > 0: turning clockwise on screen
     return tuple(bool(c > 0) for c in cross)
+
+
+def _h_shifts(V: Array) -> list[int]:
+    """Cyclic shifts s with V[(k + s) % 12] convex exactly where the H's corner k is."""
+    pattern = _convex_pattern(V)
+    return [s for s in range(12)
+            if all(pattern[(k + s) % 12] == H_CONVEX_PATTERN[k] for k in range(12))]
 
 
 def _homography(src: Array, dst: Array) -> Array | None:
@@ -226,33 +265,42 @@ def _side_lines_from_contour(contour: Array, V: Array, bright_inside: bool) -> A
     pts = contour.reshape(-1, 2).astype(np.float64)
     n_pts = len(pts)
     n = len(V)
-    idx = [int(np.argmin(np.abs(pts - v).sum(axis=1))) for v in V]
+    lo_box, hi_box = pts.min(axis=0) - 3.0, pts.max(axis=0) + 3.0
     clockwise = _signed_area2(V) > 0
-    lines: list[tuple[Array, Array] | None] = []
-    for k in range(n):
-        a, b = idx[k], idx[(k + 1) % n]
-        run = (b - a) % n_pts
-        if run > n_pts // 2:  # the contour runs the other way round
-            a, run = b, (a - b) % n_pts
-        lo, hi = a + int(0.2 * run), a + int(math.ceil(0.8 * run))
-        if hi - lo < 2:
-            lines.append(None)
-            continue
-        q = pts[np.arange(lo, hi + 1) % n_pts]
-        c, u = _principal(q)
-        d = V[(k + 1) % n] - V[k]
-        if float(u @ d) < 0:
-            u = -u
-        inward = np.array([-u[1], u[0]]) if clockwise else np.array([u[1], -u[0]])
-        lines.append((c + 0.5 * (inward if bright_inside else -inward), u))
     out = V.astype(np.float64).copy()
-    for k in range(n):
-        l1, l2 = lines[(k - 1) % n], lines[k]
-        if l1 is None or l2 is None:
-            continue
-        c = _intersect(l1, l2)
-        if c is not None and float(np.hypot(*(c - V[k]))) < 6.0:
-            out[k] = c
+    # A misplaced approxPolyDP vertex spoils its two runs; re-finding the runs from the
+    # corners of the previous round and refitting converges in two or three rounds.
+    for _ in range(3):
+        idx = [int(np.argmin(np.abs(pts - v).sum(axis=1))) for v in out]
+        if len(set(idx)) < n:
+            break
+        lines: list[tuple[Array, Array] | None] = []
+        for k in range(n):
+            a, b = idx[k], idx[(k + 1) % n]
+            run = (b - a) % n_pts
+            if run > n_pts // 2:  # the contour runs the other way round
+                a, run = b, (a - b) % n_pts
+            lo, hi = a + int(0.2 * run), a + int(math.ceil(0.8 * run))
+            if hi - lo < 2:
+                lines.append(None)
+                continue
+            c, u = _principal(pts[np.arange(lo, hi + 1) % n_pts])
+            if float(u @ (out[(k + 1) % n] - out[k])) < 0:
+                u = -u
+            inward = np.array([-u[1], u[0]]) if clockwise else np.array([u[1], -u[0]])
+            lines.append((c + 0.5 * (inward if bright_inside else -inward), u))
+        new = out.copy()
+        for k in range(n):
+            l1, l2 = lines[(k - 1) % n], lines[k]
+            if l1 is None or l2 is None:
+                continue
+            c = _intersect(l1, l2)
+            if c is not None and np.all(c >= lo_box) and np.all(c <= hi_box):
+                new[k] = c
+        moved = float(np.max(np.hypot(*(new - out).T)))
+        out = new
+        if moved < 0.05:
+            break
     return out
 
 
@@ -279,6 +327,7 @@ def _coarse_corners(
     quad = _side_lines_from_contour(outer, quad, bright_inside=False)
     if abs(quad_area - area) > p.area_tolerance * quad_area + cv2.arcLength(outer, True):
         return None, "the dark region is not a square pad (area mismatch: occluded?)"
+    holes = [c for c in holes if abs(cv2.contourArea(c)) >= 4.0]  # not noise speckle
     if len(holes) < 2:
         return None, f"the pad shows {len(holes)} white feature(s), the H and the marker needed"
     holes = sorted(holes, key=lambda c: -abs(cv2.contourArea(c)))
@@ -293,13 +342,11 @@ def _coarse_corners(
         return None, f"the pad's largest white shape is not the H (area ratio {h_ratio:.3f})"
     if not (m_model / f <= m_ratio <= m_model * f * 1.5):
         return None, f"the pad's marker is missing or wrong (area ratio {m_ratio:.4f})"
-    hv = _polygon(h_c, 12, convex_hull=False)
+    hv = _polygon(h_c, 12, convex_hull=False, accept=lambda V: bool(_h_shifts(_clockwise(V))))
     if hv is None:
-        return None, "the H's outline is not a 12-gon"
+        return None, "the H's outline is not a 12-gon with the H's convex/reflex pattern"
     hv = _clockwise(_side_lines_from_contour(h_c, hv, bright_inside=True))
-    pattern = _convex_pattern(hv)
-    shifts = [s for s in range(12)
-              if all(pattern[(k + s) % 12] == H_CONVEX_PATTERN[k] for k in range(12))]
+    shifts = _h_shifts(hv)
     if not shifts:
         return None, "the H's outline has not the H's convex/reflex pattern"
     mv = _polygon(m_c, 4, convex_hull=True)
@@ -307,25 +354,29 @@ def _coarse_corners(
         return None, "the marker is not a quadrilateral"
     mv = _clockwise(_side_lines_from_contour(m_c, mv, bright_inside=True))
     model_h = pad.h_pad()[:, :2]
-    best = None
+    centre = mv.mean(axis=0)
+    scored = []
     for s in shifts:
         cand = np.roll(hv, -s, axis=0)
         H = _homography(model_h, cand)
         if H is None:
             continue
         m_pred = _apply(H, pad.marker_pad()[:, :2])
-        m_det, err = _best_cyclic(m_pred, mv)
-        if best is None or err < best[0]:
-            best = (err, cand, H, m_det)
-    if best is None:
+        err = float(np.hypot(*(m_pred.mean(axis=0) - centre)))
+        scored.append((err, s, cand, H, m_pred))
+    if not scored:
         return None, "the H's corners give no homography"
-    err, h_det, H, m_det = best
-    marker_px = math.sqrt(abs(_signed_area2(mv)) / 2.0)
-    if err > 0.6 * marker_px + 1.5:
+    scored.sort(key=lambda t: t[0])
+    err, _, h_det, H, m_pred = scored[0]
+    pad_px = math.sqrt(quad_area)
+    other = scored[1][0] if len(scored) > 1 else math.inf
+    # the half-turn alternative puts the marker on the far side of the pad
+    if err > 0.15 * pad_px or err > 0.5 * other:
         return None, (f"the marker is not where the H puts it ({err:.1f} px off): "
                       "not this pad, or occluded")
+    m_det, _ = _best_cyclic(m_pred, mv)
     b_det, b_err = _best_cyclic(_apply(H, pad.border_pad()[:, :2]), _clockwise(quad))
-    if b_err > 0.25 * math.sqrt(quad_area) + 2.0:
+    if b_err > 0.25 * pad_px + 2.0:
         return None, f"the pad's border is not where the H puts it ({b_err:.1f} px off)"
     return np.vstack([b_det, h_det, m_det]), ""
 
@@ -483,7 +534,7 @@ def _refine(grey: Array, corners: Array, pad: LandingPadGeometry, p: PadDetectio
         s = short[0]
         return None, (f"side {s} of the pad has {counts[s]} clean edge sample(s), "
                       f"{p.min_samples} needed: the pad is too small or blurred"), counts
-    with_marker = min(counts[MARKER]) >= p.min_samples
+    with_marker = min(counts[MARKER]) >= p.min_marker_samples
     used = range(N_FEATURES) if with_marker else needed
     dark_ends, bright_ends = [], {0: [], 1: []}
     for s in used:
