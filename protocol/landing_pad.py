@@ -80,6 +80,23 @@ class LandingPadGeometry:
         if self.clearance_m() <= 0:
             raise ValueError("landing pad: the marker must lie inside the pad, clear of the H")
 
+    def scaled(self, factor: float) -> LandingPadGeometry:
+        """The same pattern with every length multiplied by `factor` (placement unchanged).
+
+        E.g. `scaled(1 / 0.6)` is a 1 m pad: its features subtend 1.7× the angle from the same
+        height, and the homography's errors shrink about with its square (docs/
+        seed003_landing.md), but it fits a 640×480, 60° view only from ≥ 1.4 m.
+        """
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"landing pad scale factor must be > 0, got {factor}")
+        mx, my = self.marker_centre_m
+        return LandingPadGeometry(
+            side_m=self.side_m * factor, h_height_m=self.h_height_m * factor,
+            h_width_m=self.h_width_m * factor, stroke_m=self.stroke_m * factor,
+            marker_side_m=self.marker_side_m * factor,
+            marker_centre_m=(mx * factor, my * factor), centre_m=self.centre_m,
+            yaw_rad=self.yaw_rad)
+
     # -- the pattern in the pad frame ----------------------------------------------------------
     def border_pad(self) -> np.ndarray:
         """The pad's 4 corners (4, 3) in the pad frame, clockwise from above, front-left first."""

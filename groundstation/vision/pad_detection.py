@@ -104,8 +104,10 @@ _DEFAULT_PARAMS = PadDetectionParams()
 class PadDetection:
     """The 20 corners (20, 2) float64 in contract order, or None with the reason.
 
-    `coarse_px`: the contour-level corners the refinement started from; `threshold`: Otsu's
-    grey level; `samples_per_side`: clean windows used per side (20 sides, polygon order).
+    Found pads always have the border's and the H's 16 corners; the marker's 4 are NaN when
+    it is too small to measure. `coarse_px`: the contour-level corners the refinement
+    started from; `threshold`: Otsu's grey level; `samples_per_side`: clean windows used per
+    side (20 sides, polygon order).
     """
 
     corners_px: Array | None
@@ -271,7 +273,7 @@ def _side_lines_from_contour(contour: Array, V: Array, bright_inside: bool) -> A
     # A misplaced approxPolyDP vertex spoils its two runs; re-finding the runs from the
     # corners of the previous round and refitting converges in two or three rounds.
     for _ in range(3):
-        idx = [int(np.argmin(np.abs(pts - v).sum(axis=1))) for v in out]
+        idx = np.abs(pts[None, :, :] - out[:, None, :]).sum(axis=2).argmin(axis=1).tolist()
         if len(set(idx)) < n:
             break
         lines: list[tuple[Array, Array] | None] = []
@@ -419,56 +421,6 @@ def _crossed(rect: Array, P: Array, Q: Array, per_segment: bool = False) -> Arra
     return out if per_segment else np.any(out, axis=1)
 
 
-@dataclass
-class _SideWindows:
-    """The clean windows across one side: positions, pixel values and orientation."""
-
-    steep: bool
-    major: Array  # (N,) column (row, if steep) index of each window
-    start: Array  # (N,) first row (column) of each window
-    values: Array  # (N, 2h + 1) grey levels along each window
-    bright_last: bool  # the bright surface is at the window's high-index end
-
-
-def _side_windows(grey: Array, a: Array, b: Array, bright_normal: Array, others: tuple[Array,
-                  Array], half: int, margin: float) -> _SideWindows:
-    """Windows across side a → b that no other side crosses (with `margin` px of slack)."""
-    h_img, w_img = grey.shape
-    d = b - a
-    steep = abs(d[1]) > abs(d[0])
-    ax = 1 if steep else 0  # the side's major axis
-    lo, hi = sorted((float(a[ax]), float(b[ax])))
-    major = np.arange(math.ceil(lo + 0.5), math.floor(hi - 0.5) + 1, dtype=np.intp)
-    empty = _SideWindows(steep, major[:0], major[:0], np.zeros((0, 2 * half + 1)), True)
-    if major.size == 0:
-        return empty
-    minor_c = a[1 - ax] + (major - a[ax]) * (d[1 - ax] / d[ax])
-    start = np.rint(minor_c).astype(np.intp) - half
-    stop = start + 2 * half  # inclusive
-    inside = (start >= 0) & (stop < (h_img if not steep else w_img)) & (major >= 0) & (
-        major < (w_img if not steep else h_img))
-    # rectangle of each window in (x0, y0, x1, y1), grown by the margin
-    mj0, mj1 = major - 0.5 - margin, major + 0.5 + margin
-    mn0, mn1 = start - 0.5 - margin, stop + 0.5 + margin
-    rect = (np.column_stack([mn0, mj0, mn1, mj1]) if steep
-            else np.column_stack([mj0, mn0, mj1, mn1]))
-    # only sides whose bounding box meets the windows' can cross one
-    P, Q = others
-    near = _crossed(np.concatenate([rect[:, :2].min(axis=0), rect[:, 2:].max(axis=0)])[None],
-                    P, Q, per_segment=True)[0]
-    keep = inside.copy()
-    if np.any(near):
-        keep &= ~_crossed(rect, P[near], Q[near])
-    major, start = major[keep], start[keep]
-    if major.size == 0:
-        return empty
-    offs = np.arange(2 * half + 1)
-    minor = start[:, None] + offs[None, :]
-    values = (grey[major[:, None], minor] if steep else grey[minor, major[:, None]]).astype(
-        np.float64)
-    return _SideWindows(steep, major, start, values, bool(bright_normal[1 - ax] > 0))
-
-
 def _principal(q: Array) -> tuple[Array, Array]:
     """Centroid and unit direction of largest spread of points q (N, 2), in closed form.
 
@@ -481,6 +433,16 @@ def _principal(q: Array) -> tuple[Array, Array]:
     return c, np.array([math.cos(th), math.sin(th)])
 
 
+def _median(a: Array) -> float:
+    """Median of a small 1-D array (np.median's checks cost more than the work here)."""
+    n = a.size
+    k = n // 2
+    if n % 2:
+        return float(np.partition(a, k)[k])
+    part = np.partition(a, (k - 1, k))
+    return 0.5 * float(part[k - 1] + part[k])
+
+
 def _fit_line(pts: Array) -> tuple[Array, Array] | None:
     """Total-least-squares line (point, unit direction) with 4-robust-σ outliers dropped."""
     if len(pts) < 2:
@@ -488,8 +450,8 @@ def _fit_line(pts: Array) -> tuple[Array, Array] | None:
     c, u = _principal(pts)
     for _ in range(2):
         r = (pts - c) @ np.array([-u[1], u[0]])
-        dev = np.abs(r - np.median(r))
-        keep = dev <= max(4.0 * 1.4826 * float(np.median(dev)), 0.15)
+        dev = np.abs(r - _median(r))
+        keep = dev <= max(4.0 * 1.4826 * _median(dev), 0.15)
         if keep.all() or keep.sum() < 2:
             break
         c, u = _principal(pts[keep])
@@ -508,6 +470,49 @@ def _intersect(l1: tuple[Array, Array], l2: tuple[Array, Array]) -> Array | None
     return c1 + s * u1
 
 
+def _windows(grey: Array, A: Array, B: Array, half: int,
+             margin: float) -> tuple[Array, Array, Array, Array, Array]:
+    """The clean windows across all 20 sides at once.
+
+    Side s runs A[s] → B[s]; along its major axis every pixel column (row, if steep) between
+    its ends gets a window of 2·half + 1 pixels across the side, centred on it. A window is
+    clean if it lies in the image and no other side crosses it (its rectangle grown by
+    `margin`). Returns, per clean window: side, major index, first minor index, and its
+    pixel values (N, 2·half + 1); and per side whether it is steep (20,).
+    """
+    h_img, w_img = grey.shape
+    D = B - A
+    steep = np.abs(D[:, 1]) > np.abs(D[:, 0])
+    ax = steep.astype(np.intp)  # the major axis of each side
+    sides = np.arange(len(A))
+    a_maj, b_maj, a_min = A[sides, ax], B[sides, ax], A[sides, 1 - ax]
+    d_maj, d_min = D[sides, ax], D[sides, 1 - ax]
+    first = np.ceil(np.minimum(a_maj, b_maj) + 0.5).astype(np.intp)
+    last = np.floor(np.maximum(a_maj, b_maj) - 0.5).astype(np.intp)
+    count = np.maximum(last - first + 1, 0)
+    side = np.repeat(sides, count)
+    major = np.arange(side.size) - np.repeat(np.cumsum(count) - count, count) + first[side]
+    slope = d_min / np.where(d_maj == 0, 1.0, d_maj)
+    start = np.rint(a_min[side] + (major - a_maj[side]) * slope[side]).astype(np.intp) - half
+    stop = start + 2 * half
+    st = steep[side]
+    lim_maj = np.where(st, h_img, w_img)
+    lim_min = np.where(st, w_img, h_img)
+    inside = (start >= 0) & (stop < lim_min) & (major >= 0) & (major < lim_maj)
+    mj0, mj1 = major - 0.5 - margin, major + 0.5 + margin
+    mn0, mn1 = start - 0.5 - margin, stop + 0.5 + margin
+    rect = np.column_stack([np.where(st, mn0, mj0), np.where(st, mj0, mn0),
+                            np.where(st, mn1, mj1), np.where(st, mj1, mn1)])
+    hit = _crossed(rect, A, B, per_segment=True)
+    hit[np.arange(side.size), side] = False  # a window always crosses its own side
+    keep = inside & ~hit.any(axis=1)
+    side, major, start, st = side[keep], major[keep], start[keep], st[keep]
+    minor = start[:, None] + np.arange(2 * half + 1)[None, :]
+    rows = np.where(st[:, None], major[:, None], minor)
+    cols = np.where(st[:, None], minor, major[:, None])
+    return side, major, start, grey[rows, cols].astype(np.float64), steep
+
+
 def _refine(grey: Array, corners: Array, pad: LandingPadGeometry, p: PadDetectionParams,
             margin: float) -> tuple[Array | None, str, tuple[int, ...]]:
     """One refinement pass: new corners from lines fitted to edge-sum samples of each side."""
@@ -517,17 +522,8 @@ def _refine(grey: Array, corners: Array, pad: LandingPadGeometry, p: PadDetectio
     scale = float(side_px.min()) / pad.side_m
     gap_px = min(pad.clearance_m(), pad.stroke_m / 2.0) * scale
     half = int(min(p.max_window_half, max(p.min_window_half, math.floor(gap_px - 0.5 - margin))))
-    windows: list[_SideWindows] = []
-    bright_kind: list[int] = []  # 0 ground (border sides), 1 white (H, marker)
-    for s in range(N_FEATURES):
-        d = B[s] - A[s]
-        inward = np.array([-d[1], d[0]])  # clockwise on screen (y down): inside is to the right
-        is_border = s < 4
-        bright = -inward if is_border else inward
-        others = (np.delete(A, s, axis=0), np.delete(B, s, axis=0))
-        windows.append(_side_windows(grey, A[s], B[s], bright, others, half, margin))
-        bright_kind.append(0 if is_border else 1)
-    counts = tuple(int(w.major.size) for w in windows)
+    side, major, start, values, steep = _windows(grey, A, B, half, margin)
+    counts = tuple(int(c) for c in np.bincount(side, minlength=N_FEATURES))
     needed = range(MARKER.start)  # the border's and the H's sides; the marker's are optional
     short = [s for s in needed if counts[s] < p.min_samples]
     if short:
@@ -535,38 +531,45 @@ def _refine(grey: Array, corners: Array, pad: LandingPadGeometry, p: PadDetectio
         return None, (f"side {s} of the pad has {counts[s]} clean edge sample(s), "
                       f"{p.min_samples} needed: the pad is too small or blurred"), counts
     with_marker = min(counts[MARKER]) >= p.min_marker_samples
-    used = range(N_FEATURES) if with_marker else needed
-    dark_ends, bright_ends = [], {0: [], 1: []}
-    for s in used:
-        w, kind = windows[s], bright_kind[s]
-        lo_end, hi_end = w.values[:, 0], w.values[:, -1]
-        dark_ends.append(lo_end if w.bright_last else hi_end)
-        bright_ends[kind].append(hi_end if w.bright_last else lo_end)
-    dark = float(np.median(np.concatenate(dark_ends)))
-    bright = {k: float(np.median(np.concatenate(v))) for k, v in bright_ends.items()}
-    for k, level in bright.items():
+    n_used = N_FEATURES if with_marker else MARKER.start
+    used = side < n_used
+    side, major, start, values = side[used], major[used], start[used], values[used]
+    # the bright surface's side of each window: clockwise on screen (y down) the inside of a
+    # polygon is to the right of its sides; the pad (border) is dark inside, H/marker bright
+    D = B - A
+    inward = np.column_stack([-D[:, 1], D[:, 0]])
+    bright_dir = np.where((np.arange(N_FEATURES) < BORDER.stop)[:, None], -inward, inward)
+    bright_last = bright_dir[np.arange(N_FEATURES), 1 - steep.astype(np.intp)] > 0
+    bl = bright_last[side]
+    lo_end, hi_end = values[:, 0], values[:, -1]
+    dark = float(np.median(np.where(bl, lo_end, hi_end)))
+    bright_end = np.where(bl, hi_end, lo_end)
+    on_border = side < BORDER.stop
+    levels = []
+    for mask, what in ((on_border, "ground"), (~on_border, "H")):
+        level = float(np.median(bright_end[mask]))
         if level - dark < p.min_contrast / 2.0:
-            what = "ground" if k == 0 else "H"
             return None, f"too little contrast between the pad and the {what}", counts
+        levels.append(level)
+    bright = np.where(on_border, levels[0], levels[1])
+    L = ((values - dark) / (bright - dark)[:, None]).sum(axis=1)  # bright length in window
+    n = values.shape[1]
+    pos = np.where(bl, start - 0.5 + n - L, start - 0.5 + L)
+    st = steep[side]
+    pts = np.column_stack([np.where(st, pos, major), np.where(st, major, pos)])
+    order = np.argsort(side, kind="stable")
+    groups = np.split(pts[order], np.cumsum(np.bincount(side, minlength=n_used))[:-1])
     lines = []
-    for s in used:
-        w, kind = windows[s], bright_kind[s]
-        f = (w.values - dark) / (bright[kind] - dark)
-        L = f.sum(axis=1)  # length of the window on the bright side
-        n = w.values.shape[1]
-        lo_edge = w.start - 0.5
-        pos = lo_edge + (n - L) if w.bright_last else lo_edge + L
-        pts = (np.column_stack([pos, w.major]) if w.steep
-               else np.column_stack([w.major, pos])).astype(np.float64)
-        line = _fit_line(pts)
+    for s, g in enumerate(groups):
+        line = _fit_line(g)
         if line is None:
             return None, f"side {s} of the pad gives no line", counts
         lines.append(line)
     new = np.full_like(corners, np.nan)
     for lo, hi in _POLYGONS[: 3 if with_marker else 2]:
-        n = hi - lo
-        for k in range(n):
-            c = _intersect(lines[lo + (k - 1) % n], lines[lo + k])
+        m = hi - lo
+        for k in range(m):
+            c = _intersect(lines[lo + (k - 1) % m], lines[lo + k])
             if c is None:
                 return None, f"corner {lo + k}: its two sides are parallel", counts
             new[lo + k] = c
@@ -581,9 +584,21 @@ def _refine(grey: Array, corners: Array, pad: LandingPadGeometry, p: PadDetectio
 def detect_pad(
     image: Array, pad: LandingPadGeometry | None = None, params: PadDetectionParams | None = None
 ) -> PadDetection:
-    """The pad's 20 corners (pixels, contract order of protocol.landing_pad) in one image."""
+    """The pad's 20 corners (pixels, contract order of protocol.landing_pad) in one image.
+
+    The marker's four corners are NaN when the marker is too small to measure (its sides
+    are 0.08 m: beyond ~4–5 m with the default camera); the border's and the H's are always
+    there when the pad is found.
+    """
     pad = LandingPadGeometry() if pad is None else pad
     p = _DEFAULT_PARAMS if params is None else params
+    try:
+        return _detect(image, pad, p)
+    except cv2.error as exc:  # odd input OpenCV refuses: a reason, never an exception
+        return _not_found(f"OpenCV refused the image ({exc.err or exc})")
+
+
+def _detect(image: Array, pad: LandingPadGeometry, p: PadDetectionParams) -> PadDetection:
     grey, why = _as_grey(image)
     if grey is None:
         return _not_found(why)
@@ -684,7 +699,8 @@ def image_velocities(
     """(x, ẋ): calibrated corners at the mid-time and their velocities (1/s), seed §3.2.
 
     The displacement over the frame time is the velocity at the middle of the interval to
-    second order, so the points are returned there too: (x_prev + x_cur)/2.
+    second order, so the points are returned there too: (x_prev + x_cur)/2. Rows with a NaN
+    corner (a marker not measured in one of the frames) come out NaN.
     """
     if not (math.isfinite(dt_s) and dt_s > 0):
         raise ValueError(f"dt_s (the frame time) must be > 0, got {dt_s}")
