@@ -26,7 +26,8 @@ Tables (medians and 95th percentiles over the trials):
    detected corners' displacements (and, for comparison, from pyramidal Lucas–Kanade
    tracks); errors of ω (rad/s) and v (m/s).
 4. **cost per frame** — median (5 rounds) on one core of: rendering, detection, and the two
-   estimators with the disambiguation (landing_estimate with image velocities).
+   estimators with the disambiguation (landing_estimate with image velocities); wall and
+   CPU time (on a loaded machine the wall time includes waiting for the core).
 5. **first-principles check** (no rendering): exact projections of the pad + σ = 1 px on the
    current corners, level camera straight above the reference (a vertical offset, the weak
    case) and tilted 15° toward the pad from the side, against the estimate
@@ -259,9 +260,20 @@ def main() -> int:
               f"{med95(ewl)} | {med95(evl)} |")
 
     # -- 4: cost -------------------------------------------------------------------------------
-    print("\n4. cost per frame on one core (median of 5 rounds × 10 frames, µs)")
+    print("\n4. cost per frame on one core, wall / CPU (median of 5 rounds × 10 frames, µs)")
     print("| h m | render | detect | landing_estimate (A, B, disambiguation) |")
     print("|---|---|---|---|")
+
+    def timed(fn):
+        wall, cpu = [], []
+        for _ in range(5):
+            t, c = time.perf_counter(), time.process_time()
+            for _ in range(10):
+                fn()
+            wall.append((time.perf_counter() - t) / 10)
+            cpu.append((time.process_time() - c) / 10)
+        return f"{1e6 * np.median(wall):.0f} / {1e6 * np.median(cpu):.0f}"
+
     for h in (1.0, 3.0, 5.0):
         if not in_view.get(h, False):
             continue
@@ -271,22 +283,10 @@ def main() -> int:
         m = correspond(ref, det)
         x0, x1 = to_calibrated(m.x_ref_px, K), to_calibrated(m.x_cur_px, K)
         x_dot = rng.normal(0, 0.01, x1.shape)
-        t_r, t_d, t_e = [], [], []
-        for _ in range(5):
-            t = time.perf_counter()
-            for _ in range(10):
-                render(R, p)
-            t_r.append((time.perf_counter() - t) / 10)
-            t = time.perf_counter()
-            for _ in range(10):
-                detect_pad(view.image, pad)
-            t_d.append((time.perf_counter() - t) / 10)
-            t = time.perf_counter()
-            for _ in range(10):
-                landing_estimate(x0, x1, D0, n_F, x_dot)
-            t_e.append((time.perf_counter() - t) / 10)
-        print(f"| {h:g} | {1e6 * np.median(t_r):.0f} | {1e6 * np.median(t_d):.0f} | "
-              f"{1e6 * np.median(t_e):.0f} |")
+        print(f"| {h:g} | {timed(lambda R=R, p=p: render(R, p))} | "
+              f"{timed(lambda v=view: detect_pad(v.image, pad))} | "
+              f"{timed(lambda a=x0, b=x1, c=x_dot: landing_estimate(a, b, D0, n_F, c))} |")
+
     # -- 5: first-principles check ----------------------------------------------------------
     print("\n5. first-principles check: exact corners + σ = 1 px on the current ones, 300 draws")
     print("| h m | θ (pad half-angle) | R ° vertical offset (median) | R ° 15° from the side "

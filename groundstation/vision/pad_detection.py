@@ -20,7 +20,8 @@ Pipeline (each step says why):
    (C C R R C C C C R R C C) leaves two cyclic shifts — the H's half-turn symmetry — and the
    marker decides: the homography fitted to each shift predicts the marker, and the shift
    whose prediction lands on the detected marker is the pad's order. The border and marker
-   corners are then assigned by the same homography.
+   corners are then assigned by the same homography. Coarse corners come from lines fitted
+   to each side's run of contour points (a few tenths of a pixel).
 4. **Sub-pixel corners** from the sides, as groundstation.vision.detection does for seed 000's
    target: an ideal sensor integrates the scene over each pixel's area, so the sum of the
    normalised grey levels in a column (row, for steep sides) across a straight edge *is* the
@@ -30,7 +31,9 @@ Pipeline (each step says why):
    and from the 4-cm gaps; window size follows the pattern's smallest clearance in pixels.
    The plateau levels (ground, pad, white) are pooled over all windows. A total-least-squares
    line per side (samples beyond 4 robust σ dropped), adjacent lines intersected; a second
-   pass re-centres the windows on the refined lines.
+   pass re-centres the windows on the refined lines. The marker's 0.08-m sides are the
+   shortest: when they give fewer than three clean windows (beyond ~4–5 m with the default
+   camera) its four corners are NaN and the pad is found from the other 16.
 
 Every corner is measured from its own two sides, so a corner displaced on its own (the
 renderer's corner noise, a real pad's printing error) is measured where it is, not where a
@@ -65,7 +68,8 @@ from protocol.landing_pad import (
 
 Array = np.ndarray
 
-_POLYGONS = ((0, 4), (4, 16), (16, 20))  # [start, end) of border, H, marker in contract order
+# [start, end) of the border, the H and the marker in the contract order
+_POLYGONS = tuple((sl.start, sl.stop) for sl in (BORDER, H_CORNERS, MARKER))
 
 
 @dataclass(frozen=True)
@@ -727,6 +731,6 @@ def track_corners(
 
 
 __all__ = [
-    "BORDER", "H_CORNERS", "MARKER", "PadCorrespondence", "PadDetection", "PadDetectionParams",
-    "correspond", "detect_pad", "image_velocities", "to_calibrated", "track_corners",
+    "PadCorrespondence", "PadDetection", "PadDetectionParams", "correspond", "detect_pad",
+    "image_velocities", "to_calibrated", "track_corners",
 ]

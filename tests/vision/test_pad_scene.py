@@ -21,6 +21,7 @@ from firmware_sim.vehicle.pad_scene import (
     render_pad_view,
 )
 from firmware_sim.vehicle.scene import coverage_at
+from protocol.frames import euler_zyx_to_R
 from protocol.landing_pad import H_CONVEX_PATTERN, LandingPadGeometry
 from tests.vision.pad_views import documented_pad_points, pinhole, pose_over_pad
 
@@ -190,7 +191,10 @@ def test_pad_behind_or_beside_the_camera_renders_plain_ground():
     R = np.diag([1.0, -1.0, -1.0])
     v = render_pad_view(cam, scene, R, np.array([0.0, 0.0, -2.0]))
     assert np.all(v.image == 128) and np.all(np.isnan(v.corners_true_px))
-    # straddling the near plane: a camera on the ground tilted 60° sees part of the pad
-    R2, _ = pose_over_pad(1.0, yaw=0.0, tilt=math.radians(60))
-    v2 = render_pad_view(cam, scene, R2, np.array([0.0, 0.0, -0.001]))
-    assert v2.image.shape == (480, 640)
+    # straddling the camera's plane: 5 cm above the pad's back half, looking ahead 10° down
+    R2 = euler_zyx_to_R(0.0, math.radians(80), 0.0)
+    v2 = render_pad_view(cam, scene, R2, np.array([-0.25, 0.0, -0.05]))
+    behind = np.isnan(v2.corners_true_px).any(axis=1)
+    assert behind.any() and not behind.all()  # some corners behind the camera, some in front
+    assert (v2.image == 30).any() and (v2.image == 230).any()  # pad and H drawn, clipped
+    assert np.isnan(v2.corners_drawn_px[behind]).all()
