@@ -85,7 +85,7 @@ class LandingPadGeometry:
 
         E.g. `scaled(1 / 0.6)` is a 1 m pad: its features subtend 1.7× the angle from the same
         height, and the homography's errors shrink about with its square (docs/
-        seed003_landing.md), but it fits a 640×480, 60° view only from ≥ 1.4 m.
+        seed003_landing.md), but it fits a 640×480, 60° view only from ≥ 1.2 m.
         """
         if not (math.isfinite(factor) and factor > 0):
             raise ValueError(f"landing pad scale factor must be > 0, got {factor}")
