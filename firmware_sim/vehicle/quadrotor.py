@@ -11,7 +11,7 @@ the weight (a resting step only advances the motor lag).
 
 Integration: the explicit midpoint rule (RK2) over the step, with the lagged δ(t) evaluated
 exactly at both stages (δ(s) = δ_c + (δ_0 − δ_c) e^{−s/τ_m}); at 1 kHz its error is far below
-what any test or peer comparison resolves (tests/core/test_quadrotor.py checks it against
+what any test or peer comparison resolves (tests/firmware_sim/test_quadrotor.py checks it against
 scipy's adaptive integrator). The step is scalar Python, as the octorotor's (`dynamics.py`),
 since for 3-vectors that is several times faster than numpy: one derivative costs ~2 µs.
 The Euler-angle kinematics (18) are singular at θ = ±90°; the model, as the paper's, holds for

@@ -19,7 +19,7 @@ from groundstation.vision.differential_planar import (
     planar_differential_matrix,
 )
 from groundstation.vision.so3 import hat, vee
-from tests.vision.planar_scenes import rot
+from tests.groundstation.planar_scenes import rot
 
 
 class Motion:

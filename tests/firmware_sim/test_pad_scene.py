@@ -23,7 +23,7 @@ from firmware_sim.vehicle.pad_scene import (
 from firmware_sim.vehicle.scene import coverage_at
 from protocol.frames import euler_zyx_to_R
 from protocol.landing_pad import H_CONVEX_PATTERN, LandingPadGeometry
-from tests.vision.pad_views import documented_pad_points, pinhole, pose_over_pad
+from tests.groundstation.pad_views import documented_pad_points, pinhole, pose_over_pad
 
 
 def _shoelace(P: np.ndarray) -> float:

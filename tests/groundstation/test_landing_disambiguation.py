@@ -17,7 +17,7 @@ from groundstation.vision.planar_homography import (
     estimate_planar_essential,
 )
 from groundstation.vision.so3 import rotation_angle, vee
-from tests.vision.planar_scenes import F_PX, h_pad_corners, project, rot
+from tests.groundstation.planar_scenes import F_PX, h_pad_corners, project, rot
 
 N_F = np.array([0.0, 0.0, 1.0])
 

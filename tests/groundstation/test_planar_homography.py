@@ -16,7 +16,7 @@ from groundstation.vision.planar_homography import (
     estimate_planar_essential,
     planar_epipolar_matrix,
 )
-from tests.vision.planar_scenes import F_PX, random_plane_scene, rot
+from tests.groundstation.planar_scenes import F_PX, random_plane_scene, rot
 
 
 def _matches(sol, R, t, n, tol):

@@ -30,8 +30,8 @@ from groundstation.vision.pad_detection import (
     track_corners,
 )
 from groundstation.vision.so3 import exp_so3, rotation_angle
-from tests.vision.pad_views import R_BODY_CAM, K, documented_pad_points, in_view, pinhole
-from tests.vision.pad_views import pose_over_pad as pose
+from tests.groundstation.pad_views import R_BODY_CAM, K, documented_pad_points, in_view, pinhole
+from tests.groundstation.pad_views import pose_over_pad as pose
 
 CAM = down_camera()
 SCENE = PadScene()
