@@ -40,8 +40,8 @@ FIELD = (0.2, 0.0, -0.4)  # gauss, scenario frame: horizontal part along +x (fie
 class Rig:
     """An Mcu1 with its outputs recorded."""
 
-    def __init__(self, *, z_d: float = Z_D, failsafe: FailsafeParams | None = None,
-                 remix: bool = True) -> None:
+    def __init__(self, *, z_d: float = Z_D, psi_d: float = 0.0,
+                 failsafe: FailsafeParams | None = None, remix: bool = True) -> None:
         self.pwm: dict[int, int] = {}
         self.pwm_calls: list[tuple[int, int]] = []
         self.can: list[tuple[int, can.Message]] = []
@@ -49,7 +49,7 @@ class Rig:
         self.mcu = Mcu1(Mcu1Params(remix_on_lateral=remix), ControlGains(), VEHICLE,
                         MainRotorMixer(wrench_matrix(VEHICLE, ROTORS), motor_maps(ROTORS)),
                         SCALES, self._set_pwm, lambda t, m: self.can.append((t, m)),
-                        (0.0, 0.0, z_d), 0.0, 0.0, failsafe=failsafe,
+                        (0.0, 0.0, z_d), psi_d, 0.0, failsafe=failsafe,
                         on_event=lambda c, a, lat=None: self.events.append((c, a, lat)))
 
     def _set_pwm(self, motor: int, pulse: int) -> None:
@@ -85,6 +85,42 @@ def quantised_pitch(theta: float) -> float:
     ax = _counts(-G * math.sin(theta), SCALES.accel_lsb) * SCALES.accel_lsb
     az = _counts(G * math.cos(theta), SCALES.accel_lsb) * SCALES.accel_lsb
     return math.atan2(-ax, az)
+
+
+def _R(psi: float, theta: float, phi: float) -> list[list[float]]:
+    """Body → scenario rotation of eq. (24) (Z–Y–X), written out."""
+    cps, sps, cth, sth, cph, sph = (math.cos(psi), math.sin(psi), math.cos(theta),
+                                    math.sin(theta), math.cos(phi), math.sin(phi))
+    return [[cps * cth, cps * sth * sph - sps * cph, cps * sth * cph + sps * sph],
+            [sps * cth, sps * sth * sph + cps * cph, sps * sth * cph - cps * sph],
+            [-sth, cth * sph, cth * cph]]
+
+
+def _body(euler: tuple[float, float, float], v: tuple[float, float, float]
+          ) -> tuple[float, ...]:
+    R = _R(*euler)
+    return tuple(sum(R[i][j] * v[i] for i in range(3)) for j in range(3))  # Rᵀ v
+
+
+def imu_bytes_at(t_us: int, euler: tuple[float, float, float]) -> bytes:
+    """The frame of an aircraft at rest at (ψ, θ, φ): f = Rᵀ(0, 0, g), m = Rᵀ m_I."""
+    vals = [0, 0, 0] + [_counts(v, SCALES.accel_lsb) for v in _body(euler, (0.0, 0.0, G))]
+    vals += [_counts(v, SCALES.mag_lsb) for v in _body(euler, FIELD)]
+    body = struct.pack("<2sI9h", b"\xa5\x5a", t_us & 0xFFFFFFFF, *vals)
+    return body + struct.pack("<H", binascii.crc_hqx(body, 0xFFFF))
+
+
+def read_attitude(euler: tuple[float, float, float]) -> tuple[float, float, float]:
+    """What one such frame says, from its int16 counts: θ = atan2(−f_x, √(f_y² + f_z²)),
+    φ = atan2(f_y, f_z), and ψ from the field de-rotated by that tilt,
+    h_x = cθ m_x + sθ sφ m_y + sθ cφ m_z, h_y = cφ m_y − sφ m_z, ψ = atan2(−h_y, h_x)."""
+    fx, fy, fz = (_counts(v, SCALES.accel_lsb) * SCALES.accel_lsb
+                  for v in _body(euler, (0.0, 0.0, G)))
+    mx, my, mz = (_counts(v, SCALES.mag_lsb) * SCALES.mag_lsb for v in _body(euler, FIELD))
+    th, ph = math.atan2(-fx, math.hypot(fy, fz)), math.atan2(fy, fz)
+    hx = math.cos(th) * mx + math.sin(th) * math.sin(ph) * my + math.sin(th) * math.cos(ph) * mz
+    hy = math.cos(ph) * my - math.sin(ph) * mz
+    return math.atan2(-hy, hx), th, ph
 
 
 def hand_pwm(fz: float, tau: tuple[float, float, float],
@@ -167,6 +203,33 @@ def test_the_attitude_law_at_a_small_pitch_tilts_the_aircraft_back() -> None:
     assert rig.mcu.last_tilt_comp == pytest.approx(math.cos(theta), rel=1e-12)
     _, th, ph, _ = struct.unpack("<hhhH", bytes(rig.can[0][1].data))
     assert th == round(theta / 1e-4) and ph == 0  # the attitude frame, 1e-4 rad counts
+
+
+@pytest.mark.parametrize("euler, psi_d", [
+    ((0.0, 0.0, 0.04), 0.0),  # rolled 0.04 rad
+    ((0.0, 0.0, 0.0), 0.1),  # level, 0.1 rad short of the yaw setpoint
+    ((0.2, -0.03, 0.04), 0.25),  # all three at once: W_η couples them
+])
+def test_the_attitude_law_57_59_through_48_at_a_known_attitude(euler, psi_d) -> None:
+    rig = Rig(psi_d=psi_d)
+    t = 1_000_000
+    rig.mcu.on_imu_bytes(t - 3000, imu_bytes_at(t - 3000, euler))
+    rig.mcu.on_can(t - 1000, can_frames.altitude_frame(1.0, 0.0))
+    rig.mcu.attitude_loop(t)
+    psi, theta, phi = read_attitude(euler)
+    assert (psi, theta, phi) == pytest.approx(euler, abs=1e-3)
+    # (57)–(59) at rest: a2 = 1.5 s⁻² (yaw as printed), a4 = a6 = 30 s⁻² (airframe reading).
+    t_psi, t_th, t_ph = -1.5 * (psi - psi_d), -30.0 * theta, -30.0 * phi
+    # (48) at Ω = 0: τ = J ∘ W_η τ̃, W_η τ̃ = (τ̃_φ − sθ τ̃_ψ, cφ τ̃_θ + sφ cθ τ̃_ψ,
+    # cθ cφ τ̃_ψ − sφ τ̃_θ).
+    Jx, Jy, Jz = VEHICLE.inertia()
+    tau = (Jx * (t_ph - math.sin(theta) * t_psi),
+           Jy * (math.cos(phi) * t_th + math.sin(phi) * math.cos(theta) * t_psi),
+           Jz * (math.cos(theta) * math.cos(phi) * t_psi - math.sin(phi) * t_th))
+    fz = VEHICLE.mass_kg * G / (math.cos(theta) * math.cos(phi))
+    assert rig.motors() == hand_pwm(fz, tau)
+    assert rig.mcu.attitude_estimate().euler_rad == pytest.approx((psi, theta, phi),
+                                                                  abs=1e-12)
 
 
 def test_the_lateral_command_is_remixed_at_once_without_its_wrench() -> None:
