@@ -228,6 +228,11 @@ def test_the_attitude_law_57_59_through_48_at_a_known_attitude(euler, psi_d) -> 
            Jz * (math.cos(theta) * math.cos(phi) * t_psi - math.sin(phi) * t_th))
     fz = VEHICLE.mass_kg * G / (math.cos(theta) * math.cos(phi))
     assert rig.motors() == hand_pwm(fz, tau)
+    # PWM's 1 µs steps (≈ 7 mN at hover) cannot resolve W_η's coupling terms (≈ 0.1 mN·m
+    # here): the wrench the law handed the mixer, to rounding.
+    got_fz, got_tau = rig.mcu._last_wrench
+    assert got_fz == pytest.approx(fz, rel=1e-12)
+    assert got_tau == pytest.approx(tau, rel=1e-9, abs=1e-15)
     assert rig.mcu.attitude_estimate().euler_rad == pytest.approx((psi, theta, phi),
                                                                   abs=1e-12)
 
