@@ -74,6 +74,11 @@ def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...
         os.nice(NICE)
     except OSError:
         pass
+    # The socket arrives here as a copy of the vehicle's, whose file description is
+    # non-blocking (the vehicle's timeout) while this copy believes it blocks: a station that
+    # falls behind would make a send fail mid-frame. Writing frames whole, waiting for the
+    # station, is this process's job.
+    video.setblocking(True)
     rig = build_rig(cameras, options)
     rng = child_rng(seed, "camera")
     seq = sent = late = dropped = reconnects = 0
