@@ -36,6 +36,7 @@ from groundstation.frame_source import (
 from protocol.video_link import (
     Tick,
     VideoFrame,
+    VideoLinkError,
     VideoStreamDecoder,
     encode_done,
     read_record_resync,
@@ -76,6 +77,7 @@ class SimVideoFeed:
         self.decoder = decoder
         self._pending: list = []
         self._on_foreign = on_foreign  # a record that is not a frame (e.g. a DONE)
+        self.error: str | None = None  # why the stream ended without END, if it did
 
     @classmethod
     def connect(cls, host: str, port: int, decoder: VideoStreamDecoder,
@@ -105,7 +107,11 @@ class SimVideoFeed:
     def poll(self) -> list[FeedFrame | Tick | None]:
         """The next record (call when the socket is readable): a frame, a lockstep TICK (the
         vehicle: "it is t_us now", for the station's modem sender), or None at END."""
-        rec = read_record_resync(self.sock, self.decoder, self._pending)
+        try:
+            rec = read_record_resync(self.sock, self.decoder, self._pending)
+        except (VideoLinkError, OSError) as e:  # the vehicle went away without its END
+            self.error = f"video link lost before the vehicle's END ({e})"
+            return [None]
         if rec is None:
             return [None]
         if isinstance(rec, Tick):
