@@ -111,12 +111,19 @@ def gravity_direction(R_WB: Array) -> Array:
     return np.asarray(R_WB, dtype=float).reshape(3, 3).T @ np.array(LEVEL_GRAVITY)
 
 
-def horizontal_gain(y: Array, mass_kg: float, g: float, P_sh1: Array) -> Array:
-    """H_h(ʳy) = m g_r (P_sh1ᵀ)⁺ {I3 + ê êᵀ/(êᵀʳy)²} [ʳy]× (49), a 2×3 matrix."""
+def horizontal_gain(y: Array, mass_kg: float, g: float, P_sh1: Array,
+                    P_sh1T_pinv: Array | None = None) -> Array:
+    """H_h(ʳy) = m g_r (P_sh1ᵀ)⁺ {I3 + ê êᵀ/(êᵀʳy)²} [ʳy]× (49), a 2×3 matrix.
+
+    `P_sh1T_pinv`, (P_sh1ᵀ)⁺ (47), if the caller has it already (it changes only per frame).
+    """
     y = np.asarray(y, dtype=float).reshape(3)
-    ey = float(E_HAT @ y)
-    inner = np.eye(3) + np.outer(E_HAT, E_HAT) / ey**2
-    return mass_kg * g * np.linalg.pinv(np.asarray(P_sh1).T) @ inner @ skew(y)
+    ey = float(y[2])  # êᵀʳy
+    # {I3 + ê êᵀ/(êᵀʳy)²} [ʳy]× is [ʳy]× with its third row scaled by 1 + 1/(êᵀʳy)².
+    inner_S = skew(y)
+    inner_S[2] *= 1.0 + 1.0 / ey**2
+    pinv = np.linalg.pinv(np.asarray(P_sh1).T) if P_sh1T_pinv is None else P_sh1T_pinv
+    return mass_kg * g * pinv @ inner_S
 
 
 def horizontal_force(y: Array, mass_kg: float, g: float) -> Array:
@@ -128,7 +135,7 @@ def horizontal_force(y: Array, mass_kg: float, g: float) -> Array:
 def virtual_spring_torque(y: Array, K: Array, e_q: Array = LEVEL_GRAVITY) -> Array:
     """u3's torque [ʳy]× K (ʳy − e_q) (55): restores ʳy to e_q; −∂V3/∂ʳz of (53)."""
     y = np.asarray(y, dtype=float).reshape(3)
-    return skew(y) @ (np.diag(np.asarray(K, dtype=float)) @ (y - np.asarray(e_q, dtype=float)))
+    return skew(y) @ (np.asarray(K, dtype=float) * (y - np.asarray(e_q, dtype=float)))
 
 
 @dataclass(frozen=True)
@@ -151,10 +158,42 @@ class SpringIbvsCommand:
         return self.u0 + self.u1 + self.u2 + self.u3
 
 
-def spring_ibvs_control(points: Array, desired: DesiredView, y: Array, omega: Array,
-                        gains: SpringIbvsGains) -> SpringIbvsCommand:
-    """The control law (56) from normalised image points, ʳy (IMU) and ʳω (gyro).
+@dataclass(frozen=True)
+class ImageTerms:
+    """What one camera frame gives the law: s (21), (28), the errors Δs_h (22), Δs_v (27) and the
+    interaction blocks P_sh1 (41), P_sv (29) of the body twist — held between frames."""
 
+    features: MomentFeatures
+    ds_h: Array
+    ds_v: Array
+    P_sh1: Array  # 2×3
+    P_sv: Array  # 2×6
+    P_sh1T_pinv: Array = field(repr=False, default=None)  # (P_sh1ᵀ)⁺ of (47), 2×3
+
+    def __post_init__(self) -> None:
+        if self.P_sh1T_pinv is None:
+            object.__setattr__(self, "P_sh1T_pinv", np.linalg.pinv(np.asarray(self.P_sh1).T))
+
+
+def image_terms(points: Array, desired: DesiredView, gains: SpringIbvsGains) -> ImageTerms:
+    """The image part of (56) from normalised points: features, errors, P_sh1 and P_sv."""
+    f = moment_features(points, desired.a_star, desired.z_star)
+    R_CB = np.asarray(gains.R_CB, dtype=float)
+    P = body_interaction_matrix(moment_interaction_matrix(points, f.a_n), R_CB, gains.t_BC)
+    s_star = desired.s_star
+    ds_h = f.s_h - s_star.s_h
+    ds_v = np.array([f.a_n - s_star.a_n, float(wrap_alpha(f.alpha - s_star.alpha))])
+    return ImageTerms(features=f, ds_h=ds_h, ds_v=ds_v, P_sh1=P[0:2, :3], P_sv=P[2:4, :])
+
+
+def spring_ibvs_command(terms: ImageTerms, y: Array, omega: Array, gains: SpringIbvsGains, *,
+                        ds_h: Array | None = None, K: Array | None = None
+                        ) -> SpringIbvsCommand:
+    """The law (56) from one frame's `terms`, the IMU's ʳy and the gyro's ʳω (every control
+    period: the image terms are held between frames, ʳy and ʳω are fresh).
+
+    `ds_h` replaces the frame's Δs_h in u2 and `K` the spring of Table 1 in u3 (the variants of
+    firmware_sim.control.ibvs_controller); by default the law is (56) exactly.
     Raises ValueError when the body is not upright (êᵀʳy ≥ 0): the thrust term of (42) has no
     finite value there and the law does not apply (the paper's domain is |θ| < π/2).
     """
@@ -163,21 +202,27 @@ def spring_ibvs_control(points: Array, desired: DesiredView, y: Array, omega: Ar
     ey = float(E_HAT @ y)
     if not ey < -1e-6:
         raise ValueError(f"the body is not upright (êᵀy = {ey:.3g}); law (56) does not apply")
-    f = moment_features(points, desired.a_star, desired.z_star)
-    R_CB = np.asarray(gains.R_CB, dtype=float)
-    P = body_interaction_matrix(moment_interaction_matrix(points, f.a_n), R_CB, gains.t_BC)
-    P_sh1, P_sv = P[0:2, :3], P[2:4, :]
-    s_star = desired.s_star
-    ds_h = f.s_h - s_star.s_h
-    ds_v = np.array([f.a_n - s_star.a_n, float(wrap_alpha(f.alpha - s_star.alpha))])
     K_v = np.diag(np.asarray(gains.K_v, dtype=float))
     m, g = gains.mass_kg, gains.g
+    e_h = terms.ds_h if ds_h is None else np.asarray(ds_h, dtype=float).reshape(2)
+    spring = gains.K if K is None else K
 
     u0 = np.concatenate([np.zeros(3), -gains.gamma * omega])  # (34)
-    u1 = -P_sv.T @ K_v @ ds_v  # (36)
-    H_h = horizontal_gain(y, m, g, P_sh1)
-    u2 = np.concatenate([-m * g / ey * E_HAT, -H_h.T @ ds_h])  # (52)
-    u3 = np.concatenate([np.zeros(3), virtual_spring_torque(y, gains.K, gains.e_q)])  # (55)
+    u1 = -terms.P_sv.T @ K_v @ terms.ds_v  # (36)
+    H_h = horizontal_gain(y, m, g, terms.P_sh1, terms.P_sh1T_pinv)
+    u2 = np.concatenate([-m * g / ey * E_HAT, -H_h.T @ e_h])  # (52)
+    u3 = np.concatenate([np.zeros(3), virtual_spring_torque(y, spring, gains.e_q)])  # (55)
     u = u0 + u1 + u2 + u3  # (33) = (56)
-    return SpringIbvsCommand(thrust_n=float(E_HAT @ u[:3]), torque_nm=u[3:], features=f,
-                             ds_h=ds_h, ds_v=ds_v, u0=u0, u1=u1, u2=u2, u3=u3)
+    return SpringIbvsCommand(thrust_n=float(E_HAT @ u[:3]), torque_nm=u[3:],
+                             features=terms.features, ds_h=terms.ds_h, ds_v=terms.ds_v,
+                             u0=u0, u1=u1, u2=u2, u3=u3)
+
+
+def spring_ibvs_control(points: Array, desired: DesiredView, y: Array, omega: Array,
+                        gains: SpringIbvsGains) -> SpringIbvsCommand:
+    """The control law (56) from normalised image points, ʳy (IMU) and ʳω (gyro).
+
+    Raises ValueError when the body is not upright (êᵀʳy ≥ 0): the thrust term of (42) has no
+    finite value there and the law does not apply (the paper's domain is |θ| < π/2).
+    """
+    return spring_ibvs_command(image_terms(points, desired, gains), y, omega, gains)

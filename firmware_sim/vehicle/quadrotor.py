@@ -2,9 +2,10 @@
 
 State (Beard §2.1): NED position (p_n, p_e, p_d = −h), body velocity (u, v, w), Euler angles
 (φ, θ, ψ) and body rates (p, q, r); body FRD. Forces: gravity and the four motors of the +
-layout through the corrected mixing (`quadrotor_mixing`); optional quadratic damping (seed 001,
-(66)): b1 = d1 Q(v) v on the NED velocity, b2 = d2 Q(ω) ω on the body rates. The motor commands
-δ_i ∈ [0, 1] reach the rotors through a first-order lag (time constant τ_m; 0 = none). The
+layout through the corrected mixing (`quadrotor_mixing`), or a commanded wrench (`set_wrench`);
+optional damping (seed 001, (66) and §2): b1 = c1 v + d1 Q(v) v on the NED velocity,
+b2 = c2 ω + d2 Q(ω) ω on the body rates. The motor commands δ_i (∈ [0, 1], unless an ideal
+wrench is commanded) reach the rotors through a first-order lag (time constant τ_m; 0 = none). The
 ground is the plane p_d = 0: the vehicle cannot sink through it; when the upward part of its
 thrust is below its weight it comes to rest there, level and still, until the thrust exceeds
 the weight (a resting step only advances the motor lag).
@@ -23,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_sim.vehicle.quadrotor_mixing import wrench
+from firmware_sim.vehicle.quadrotor_mixing import mix, wrench
 from firmware_sim.vehicle.quadrotor_params import QuadrotorParams
 from protocol.frames import euler_zyx_to_R
 
@@ -61,7 +62,7 @@ class Quadrotor:
         p = params
         self._consts = (self.dt, p.mass_kg, p.gravity_m_s2, Jx, Jy, Jz, (Jy - Jz) / Jx,
                         (Jz - Jx) / Jy, (Jx - Jy) / Jz, p.k1_n, p.k2_nm, p.arm_length_m,
-                        p.drag_d1, p.drag_d2)
+                        p.drag_d1, p.drag_d2, p.drag_c1, p.drag_c2)
         self.t_us = 0
         # (p_n, p_e, p_d, u, v, w, φ, θ, ψ, p, q, r)
         self.x: list[float] = [0.0] * 12
@@ -90,11 +91,25 @@ class Quadrotor:
         """The four commands (δ_f, δ_r, δ_b, δ_l), saturated to [0, 1]."""
         self.delta_cmd = [0.0 if d < 0.0 else 1.0 if d > 1.0 else float(d) for d in delta]
 
+    def set_wrench(self, F: float, tau_phi: float, tau_theta: float, tau_psi: float, *,
+                   ideal: bool = True) -> None:
+        """Command the wrench (F, τ_φ, τ_θ, τ_ψ) (N, N·m, body FRD) through the mixer 𝓜⁻¹.
+
+        `ideal=True`: the rotors deliver it exactly, δ unsaturated (a δ below 0 is a reversed
+        rotor) — a control law that outputs forces and torques, as seed 001's (56) into (14),
+        drives the body as designed. `ideal=False`: through the motors' [0, 1] limits.
+        """
+        delta = mix(F, tau_phi, tau_theta, tau_psi, self.params)
+        if ideal:
+            self.delta_cmd = [float(d) for d in delta]
+        else:
+            self.set_motor_commands(delta)
+
     # -- the step --------------------------------------------------------------------------
     def _deriv(self, x: list[float] | tuple[float, ...], d0: float, d1: float, d2: float,
                d3: float) -> tuple[float, ...]:
         """ẋ of (16)–(19) at state x with motor commands δ (plus the optional damping)."""
-        (_, m, g, Jx, Jy, Jz, ax, ay, az, k1, k2, ell, c1, c2) = self._consts
+        (_, m, g, Jx, Jy, Jz, ax, ay, az, k1, k2, ell, c1, c2, l1, l2) = self._consts
         _, _, _, u, v, w, phi, theta, psi, p, q, r = x
         F = k1 * (d0 + d1 + d2 + d3)
         tphi = ell * k1 * (d3 - d1)
@@ -110,13 +125,14 @@ class Quadrotor:
         vn = r00 * u + r01 * v + r02 * w
         ve = r10 * u + r11 * v + r12 * w
         vd = r20 * u + r21 * v + r22 * w
-        # (17): Coriolis, gravity in body, thrust along −z_b; damping b1 = d1 Q(v) v in NED,
-        # turned into the body by R_v^b = (R_b^v)ᵀ.
+        # (17): Coriolis, gravity in body, thrust along −z_b; damping b1 = c1 v + d1 Q(v) v
+        # in NED, turned into the body by R_v^b = (R_b^v)ᵀ.
         fx = -g * st
         fy = g * ct * sf
         fz = g * ct * cf - F / m
-        if c1:
-            bn, be, bd = c1 * abs(vn) * vn / m, c1 * abs(ve) * ve / m, c1 * abs(vd) * vd / m
+        if c1 or l1:
+            bn, be, bd = ((l1 + c1 * abs(vn)) * vn / m, (l1 + c1 * abs(ve)) * ve / m,
+                          (l1 + c1 * abs(vd)) * vd / m)
             fx -= r00 * bn + r10 * be + r20 * bd
             fy -= r01 * bn + r11 * be + r21 * bd
             fz -= r02 * bn + r12 * be + r22 * bd
@@ -131,11 +147,11 @@ class Quadrotor:
         dphi = p + qr * st / ct
         dtheta = q * cf - r * sf
         dpsi = qr / ct
-        # (19), with b2 = d2 Q(ω) ω.
-        if c2:
-            tphi -= c2 * abs(p) * p
-            ttheta -= c2 * abs(q) * q
-            tpsi -= c2 * abs(r) * r
+        # (19), with b2 = c2 ω + d2 Q(ω) ω.
+        if c2 or l2:
+            tphi -= (l2 + c2 * abs(p)) * p
+            ttheta -= (l2 + c2 * abs(q)) * q
+            tpsi -= (l2 + c2 * abs(r)) * r
         dp = ax * q * r + tphi / Jx
         dq = ay * p * r + ttheta / Jy
         dr = az * p * q + tpsi / Jz
@@ -223,10 +239,10 @@ class Quadrotor:
                     -g * math.cos(theta) * math.cos(phi))
         F = p.k1_n * sum(self.delta)
         ax, ay, az = 0.0, 0.0, -F / p.mass_kg
-        if p.drag_d1:
+        if p.drag_d1 or p.drag_c1:
             R = euler_zyx_to_R(x[8], theta, phi)
             vn = R @ x[3:6]
-            b = R.T @ (p.drag_d1 * abs(vn) * vn / p.mass_kg)
+            b = R.T @ ((p.drag_c1 + p.drag_d1 * abs(vn)) * vn / p.mass_kg)
             ax, ay, az = ax - b[0], ay - b[1], az - b[2]
         return (ax, ay, az)
 

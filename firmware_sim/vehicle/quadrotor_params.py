@@ -15,8 +15,10 @@ One plant module serves both quadrotor seeds; only these numbers differ:
 - Seed 001 (Ozawa & Chaumette) gives m = 0.90 kg, ℓ = 0.30 m, Î = diag(1.20, 1.20, 2.00)·10⁻³
   kg·m², κ = k2/k1 = 0.0158 m and the quadratic damping (66): `ozawa_chaumette(d1, d2)`.
 
-Quadratic damping (seed 001, (66)): b1 = d1 Q(v) v on the inertial velocity and b2 = d2 Q(ω) ω
-on the body rates, Q(a) = diag(|a_i|). Seed 002 neglects aerodynamics (d1 = d2 = 0).
+Damping (seed 001): b1 = c1 v + d1 Q(v) v on the inertial velocity and b2 = c2 ω + d2 Q(ω) ω on
+the body rates, Q(a) = diag(|a_i|). (66) prints only the quadratic terms; §2 says the friction is
+"modeled as the first and the second powers of the velocity", hence c1, c2 (default 0; see
+docs/seed001_ibvs.md for the values the seven cases use). Seed 002 neglects aerodynamics.
 """
 
 from __future__ import annotations
@@ -49,6 +51,8 @@ class QuadrotorParams:
     motor_time_constant_s: float = 0.005  # first-order lag of δ; 0 = none
     drag_d1: float = 0.0  # b1 = d1 Q(v) v (seed 001, (66)), N·s²/m²
     drag_d2: float = 0.0  # b2 = d2 Q(ω) ω, N·m·s²
+    drag_c1: float = 0.0  # + c1 v: the first-power part of b1 (seed 001, §2), N·s/m
+    drag_c2: float = 0.0  # + c2 ω: the first-power part of b2, N·m·s
     gravity_m_s2: float = G
 
     def __post_init__(self) -> None:
@@ -96,15 +100,17 @@ def hummingbird(**overrides: float) -> QuadrotorParams:
     return QuadrotorParams(**values)
 
 
-def ozawa_chaumette(d1: float = 100.0, d2: float = 0.5, k1_n: float = 9.0,
-                    **overrides: float) -> QuadrotorParams:
-    """Seed 001's airframe (section 5): m, ℓ, Î, κ and the damping (d1, d2) of its Table 2.
+def ozawa_chaumette(d1: float = 100.0, d2: float = 0.5, k1_n: float = 9.0, c1: float = 0.0,
+                    c2: float = 0.0, **overrides: float) -> QuadrotorParams:
+    """Seed 001's airframe (section 5): m, ℓ, Î, κ and the damping (d1, d2) of its Table 2,
+    with the optional first-power friction (c1, c2) of its §2.
 
     The seed gives no motor limit or lag: k1 (thrust per motor at δ = 1) defaults to 9 N, about
     four times the hover share of 2.2 N, and the lag to none (its control law outputs forces).
     """
     values: dict = dict(mass_kg=0.90, inertia_kg_m2=(1.20e-3, 1.20e-3, 2.00e-3),
                         arm_length_m=0.30, k1_n=k1_n, k2_nm=0.0158 * k1_n,
-                        motor_time_constant_s=0.0, drag_d1=d1, drag_d2=d2)
+                        motor_time_constant_s=0.0, drag_d1=d1, drag_d2=d2,
+                        drag_c1=c1, drag_c2=c2)
     values.update(overrides)
     return QuadrotorParams(**values)

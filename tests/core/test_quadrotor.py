@@ -231,6 +231,46 @@ def test_seed001_quadratic_damping() -> None:
     assert q.x[9] == pytest.approx(p0 / (1 + p.drag_d2 * p0 * 1.0 / Jx), rel=1e-5)
 
 
+def test_seed001_first_power_damping() -> None:
+    """b1 = c1 v + d1 Q(v) v (§2's "first and second powers"): the terminal fall speed solves
+    c1 v + d1 v² = m g; with d1 = 0 a horizontal glide decays as e^{−c1 t/m}; b2's c2 ω
+    decays a spin as e^{−c2 t/J}."""
+    p = ozawa_chaumette(d1=2.0, d2=0.0, c1=3.0, c2=2e-3)
+    q = Quadrotor(p, 1000)
+    q.reset(0, (0.0, 0.0, -1e4), hover_motors=False)
+    for _ in range(10000):
+        q.step()
+    mg = p.mass_kg * p.gravity_m_s2
+    v_t = (-3.0 + math.sqrt(9.0 + 8.0 * mg)) / 4.0  # 2 v² + 3 v − m g = 0
+    assert q.velocity_ned()[2] == pytest.approx(v_t, rel=1e-6)
+    assert q.specific_force[2] == pytest.approx(-p.gravity_m_s2, rel=1e-6)
+    lin = ozawa_chaumette(d1=0.0, d2=0.0, c1=3.0, c2=2e-3)
+    q = Quadrotor(lin, 100)
+    q.reset(0, (0.0, 0.0, -10.0), velocity_body=(1.0, 0.0, 0.0), rates=(0.0, 0.0, 4.0))
+    for _ in range(10000):  # 1 s at hover thrust: level flight, only the friction acts
+        q.step()
+    assert q.velocity_ned()[0] == pytest.approx(math.exp(-3.0 / lin.mass_kg), rel=1e-5)
+    assert q.x[11] == pytest.approx(4.0 * math.exp(-2e-3 / lin.inertia_kg_m2[2]), rel=1e-5)
+
+
+def test_set_wrench_is_exact_when_ideal_and_saturates_through_the_motors() -> None:
+    """set_wrench: the mixer's inverse delivers (F, τ) exactly — even where a rotor would have
+    to reverse (δ < 0) — unless the motors' [0, 1] limits are asked for."""
+    p = ozawa_chaumette()
+    q = Quadrotor(p, 1000)
+    q.reset(0, (0.0, 0.0, -1.0))
+    big = (8.8, 0.3, -2.0, 0.4)  # |τ_θ| needs δ_b − δ_f = 2/(ℓ k1) > 2 δ_hover
+    q.set_wrench(*big)
+    assert min(q.delta_cmd) < 0.0
+    q.step()
+    assert q.wrench() == pytest.approx(big, abs=1e-12)
+    q.set_wrench(*big, ideal=False)
+    assert min(q.delta_cmd) == 0.0 and max(q.delta_cmd) <= 1.0
+    q.step()
+    F, t_phi, t_theta, t_psi = q.wrench()
+    assert abs(t_theta) < 2.0 and abs(t_psi) < 0.4
+
+
 def test_ground_contact() -> None:
     q = Quadrotor(HB, 1000)
     q.reset(0, (0.0, 0.0, 0.0), hover_motors=False)
