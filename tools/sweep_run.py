@@ -181,16 +181,16 @@ def crashed_row(spec: RunSpec, error: str, wall_s: float | None = None) -> dict[
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
     """Fly one run in this process; its row (never raises on a failing session)."""
+    from firmware_sim.timing_report import end_to_end_timing
     from tools.config import load_config
     from tools.session import InProcessSession
-    from tools.timing_report import end_to_end_timing
 
     wall0 = time.perf_counter()
     try:
         cfg = load_config(spec.config_path, spec.overrides())
         session = InProcessSession(cfg, spec.out_dir)
         summary = session.run()
-        e2e = end_to_end_timing(session.vehicle.end_to_end)["total"]
+        e2e = end_to_end_timing(session.vehicle.probe.end_to_end)["total"]
         fig = summary_figures(summary, e2e)
     except Exception as e:  # a failing run is a row, never the end of a sweep
         last = traceback.extract_tb(e.__traceback__)[-1:]

@@ -6,7 +6,8 @@ ad-hoc timing prints). Schema (all times µs unless the key says ms; see docs/ti
     schema, mode, clock ("sim" | "wall"), sim_time_s
     tasks.<name>: kind (periodic | triggered), computer, nominal_period_us, releases,
         achieved_rate_hz, rate_error_ppm, release_error_us{mean, p50, p99, max},
-        execution_us{mean, p99, max} (host CPU time of the callable), overruns, missed
+        execution_us{mean, p99, max} (host CPU time of the callable), budget_us, overruns
+        (over budget), missed (released a period late)
     links.<name>: messages, bytes, delivered, lost, duplicates, latency_ms{mean, p50, p99, max}
     end_to_end_ms: exposure → PWM write on M5–M8 for each fix used, total and per stage
         {capture_usb, vision_processing, modem, wait_for_lateral_loop, loop_execution},
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_sim.vehicle_config import VehicleConfig
 from protocol.scheduler import ReleaseRecords, Scheduler
 from protocol.stats import IntHistogram, decode_log_bins, dist_from_hist, encode_log_bins
 
@@ -117,13 +119,14 @@ def task_timing(sched: Scheduler, nominal_triggered_us: int) -> dict[str, Any]:
             rate = 1e6 / task.period_us
         out[name] = {
             "kind": "on_demand" if on_demand else "periodic" if periodic else "triggered",
-            "computer": COMPUTER.get(name, "?"),
+            "computer": task.computer or COMPUTER.get(name, "?"),
             "nominal_period_us": nominal,
             "releases": n,
             "achieved_rate_hz": rate,
             "rate_error_ppm": (rate * nominal / 1e6 - 1.0) * 1e6 if rate and nominal else None,
             "release_error_us": {k: e[k] for k in ("mean", "p50", "p99", "max")},
             "execution_us": {k: cpu[k] for k in ("mean", "p99", "max")},
+            "budget_us": task.budget_us,
             "overruns": task.overruns,
             "missed": task.missed,
         }
@@ -188,8 +191,8 @@ def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
                 axis=1)
     for name, lk in vehicle.links.items():
         out[f"latency_us/{name}"] = lk.latencies_us()
-    if vehicle.end_to_end:
-        a = np.asarray(vehicle.end_to_end, dtype=np.int64)
+    if vehicle.probe.end_to_end:
+        a = np.asarray(vehicle.probe.end_to_end, dtype=np.int64)
         out["end_to_end_us/stages"] = np.diff(a, axis=1)  # 5 stage columns, see STAGES
         out["end_to_end_us/total"] = a[:, 5] - a[:, 0]
     return out
@@ -199,7 +202,8 @@ STAGES = ("capture_usb", "vision_processing", "modem", "wait_for_lateral_loop",
           "loop_execution")
 
 
-def build_timing(mode: str, cfg: Any, vehicle: Any, sched: Scheduler) -> dict[str, Any]:
+def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
+                 sched: Scheduler) -> dict[str, Any]:
     """The whole timing.json for a session (vehicle side: it owns the clock)."""
     tasks = task_timing(sched, cfg.camera.period_us if vehicle.position_source == "stereo"
                         else cfg.ideal_sensor.period_us)
@@ -218,6 +222,6 @@ def build_timing(mode: str, cfg: Any, vehicle: Any, sched: Scheduler) -> dict[st
         "sim_time_s": vehicle.plant.t_us / 1e6,  # the plant's time: the session flown
         "tasks": tasks,
         "links": link_timing(vehicle.links),
-        "end_to_end_ms": end_to_end_timing(vehicle.end_to_end),
+        "end_to_end_ms": end_to_end_timing(vehicle.probe.end_to_end),
         "computers": computers,
     }
