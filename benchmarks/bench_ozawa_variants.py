@@ -37,6 +37,8 @@ READINGS = {
     "printed": {"A": A, "B": Pose((0.5, 0.5, 5.5), 0.2 * math.pi), "C": Pose((0.0, 0.5, 5.5))},
     "C0.5": {"A": A, "B": Pose((0.5, 0.5, 5.5), 0.2 * math.pi), "C": Pose((0.0, 0.5, 0.5))},
     "H": {"A": A, "B": Pose((0.5, 0.5, 0.55), 0.2 * math.pi), "C": Pose((0.0, 0.5, 0.55))},
+    # the configs' reading: B at 0.55 m, C in A's horizontal plane (§6's words for case 7)
+    "HC": {"A": A, "B": Pose((0.5, 0.5, 0.55), 0.2 * math.pi), "C": Pose((0.0, 0.5, 0.5))},
 }
 
 C1 = 4.0  # N·s/m: remedy (a)'s first-power friction

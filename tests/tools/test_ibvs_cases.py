@@ -22,10 +22,12 @@ from tools.ibvs_harness import Pose, case_from_table, load_case, run_case
 from tools.ozawa_outcomes import (
     convergence_time,
     feature_error_straightness,
+    frame_rows,
     horizontal_settling_time,
     image_point_straightness,
     overshoot_m,
     residual_attitude_rad,
+    smoothed,
     straightness,
     vibration_m,
 )
@@ -38,9 +40,9 @@ TABLE2 = {1: ("B", "A", 100.0, 0.5, 1.5, 33_000, 0.0), 2: ("B", "A", 10.0, 0.5, 
           3: ("B", "A", 100.0, 0.5, 0.0, 33_000, 0.0), 4: ("B", "A", 10.0, 0.5, 0.0, 10_000, 0.0),
           5: ("A", "B", 100.0, 0.5, 1.5, 33_000, 0.0), 6: ("B", "A", 100.0, 0.5, 1.5, 33_000, 2.0),
           7: ("A", "C", 100.0, 0.5, 1.5, 33_000, 2.0)}
-#: The points as configured (B and C at 0.55 m: docs/seed001_ibvs.md §7).
+#: The points as configured (B at 0.55 m, C at 0.5 m, A's plane: docs/seed001_ibvs.md §7).
 POINTS = {"A": ((0.0, 0.0, 0.5), 0.0), "B": ((0.5, 0.5, 0.55), 0.2 * math.pi),
-          "C": ((0.0, 0.5, 0.55), 0.0)}
+          "C": ((0.0, 0.5, 0.5), 0.0)}
 NOISE_AT_A_M = 2.0 * 0.5 / PAPER_FOCAL_PX  # σ_px · Z / f = 7.5 mm at A's 0.5 m
 
 
@@ -216,11 +218,24 @@ def test_case6_vibration_is_below_the_image_noise():
 
 
 @pytest.mark.slow
-def test_case7_image_errors_are_near_straight():
-    """Case 7 (A → C in one horizontal plane, 2 px noise): "the image errors are almost straight
-    lines". Measured: the path of (Δx_n, Δy_n, Δa_n) at the frames, averaged over 9 frames
-    (0.3 s) against the noise, strays from its chord by less than 10 % of the chord's length;
-    so do the landmarks' image trajectories."""
+def test_case7_horizontal_feature_errors_are_near_straight():
+    """Case 7 (A → C in A's horizontal plane, 2 px noise): "the image errors are almost
+    straight lines". Measured: the path of the horizontal feature errors (Δx_n, Δy_n) at the
+    frames, averaged over 9 frames (0.3 s) against the noise, strays from its chord by less
+    than 5 % of the chord's length (measured 2.4 %); and the run converges by 20 s."""
+    seven = full_run(7)
+    path = smoothed(seven.ds[frame_rows(seven)][:, :2], 9)
+    assert straightness(path) < 0.05
+    t = convergence_time(seven)
+    assert t is not None and t < 20.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="not reproduced: the ≈ 30° roll the transient needs "
+                   "against d1 = 100 kg/m (and that Table 1's K = 10 I3 allows) moves a_n and "
+                   "every image point; measured 0.20 (features) and 0.33 (points) "
+                   "(docs/seed001_ibvs.md §7)")
+def test_case7_all_feature_errors_and_image_points_are_near_straight():
     seven = full_run(7)
     assert feature_error_straightness(seven, smooth_frames=9) < 0.10
     assert image_point_straightness(seven) < 0.10
