@@ -19,6 +19,7 @@ from firmware_sim.control.ibvs_controller import IbvsLawOptions
 from firmware_sim.vehicle.landmarks import PAPER_FOCAL_PX
 from protocol.config import ConfigError
 from tools.ibvs_harness import Pose, case_from_table, load_case, run_case
+from tools.ozawa_noise import feature_noise_m, predicted_vibration_m
 from tools.ozawa_outcomes import (
     convergence_time,
     feature_error_straightness,
@@ -107,6 +108,20 @@ def test_short_case1_heads_for_the_goal_and_repeats_bit_for_bit():
     a, b = run_case(case(6, duration_s=1.0)), run_case(case(6, duration_s=1.0))
     np.testing.assert_array_equal(a.frame_uv, b.frame_uv)
     assert not np.array_equal(a.frame_uv, run_case(case(6, duration_s=1.0, seed=99)).frame_uv)
+
+
+@pytest.mark.parametrize("n", sorted(TABLE2))
+def test_short_every_case_heads_for_its_goal(n):
+    """The first 3 s of each case: the flight stays in the law's domain, the position error
+    falls below 60 % of its start and the image-feature error |Δs| below 50 %, and the tilt
+    stays under 45° (measured: 52 % and 44 % at worst, case 5 / case 1; tilt 40° in case 5)."""
+    log = run_case(case(n, duration_s=3.0))
+    assert log.outcome == "completed"
+    e = np.linalg.norm(log.position_error_m, axis=1)
+    ds = np.linalg.norm(log.ds, axis=1)
+    assert e[-1] < 0.6 * e[0]
+    assert ds[-1] < 0.5 * ds[0]
+    assert math.degrees(float(np.max(log.tilt_rad))) < 45.0
 
 
 def test_short_hover_at_A_holds_with_the_linear_friction_and_cycles_without():
@@ -215,6 +230,21 @@ def test_case6_vibration_is_below_the_image_noise():
     assert NOISE_AT_A_M == pytest.approx(7.5e-3)
     assert vibration_m(six, 20.0) < NOISE_AT_A_M
     assert np.max(np.linalg.norm(six.position_error_m[six.t_s > 20.0], axis=1)) < 0.01
+
+
+@pytest.mark.slow
+def test_case6_vibration_matches_the_linear_noise_prediction():
+    """The first-principles check of docs/seed001_ibvs.md §7: the noise's share of case 6's
+    pose (case 6 minus case 1, the same flight without noise) after 20 s has, per horizontal
+    axis, the σ that the linearised loop predicts from 2 px at the goal (tools/ozawa_noise:
+    1.90 mm in x, 1.39 mm in y), within −30 %/+20 % (measured 0.88×, 0.89×)."""
+    six, one = full_run(6), full_run(1)
+    late = six.t_s >= 20.0
+    measured = np.std((six.position_error_m - one.position_error_m)[late], axis=0)
+    predicted = predicted_vibration_m(case(6))
+    assert feature_noise_m(case(6)) == pytest.approx(3.75e-3)
+    for axis in (0, 1):
+        assert 0.7 < measured[axis] / predicted[axis] < 1.2, (axis, measured, predicted)
 
 
 @pytest.mark.slow
