@@ -35,7 +35,7 @@ from firmware_sim.parts.ibvs_probe import IbvsLog, IbvsProbe
 from firmware_sim.parts.landmark_camera import LandmarkCamera
 from firmware_sim.parts.wrench_plant import WrenchQuadrotor
 from firmware_sim.vehicle.imu import Imu
-from firmware_sim.vehicle.landmarks import normalised_points, project_landmarks
+from firmware_sim.vehicle.landmarks import normalised_points
 from firmware_sim.vehicle.quadrotor import Quadrotor
 from firmware_sim.vehicle.quadrotor_params import ozawa_chaumette
 from firmware_sim.vehicle.quadrotor_sensors import quadrotor_imu_params
@@ -49,11 +49,14 @@ def _yaw_R(yaw: float) -> np.ndarray:
 
 
 def goal_image(case: IbvsCase) -> np.ndarray:
-    """The landmarks' pixels (noise-free) seen from the goal pose, level: the desired view s*."""
-    view = project_landmarks(case.vision.camera.camera(), case.vision.landmarks_m,
-                             _yaw_R(case.goal.yaw_rad), np.asarray(case.goal.position_m))
-    seen = view.all_visible if case.vision.clip_to_image else np.all(np.isfinite(view.uv))
-    if not seen:
+    """The landmarks' pixels (noise-free) seen from the goal pose, level: the desired view s*,
+    from the case's image source."""
+    v = case.vision
+    cam = LandmarkCamera(None, v.camera.camera(), v.landmarks_m,  # type: ignore[arg-type]
+                         v.period_us, clip_to_image=v.clip_to_image,
+                         rendered=v.source == "rendered", landmark_radius_m=v.landmark_radius_m)
+    view = cam.view(_yaw_R(case.goal.yaw_rad), np.asarray(case.goal.position_m))
+    if not cam.seen(view):
         raise ValueError("the landmarks are not all in the image at the goal pose")
     return view.uv
 
@@ -80,9 +83,11 @@ class OzawaQuadrotor:
         self.imu = GravityImu(self.plant, case.control_period_us, imu,
                               GravityDirectionFilter(case.imu.filter_tau_s))
         cam = case.vision.camera.camera()
-        self.camera = LandmarkCamera(self.plant, cam, case.vision.landmarks_m,
-                                     case.vision.period_us, case.vision.noise_px,
-                                     case.vision.clip_to_image, r_cam)
+        v = case.vision
+        self.camera = LandmarkCamera(self.plant, cam, v.landmarks_m, v.period_us, v.noise_px,
+                                     v.clip_to_image, r_cam, rendered=v.source == "rendered",
+                                     landmark_radius_m=v.landmark_radius_m,
+                                     image_noise=v.image_noise)
         desired = desired_view(normalised_points(cam, goal_image(case)), case.goal.position_m[2])
         self.controller = SpringIbvsController(desired, case.gains, case.law)
         self.computer = IbvsComputer(self.controller, cam, self.imu, self.plant.apply,

@@ -59,14 +59,21 @@ class PlantSpec:
 class VisionSpec:
     """The camera frames: period (µs), Gaussian pixel noise σ (px), the camera and landmarks.
 
-    `clip_to_image = false` keeps every landmark in front of the camera, wherever it projects:
-    the unbounded image plane of a simulation that projects points (the paper gives no image
-    size; docs/seed001_ibvs.md §7 says which cases need it).
+    `source`: "projected" (the default) — the landmarks' exact projections plus the pixel
+    noise; "rendered" — discs of `landmark_radius_m` drawn into the camera's image (their
+    centres displaced by the pixel noise, `image_noise` grey levels of sensor noise) and found
+    again by blob detection (`firmware_sim.vehicle.landmark_render`). `clip_to_image = false`
+    keeps every landmark in front of the camera wherever it projects: the unbounded image plane
+    of a simulation that projects points (the paper gives no image size; docs/seed001_ibvs.md
+    §7 says which cases need it); a rendered image is bounded, so it needs `true`.
     """
 
     period_us: int = 33_000
     noise_px: float = 0.0
     clip_to_image: bool = True
+    source: Literal["projected", "rendered"] = "projected"
+    landmark_radius_m: float = 0.03
+    image_noise: float = 0.0
     camera: DownwardCameraSpec = field(default_factory=DownwardCameraSpec)
     landmarks_m: tuple[tuple[float, float, float], ...] = DEFAULT_LANDMARKS_W
 
@@ -75,6 +82,15 @@ class VisionSpec:
             raise ValueError("period_us must be > 0")
         if self.noise_px < 0:
             raise ValueError("noise_px must be ≥ 0")
+        if self.source not in ("projected", "rendered"):
+            raise ValueError("source must be 'projected' or 'rendered'")
+        if not self.landmark_radius_m > 0:
+            raise ValueError("landmark_radius_m must be > 0")
+        if self.image_noise < 0:
+            raise ValueError("image_noise must be ≥ 0")
+        if self.source == "rendered" and not self.clip_to_image:
+            raise ValueError("clip_to_image must be true with source = 'rendered' (an image "
+                             "holds only what falls on the sensor)")
 
 
 @dataclass(frozen=True)
