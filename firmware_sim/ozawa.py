@@ -52,7 +52,7 @@ def goal_image(case: IbvsCase) -> np.ndarray:
     """The landmarks' pixels (noise-free) seen from the goal pose, level: the desired view s*,
     from the case's image source."""
     v = case.vision
-    cam = LandmarkCamera(None, v.camera.camera(), v.landmarks_m,  # type: ignore[arg-type]
+    cam = LandmarkCamera(None, v.camera.camera(), v.landmarks_m,
                          v.period_us, clip_to_image=v.clip_to_image,
                          rendered=v.source == "rendered", landmark_radius_m=v.landmark_radius_m)
     view = cam.view(_yaw_R(case.goal.yaw_rad), np.asarray(case.goal.position_m))

@@ -39,9 +39,10 @@ PRIO_LANDMARK_CAMERA = PRIO_SENSOR + 5
 
 
 class LandmarkCamera:
-    """Exposes every `period_us`; `deliver(t_us, uv | None)` gets each frame."""
+    """Exposes every `period_us`; `deliver(t_us, uv | None)` gets each frame. Without a
+    plant it only renders the poses it is given (`view`: the desired image at the goal)."""
 
-    def __init__(self, plant: WrenchQuadrotor, camera: PinholeCamera, landmarks_w: Array,
+    def __init__(self, plant: WrenchQuadrotor | None, camera: PinholeCamera, landmarks_w: Array,
                  period_us: int, noise_px: float = 0.0, clip_to_image: bool = True,
                  rng: np.random.Generator | None = None, *, rendered: bool = False,
                  landmark_radius_m: float = 0.03, image_noise: float = 0.0) -> None:
@@ -101,6 +102,8 @@ class LandmarkCamera:
         return view.all_visible if self.clip_to_image else bool(np.all(np.isfinite(view.uv)))
 
     def expose(self, t_us: int) -> None:
+        if self.plant is None:
+            raise RuntimeError("a camera without a plant can only render given poses (view)")
         v = self.view(self.plant.R_WB(), self.plant.p_WB())
         self.frames += 1
         uv = v.uv.copy() if self.seen(v) else None
