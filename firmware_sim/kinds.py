@@ -1,16 +1,16 @@
 """The vehicle compositions `[vehicle] kind` chooses from.
 
 Each kind is a class that builds its parts from a `VehicleConfig` and offers the session's side
-of a vehicle (`firmware_sim.vehicle_sim.Vehicle`). The paper's octorotor is the first; a
-quadrotor with a downward camera (seed 002) is the next entry here, not a change to the
-sessions.
+of a vehicle (`firmware_sim.vehicle_sim.Vehicle`): the paper's octorotor (seed 000) and
+Beard's quadrotor with a downward camera following a ground robot (seed 002).
 """
 
 from __future__ import annotations
 
 from firmware_sim.octorotor import Octorotor
+from firmware_sim.quadrotor.vehicle import QuadrotorVehicle
 
-KINDS: dict[str, type] = {"octorotor": Octorotor}
+KINDS: dict[str, type] = {"octorotor": Octorotor, "quadrotor": QuadrotorVehicle}
 
 
 def vehicle_kind(kind: str) -> type:

@@ -212,6 +212,30 @@ class Octorotor:
         compid = MCU1_COMPID if ev.source == "mcu1" else MCU2_COMPID
         self.radio.send(ev.t_us, compid, mm.status_text_to_msg(StatusText("warning", text)))
 
+    # -- what the session's files say of it -------------------------------------------------
+    def summary_blocks(self, sched: Scheduler) -> dict:
+        """summary.json's octorotor blocks (`firmware_sim.summary.octorotor_blocks`)."""
+        from firmware_sim.summary import octorotor_blocks
+
+        return octorotor_blocks(self.cfg, self, sched)
+
+    def triggered_period_us(self) -> int:
+        """The nominal period of the triggered tasks (the ground PC's vision: a frame's)."""
+        cfg = self.cfg
+        return cfg.camera.period_us if self.position_source == "stereo" \
+            else cfg.ideal_sensor.period_us
+
+    def timing_blocks(self, tasks: dict) -> dict:
+        """timing.json's end-to-end path (exposure → PWM on M5–M8) and the MCUs' clocks."""
+        from firmware_sim.timing_report import octorotor_timing_blocks
+
+        return octorotor_timing_blocks(self, tasks)
+
+    def timing_arrays(self) -> dict:
+        from firmware_sim.timing_report import octorotor_timing_arrays
+
+        return octorotor_timing_arrays(self)
+
     def flush_logs(self) -> None:
         """Hand every log's buffered records to the OS (truth.csv, fixes.csv, modem.tlog)."""
         self.probe.flush()

@@ -88,14 +88,14 @@ def _rates(vehicle: Any, sched: Scheduler) -> dict:
 
 def vehicle_summary(mode: str, cfg: VehicleConfig, vehicle: Any, sched: Scheduler,
                     wall_s: float, ended: dict | None = None) -> dict:
-    """summary.json from the vehicle's records (the station's report merged in later).
+    """summary.json from the vehicle's records (the station's report merged in later): the
+    session's header, then the blocks of the vehicle's kind (`summary_blocks`).
 
     `ended`: how the session ended (`StopRequest.summary_block`: "completed" or
     "interrupted", by what, and the planned duration; `sim_time_s` is the time reached)."""
     # Session time flown = the plant's own time: on a wall clock the clock reads a little
     # more by the time the summary is built.
     sim = vehicle.plant.t_us / 1e6
-    radio = vehicle.radio
     out: dict = {
         "mode": mode,
         "seed": cfg.session.seed,
@@ -103,6 +103,30 @@ def vehicle_summary(mode: str, cfg: VehicleConfig, vehicle: Any, sched: Schedule
         "wall_time_s": wall_s,
         "real_time_factor": sim / wall_s if wall_s > 0 else math.inf,
         **(ended or {"ended": "completed", "planned_duration_s": cfg.session.duration_s}),
+    }
+    out.update(vehicle.summary_blocks(sched))
+    return out
+
+
+def radio_blocks(vehicle: Any) -> dict:
+    """The blocks of any vehicle with MCU2's radio: its links, the modem's queues and
+    latencies."""
+    radio = vehicle.radio
+    return {
+        "links": {name: {"sent": lk.stats.sent, "delivered": lk.stats.delivered,
+                         "lost": lk.stats.lost, "duplicated": lk.stats.duplicated,
+                         "bytes": lk.stats.bytes, "overflow": lk.stats.overflow}
+                  for name, lk in vehicle.links.items()},
+        "modem": modem_block(vehicle),
+        "latency_ms": {"modem": latency_stats_ms(radio.modem_up.latencies_us()),
+                       "modem_down": latency_stats_ms(radio.modem_down.latencies_us())},
+    }
+
+
+def octorotor_blocks(cfg: VehicleConfig, vehicle: Any, sched: Scheduler) -> dict:
+    """The octorotor's blocks of summary.json: hover, attitude, plant, rates, counters,
+    events, ingresses, links, modem and (stereo) vision."""
+    out: dict = {
         "setpoint_m": list(cfg.scenario.setpoint_m),
         "position_source": vehicle.position_source,
         "hover": vehicle.probe.truth.hover.figures(),  # accumulated row by row
@@ -117,13 +141,7 @@ def vehicle_summary(mode: str, cfg: VehicleConfig, vehicle: Any, sched: Schedule
         "events": vehicle.events.to_json(),
         "armed_at_end": vehicle.mcu1.armed,
         **rejection_blocks(vehicle),
-        "links": {name: {"sent": lk.stats.sent, "delivered": lk.stats.delivered,
-                         "lost": lk.stats.lost, "duplicated": lk.stats.duplicated,
-                         "bytes": lk.stats.bytes, "overflow": lk.stats.overflow}
-                  for name, lk in vehicle.links.items()},
-        "modem": modem_block(vehicle),
-        "latency_ms": {"modem": latency_stats_ms(radio.modem_up.latencies_us()),
-                       "modem_down": latency_stats_ms(radio.modem_down.latencies_us())},
+        **radio_blocks(vehicle),
     }
     if vehicle.position_source == "stereo":
         err = vehicle.probe.vision_errors.figures()  # every fix's error, folded or raw

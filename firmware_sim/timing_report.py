@@ -191,10 +191,7 @@ def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
                 axis=1)
     for name, lk in vehicle.links.items():
         out[f"latency_us/{name}"] = lk.latencies_us()
-    if vehicle.probe.end_to_end:
-        a = np.asarray(vehicle.probe.end_to_end, dtype=np.int64)
-        out["end_to_end_us/stages"] = np.diff(a, axis=1)  # 5 stage columns, see STAGES
-        out["end_to_end_us/total"] = a[:, 5] - a[:, 0]
+    out.update(vehicle.timing_arrays())
     return out
 
 
@@ -202,11 +199,18 @@ STAGES = ("capture_usb", "vision_processing", "modem", "wait_for_lateral_loop",
           "loop_execution")
 
 
-def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
-                 sched: Scheduler) -> dict[str, Any]:
-    """The whole timing.json for a session (vehicle side: it owns the clock)."""
-    tasks = task_timing(sched, cfg.camera.period_us if vehicle.position_source == "stereo"
-                        else cfg.ideal_sensor.period_us)
+def octorotor_timing_arrays(vehicle: Any) -> dict[str, np.ndarray]:
+    """The octorotor's end-to-end samples: exposure → PWM on M5–M8, per stage."""
+    out: dict[str, np.ndarray] = {}
+    if vehicle.probe.end_to_end:
+        a = np.asarray(vehicle.probe.end_to_end, dtype=np.int64)
+        out["end_to_end_us/stages"] = np.diff(a, axis=1)  # 5 stage columns, see STAGES
+        out["end_to_end_us/total"] = a[:, 5] - a[:, 0]
+    return out
+
+
+def octorotor_timing_blocks(vehicle: Any, tasks: dict[str, Any]) -> dict[str, Any]:
+    """timing.json's `end_to_end_ms` and `computers` of the octorotor (MCU1, MCU2)."""
     computers = {}
     for name, view, task in (("mcu1", vehicle.mcu1_clock, "attitude_loop"),
                              ("mcu2", vehicle.mcu2_clock, "telemetry")):
@@ -215,6 +219,15 @@ def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
                            "configured_drift_ppm": view.drift_ppm,
                            "measured_drift_ppm": t.get("rate_error_ppm"),
                            "measured_from": task}
+    return {"end_to_end_ms": end_to_end_timing(vehicle.probe.end_to_end),
+            "computers": computers}
+
+
+def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
+                 sched: Scheduler) -> dict[str, Any]:
+    """The whole timing.json for a session (vehicle side: it owns the clock); the vehicle
+    adds its end-to-end path and its computers' clocks (`timing_blocks`)."""
+    tasks = task_timing(sched, vehicle.triggered_period_us())
     return {
         "schema": SCHEMA,
         "mode": mode,
@@ -222,6 +235,5 @@ def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
         "sim_time_s": vehicle.plant.t_us / 1e6,  # the plant's time: the session flown
         "tasks": tasks,
         "links": link_timing(vehicle.links),
-        "end_to_end_ms": end_to_end_timing(vehicle.probe.end_to_end),
-        "computers": computers,
+        **vehicle.timing_blocks(tasks),
     }

@@ -30,6 +30,7 @@ from firmware_sim.config import (
     Mcu2Params,
 )
 from firmware_sim.faults import FaultParams
+from firmware_sim.quadrotor.config import QuadrotorConfig
 from firmware_sim.vehicle.airframe import PlantParams
 from firmware_sim.vehicle.camera_rig import MAX_CAMERAS, PAPER_STEREO, CameraSpec
 from firmware_sim.vehicle.imu import ImuParams
@@ -46,7 +47,7 @@ from protocol.config_aliases import expand_aliases
 from protocol.link import LinkConfig, default_modem
 from protocol.plausibility import PlausibilityLimits
 
-POSITION_SOURCES = ("stereo", "ideal")
+POSITION_SOURCES = ("stereo", "ideal", "down_camera")
 ALTITUDE_MODES = ("vision", "manual")
 
 
@@ -60,6 +61,7 @@ class SessionParams:
     truth_rate_hz: float = 100.0
     # "stereo" = rendered stereo pairs through the ground station's vision pipeline;
     # "ideal" = truth + Gaussian noise: an IDEAL POSITION SENSOR standing in for vision.
+    # "down_camera" = seed 002's quadrotor: its downward camera, processed on board.
     position_source: str = "stereo"
     settle_window_s: float = 10.0
     settle_tolerance_m: float = 0.05
@@ -148,8 +150,14 @@ class VehicleConfig:
     faults: FaultParams = field(default_factory=FaultParams)
     # What an ingress may act on (protocol/plausibility.py).
     plausibility: PlausibilityLimits = field(default_factory=PlausibilityLimits)
+    # Seed 002's quadrotor (`vehicle.kind = "quadrotor"`): airframe, sensors, target, EKF, PID.
+    quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
 
     def __post_init__(self) -> None:
+        quad = self.vehicle.kind == "quadrotor"
+        if quad != (self.session.position_source == "down_camera"):
+            raise ValueError("session.position_source must be \"down_camera\" exactly when "
+                             "vehicle.kind = \"quadrotor\" (its camera is processed on board)")
         n = len(self.cameras)
         if n > MAX_CAMERAS:
             raise ValueError(f"cameras must be at most {MAX_CAMERAS} (one-byte ids), not {n}")

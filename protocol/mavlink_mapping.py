@@ -408,6 +408,29 @@ def local_position_to_msg(rec: LocalPosition) -> mavlink2.MAVLink_local_position
     )
 
 
+def ned_attitude_to_msg(t_us: int, euler_ned: tuple[float, float, float],
+                        body_rates_frd: tuple[float, float, float]
+                        ) -> mavlink2.MAVLink_attitude_message:
+    """(φ, θ, ψ) of an NED/FRD vehicle (seed 002's quadrotor) and its FRD body rates →
+    ATTITUDE: already MAVLink's frames, so nothing is converted."""
+    roll, pitch, yaw = _vec3(euler_ned)
+    p, q, r = _vec3(body_rates_frd)
+    return mavlink2.MAVLink_attitude_message(time_boot_ms=_boot_ms(t_us), roll=roll,
+                                             pitch=pitch, yaw=yaw, rollspeed=p,
+                                             pitchspeed=q, yawspeed=r)
+
+
+def ned_local_position_to_msg(t_us: int, position_ned: tuple[float, float, float],
+                              velocity_ned: tuple[float, float, float]
+                              ) -> mavlink2.MAVLink_local_position_ned_message:
+    """A position and velocity already in an NED frame (seed 002's quadrotor: relative to
+    its target) → LOCAL_POSITION_NED, unconverted."""
+    x, y, z = _vec3(position_ned)
+    vx, vy, vz = _vec3(velocity_ned)
+    return mavlink2.MAVLink_local_position_ned_message(
+        time_boot_ms=_boot_ms(t_us), x=x, y=y, z=z, vx=vx, vy=vy, vz=vz)
+
+
 def msg_to_local_position(msg: Message) -> LocalPosition:
     """LOCAL_POSITION_NED → LocalPosition (paper frame)."""
     _expect(msg, "LOCAL_POSITION_NED")

@@ -69,10 +69,35 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _print_tracking(s: dict, out: str) -> None:
+    """The figures of a session that follows a target (seed 002's quadrotor)."""
+    from tools.session_dir import written_files
+
+    tr, ekf, r = s["tracking"], s["ekf"], s["rates_hz"]
+    print(f"session {s['mode']}  seed {s['seed']}  {s['sim_time_s']:.1f} s simulated in "
+          f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:.1f}x real time)")
+    print(f"{s['airframe']} following a {s['target']['path']} target at "
+          f"{s['target']['speed_m_s']:g} m/s, estimator {s['estimator']}")
+    print(f"tracking after {tr['converged_after_s']:g} s: rms horizontal "
+          f"{tr['rms_horizontal_m'] * 100:.1f} cm, max {tr['max_horizontal_m_after'] * 100:.1f}"
+          f" cm, rms vertical {tr['rms_vertical_m'] * 100:.1f} cm")
+    if ekf["anees"] == ekf["anees"]:  # not NaN: the EKF ran
+        nis = ekf["nis_mean"]
+        print(f"EKF: ANEES {ekf['anees']:.2f} (9 states), mean NIS altimeter "
+              f"{nis['altimeter']:.2f}, pixels {nis['pixels']:.2f}, heading {nis['heading']:.2f}")
+    print(f"rates: physics {r['physics']:.1f} Hz, imu {r['imu']:.3f} Hz, control loop "
+          f"{r['control_loop']:.3f} Hz, camera {r['camera']:.3f} Hz")
+    print(f"written: {out}/ " + ", ".join(written_files(Path(out))))
+    print(f"next: sitl report {out} --plots")
+
+
 def _print_summary(s: dict, out: str) -> None:
     from tools.hover_figures import hover_note
     from tools.session_dir import written_files
 
+    if "tracking" in s:
+        _print_tracking(s, out)
+        return
     h = s["hover"]
     r = s["rates_hz"]
     settle = "never" if h["settle_time_s"] is None else f"{h['settle_time_s']:.2f} s"

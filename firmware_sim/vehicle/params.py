@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 G = 9.80665
 #: The vehicle compositions `[vehicle] kind` chooses from (`firmware_sim.kinds`).
-VEHICLE_KINDS = ("octorotor",)
+VEHICLE_KINDS = ("octorotor", "quadrotor")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,186 @@
+"""Seed 002's quadrotor (`[vehicle] kind = "quadrotor"`) as a composition of parts.
+
+The true 12-state plant (`firmware_sim.vehicle.quadrotor`, the physics task), its IMU,
+ultrasonic altimeter and downward camera at their own rates (`parts`), the ground robot that
+carries the target, the on-board computer — EKF of Algorithm 2 and successive loops, with the
+camera's image processing on board as in the seed (`onboard`) — its radio (MCU2's `Radio`,
+reused: the modem model, tlog, signing, ingress ledgers, the downlink queue), the telemetry it
+sends (`telemetry`), the PID gains as MAVLink parameters and the probe that observes it all
+(`probe`). Nothing of the vision path crosses the modem: the ground station sees telemetry
+and sends parameters (docs/seed002_quadrotor.md, "The session vehicle").
+
+Its side of the session interface is the octorotor's (`firmware_sim.vehicle_sim.Vehicle`):
+the task table, the radio's input, the logs, and the blocks of summary.json and timing.json.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from firmware_sim.events import EventLog, FailsafeEvent
+from firmware_sim.gcs_services import PARAM_TYPES
+from firmware_sim.mavlink_params import ParamServer
+from firmware_sim.mcu2.link_monitor import LinkMonitor
+from firmware_sim.mcu2.radio import Radio, Uplink
+from firmware_sim.parts import bind, task_table
+from firmware_sim.parts.plant import physics_period_us, physics_task
+from firmware_sim.quadrotor.onboard import OnboardComputer
+from firmware_sim.quadrotor.parts import AltimeterPart, DownCameraPart, GroundRobot, ImuPart
+from firmware_sim.quadrotor.probe import QuadrotorProbe, true_relative_state
+from firmware_sim.quadrotor.telemetry import QuadrotorTelemetry
+from firmware_sim.rng import child_rng
+from firmware_sim.vehicle.imu import Imu
+from firmware_sim.vehicle.quadrotor import Quadrotor
+from firmware_sim.vehicle.quadrotor_sensors import DownCamera, TargetPatch, UltrasonicAltimeter
+from firmware_sim.vehicle_config import VehicleConfig
+from protocol import mavlink_mapping as mm
+from protocol.clock import ClockView
+from protocol.frames import euler_zyx_to_R
+from protocol.link import Link, LinkConfig
+from protocol.modem_traffic import MCU1_COMPID, VEHICLE_SYSID
+from protocol.scheduler import Scheduler, Task, TaskSpec
+from protocol.telemetry_records import StatusText
+
+
+class QuadrotorVehicle:
+    """The quadrotor, its sensors, on-board computer and radio (module docstring)."""
+
+    kind = "quadrotor"
+    position_source = "down_camera"
+    rig = None  # no camera rig streams frames to the ground
+
+    def __init__(self, cfg: VehicleConfig, sched: Scheduler, out_dir: Path | None,
+                 frame_sink: Callable[..., None] | None = None,
+                 downlink_sink: Callable[[int, bytes], None] | None = None,
+                 truth_sink: Callable[[bytes], None] | None = None,
+                 signing_key: bytes | None = None) -> None:
+        if truth_sink is not None:
+            raise ValueError("--truth: the simulator-truth port is the octorotor's "
+                             "(HIL_STATE_QUATERNION of its paper frame); not for a quadrotor")
+        self.cfg = cfg
+        self.qc = qc = cfg.quadrotor
+        self.sched = sched
+        self.clock = sched.clock
+        self.links: dict[str, Link] = {}
+        self.exposure_sink: Callable[..., None] | None = None
+        seed = cfg.session.seed
+        self.robot = GroundRobot(qc.target.robot())
+        self.plant = self._build_plant()
+        self.board_clock = ClockView(0, 0.0)
+        self.events = EventLog(self.clock.now_us, self._event_downlink)
+        self.radio = Radio(cfg.modem, cfg.downlink, cfg.plausibility, sched, self._link,
+                           LinkMonitor(int(round(cfg.failsafe.link_lost_s * 1e6)), False),
+                           self.events.sink("radio"),
+                           out_dir / "modem.tlog" if out_dir else None, signing_key,
+                           downlink_sink)
+        self.probe = QuadrotorProbe(self.plant, self.robot, out_dir, cfg.session.truth_rate_hz,
+                                    qc.converged_after_s, qc.control.setpoint_m[2],
+                                    self.radio.flush)
+        self.computer = OnboardComputer(qc, self.robot, self.board_clock, self.clock.now_us,
+                                        self.plant.set_motor_commands,
+                                        self._initial_estimate(child_rng(seed, "ekf_init")),
+                                        self.probe.true_state)
+        if qc.ekf.estimator == "ekf":
+            self.probe.ekf = self.computer.ekf
+        self._build_sensors(seed)
+        self.telemetry = QuadrotorTelemetry(self.radio, self.computer, self.board_clock,
+                                            self.plant)
+        self.param_server = ParamServer(self.computer.params, VEHICLE_SYSID, MCU1_COMPID)
+        self.radio.on(PARAM_TYPES, self._param)
+        self.parts = [self.imu, self.altimeter, self.camera, self.computer, self.telemetry,
+                      self.probe]
+
+    # -- building --------------------------------------------------------------------------
+    def _link(self, name: str, config: LinkConfig, channel: Any = None) -> Link:
+        link = Link(name, config, seed=self.cfg.session.seed, channel=channel)
+        self.links[name] = link
+        return link
+
+    def _build_plant(self) -> Quadrotor:
+        """The plant at its start: `start_offset_m` from the target, moving with it."""
+        qc = self.qc
+        plant = Quadrotor(qc.params(), physics_period_us(self.cfg))
+        r0 = self.robot.state(0)
+        v0_b = euler_zyx_to_R(0.0, 0.0, 0.0).T @ np.array([*r0.velocity_ne_m_s, 0.0])
+        off = qc.start_offset_m
+        plant.reset(0, (r0.position_ne_m[0] + off[0], r0.position_ne_m[1] + off[1], off[2]),
+                    (0.0, 0.0, 0.0), tuple(v0_b.tolist()))  # type: ignore[arg-type]
+        return plant
+
+    def _initial_estimate(self, rng: np.random.Generator) -> np.ndarray:
+        """The EKF's x̂(0): the true relative state plus a draw from P₀ (seeded)."""
+        tr = self.plant.truth()
+        x = true_relative_state(tr.position_ned_m, tr.velocity_ned_m_s, tr.euler_rad,
+                                self.robot.state(0))
+        P0 = np.diag(np.square(self.qc.ekf.initial_sigma))
+        return x + rng.multivariate_normal(np.zeros(len(x)), P0)
+
+    def _build_sensors(self, seed: int) -> None:
+        qc, c = self.qc, self.computer
+        self.imu = ImuPart(Imu(qc.imu, child_rng(seed, "imu")), self.plant, c.on_imu)
+        self.altimeter = AltimeterPart(
+            UltrasonicAltimeter(qc.altimeter, child_rng(seed, "altimeter")), self.plant,
+            c.on_altimeter)
+        self.camera = DownCameraPart(
+            DownCamera(qc.camera, TargetPatch(qc.target.patch_side_m),
+                       child_rng(seed, "camera")),
+            self.plant, self.robot, self.sched, qc.vision_processing_us, c.on_vision,
+            self.probe.on_exposure)
+
+    # -- the task table --------------------------------------------------------------------
+    def task_table(self) -> list[TaskSpec]:
+        """Physics, then every part's rows in the parts' order (ties keep it)."""
+        return [physics_task(self.plant, physics_period_us(self.cfg)),  # type: ignore[arg-type]
+                *task_table(self.parts)]
+
+    def bind(self, tasks: dict[str, Task]) -> None:
+        bind(self.parts, tasks)
+
+    # -- MAVLink ---------------------------------------------------------------------------
+    def _param(self, msg: Any, up: Uplink) -> None:
+        """PARAM_* for the PID gains; an accepted change is an event (summary.json)."""
+        before = self.computer.params.as_dict()
+        for reply in self.param_server.handle(msg):
+            self.radio.send(up.now_us, MCU1_COMPID, reply)
+        changed = {n: v for n, v in self.computer.params.as_dict().items() if before[n] != v}
+        if changed:
+            self.events.command("onboard", "param_set", {**changed, "from": self.radio.sender})
+
+    def _event_downlink(self, ev: FailsafeEvent) -> None:
+        if ev.cause == "command":
+            return
+        text = f"FS {ev.cause}: {ev.action}"[:50]
+        self.radio.send(ev.t_us, MCU1_COMPID, mm.status_text_to_msg(StatusText("warning", text)))
+
+    # -- the session's side ----------------------------------------------------------------
+    def radio_receive(self, send_us: int, frame: bytes, paired: bool = True) -> None:
+        self.radio.receive(send_us, frame, paired)
+
+    def flush_logs(self) -> None:
+        self.probe.flush()
+
+    def close(self) -> None:
+        self.probe.close()
+        self.radio.close()
+
+    def summary_blocks(self, sched: Scheduler) -> dict:
+        from firmware_sim.quadrotor.report import summary_blocks
+
+        return summary_blocks(self, sched)
+
+    def triggered_period_us(self) -> int:
+        return self.qc.camera.period_us  # (no triggered task: vision runs in the camera's)
+
+    def timing_blocks(self, tasks: dict) -> dict:
+        from firmware_sim.quadrotor.report import timing_blocks
+
+        return timing_blocks(self, tasks)
+
+    def timing_arrays(self) -> dict[str, np.ndarray]:
+        from firmware_sim.quadrotor.report import timing_arrays
+
+        return timing_arrays(self)
