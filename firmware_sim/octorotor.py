@@ -186,6 +186,12 @@ class Octorotor:
 
     # -- the session's side ----------------------------------------------------------------
     @property
+    def station_on_video(self) -> bool:
+        """Does a ground station follow this vehicle on the video stream? Only when the
+        cameras' frames travel it."""
+        return self.cfg.video_streams
+
+    @property
     def rig(self) -> CameraRig | None:
         return self.cameras.rig if self.cameras is not None else None
 

@@ -39,12 +39,16 @@ from firmware_sim.vehicle_sim import build_vehicle
 from protocol.clock import SimClock, WallClock, s_to_us
 from protocol.frame_port import FramePort
 from protocol.modem_sender import WakeTimer
-from protocol.scheduler import Scheduler
+from protocol.scheduler import PRIO_LOG, Scheduler
 from protocol.shutdown import StopRequest
 from protocol.transports import open_transport
 from protocol.video_link import Done, encode_end, encode_frame, encode_tick, read_record
 
 LOCKSTEP_TIMEOUT_S = 60.0
+#: Lockstep with a vehicle that sends no frames (seed 002's quadrotor processes its camera on
+#: board): a TICK this often hands the station the time, so what a GCS sends rides up the
+#: modem within this much session time, as it would ride with the next frame.
+SYNC_PERIOD_US = 50_000
 
 
 class LockstepError(RuntimeError):
@@ -90,6 +94,9 @@ class VehicleProcess:
         self.radio_peer = _host_port(radio_peer) if radio_peer else None
         # Lockstep: the station's modem sender wants the time again at this session µs.
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
+        if mode == "lockstep" and not cfg.video_streams and self.vehicle.station_on_video:
+            self.sched.add_periodic("ground_sync", SYNC_PERIOD_US, self._uplink_tick,
+                                    priority=PRIO_LOG, computer="simulator", record=False)
 
     # -- sockets ---------------------------------------------------------------------------
     def accept_ground_station(self, timeout_s: float = 30.0,
@@ -271,6 +278,10 @@ def _connect(vp: VehicleProcess, stop: StopRequest) -> None:
     elif vp.cfg.video_streams:
         if vp.accept_ground_station(stop=stop) and vp.mode == "realtime":
             vp.start_camera_process()
+    elif vp.vehicle.station_on_video:
+        # No frames, but the station follows the session on the video stream: the TICKs of
+        # lockstep (`SYNC_PERIOD_US`) and the END.
+        vp.accept_ground_station(stop=stop)
     if isinstance(vp.clock, WallClock):
         # Everything built so far lives for the whole session: out of the cyclic garbage
         # collector's sight, so that its passes stay short (no multi-ms pause in front of a

@@ -28,6 +28,7 @@ class Vehicle(Protocol):
     position_source: str
     links: dict[str, Any]
     exposure_sink: Callable[..., None] | None
+    station_on_video: bool  # a ground station follows it on the video stream (process.py)
 
     def task_table(self) -> list[TaskSpec]: ...
 
@@ -38,6 +39,15 @@ class Vehicle(Protocol):
     def flush_logs(self) -> None: ...
 
     def close(self) -> None: ...
+
+    # What the session's files say of it (firmware_sim.summary, firmware_sim.timing_report).
+    def summary_blocks(self, sched: Scheduler) -> dict: ...
+
+    def triggered_period_us(self) -> int: ...
+
+    def timing_blocks(self, tasks: dict) -> dict: ...
+
+    def timing_arrays(self) -> dict: ...
 
 
 def build_vehicle(cfg: VehicleConfig, sched: Scheduler, out_dir: Path | None,

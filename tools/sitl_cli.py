@@ -180,7 +180,7 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
     else:
         from tools.two_process import SessionFailed, run_two_process
 
-        if cfg.session.position_source != "stereo":
+        if cfg.session.position_source == "ideal":
             raise ConfigError("session.position_source",
                               f"{args.mode} sessions need the stereo ground station")
         try:

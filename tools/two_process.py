@@ -45,10 +45,12 @@ def rig_calibration(out: Path, config: str | None, overrides: list[str]) -> list
     from tools.config import load_config
 
     try:
-        cameras = load_config(config, overrides).cameras
+        cfg = load_config(config, overrides)
     except ConfigError:  # the children say what is wrong with it, naming the key
-        cameras = PAPER_STEREO
-    rig = build_rig(cameras)
+        cfg = None
+    if cfg is not None and not cfg.video_streams:
+        return []  # no frames reach the station (seed 002's camera is processed on board)
+    rig = build_rig(cfg.cameras if cfg is not None else PAPER_STEREO)
     if not isinstance(rig, StereoRig):
         return []
     save_calibration(out / "calibration.yaml", rig.calibration())
@@ -236,7 +238,7 @@ def _merge(out: Path, mode: str) -> dict:
                   "timesync": ts}
         epoch = summary.get("wall_clock_epoch_monotonic_us")
         if epoch is not None and ts.get("samples"):
-            mcu2_offset = timing["computers"]["mcu2"]["configured_offset_us"]
+            mcu2_offset = timing["computers"].get("mcu2", {}).get("configured_offset_us", 0)
             true = mcu2_offset - epoch  # MCU2 clock − ground PC clock
             ground["true_offset_us"] = true
             ground["timesync_error_us"] = ts["offset_us_median"] - true

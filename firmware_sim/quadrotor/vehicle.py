@@ -52,6 +52,9 @@ class QuadrotorVehicle:
     kind = "quadrotor"
     position_source = "down_camera"
     rig = None  # no camera rig streams frames to the ground
+    # The ground station follows the session on the video stream all the same (lockstep
+    # TICKs, the END): `firmware_sim.process`.
+    station_on_video = True
 
     def __init__(self, cfg: VehicleConfig, sched: Scheduler, out_dir: Path | None,
                  frame_sink: Callable[..., None] | None = None,

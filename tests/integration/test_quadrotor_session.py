@@ -1,0 +1,120 @@
+"""Seed 002's quadrotor as a session vehicle: configs/quadrotor.toml in every mode.
+
+The acceptance items of issue 14 that live at session level: the config selects the kind and
+refuses a bad key (exit 2); in-process, lockstep and realtime sessions fly it; in-process and
+lockstep logs are bit-identical; its MAVLink is the octorotor's where it applies (HEARTBEAT of
+MAV_TYPE_QUADROTOR, PARAM_SET on the PID gains); the circle is tracked within 0.3 m RMS with
+the EKF — not truth — in the loop.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from protocol.modem_traffic import MCU1_COMPID, VEHICLE_SYSID
+from protocol.tlog import TlogReader
+from tools.config import load_config
+from tools.session import InProcessSession
+from tools.sitl_cli import main as sitl_main
+from tools.two_process import run_two_process
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = str(ROOT / "configs" / "quadrotor.toml")
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def inprocess(out: Path | None, *overrides: str) -> InProcessSession:
+    return InProcessSession(load_config(CONFIG, list(overrides)), out)
+
+
+def test_the_config_selects_the_quadrotor_and_refuses_a_bad_key(tmp_path, capsys):
+    cfg = load_config(CONFIG)
+    assert cfg.vehicle.kind == "quadrotor" and cfg.session.position_source == "down_camera"
+    assert cfg.quadrotor.target.path == "circle" and cfg.quadrotor.target.radius_m == 5.0
+    out = tmp_path / "never"
+    rc = sitl_main(["run", "--config", CONFIG, "--out", str(out),
+                    "--set", "quadrotor.control.kp_x=1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "quadrotor.control.kp_x" in err and "unknown key" in err
+    assert not out.exists()
+    rc = sitl_main(["run", "--config", CONFIG, "--out", str(out),
+                    "--set", "session.position_source=stereo"])
+    assert rc == 2 and "position_source" in capsys.readouterr().err
+
+
+def _param_set(name: str, value: float) -> bytes:
+    gcs = mavlink2.MAVLink(None, 255, 190)
+    msg = mavlink2.MAVLink_param_set_message(VEHICLE_SYSID, MCU1_COMPID, name.encode(), value,
+                                             mavlink2.MAV_PARAM_TYPE_REAL32)
+    return bytes(msg.pack(gcs))
+
+
+def test_telemetry_is_a_quadrotors_and_param_set_retunes_a_pid(tmp_path):
+    s = inprocess(tmp_path, "session.duration_s=2")
+    t_set = 1_000_000
+    s.sched.at(t_set, s.vehicle.radio_receive, t_set, _param_set("X_KP", 1.5))
+    summary = s.run()
+    assert s.vehicle.computer.ctrl.x.g.kp == pytest.approx(1.5)
+    heartbeats, values = [], []
+    for _stamp, msg in TlogReader(tmp_path / "modem.tlog"):
+        if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == VEHICLE_SYSID:
+            heartbeats.append(msg.type)
+        if msg.get_type() == "PARAM_VALUE":
+            values.append((msg.param_id, msg.param_value))
+    assert heartbeats and set(heartbeats) == {mavlink2.MAV_TYPE_QUADROTOR}
+    assert values == [("X_KP", pytest.approx(1.5))]
+    ev = [e for e in summary["events"] if e["action"] == "param_set"]
+    assert len(ev) == 1 and ev[0]["time_s"] >= 1.0
+    # the rest of the truth: the target's columns, 100 Hz
+    header = (tmp_path / "truth.csv").read_text().splitlines()[0].split(",")
+    assert {"target_north_m", "target_east_m", "target_heading_rad"} <= set(header)
+
+
+def test_circle_tracking_with_the_ekf_in_the_loop_is_within_0_3_m():
+    """Issue 14: a 1 m/s target on a 5 m circle, RMS horizontal error ≤ 0.3 m after
+    convergence, the EKF (not truth) flying the loops; its NEES in the χ²₉ range."""
+    summary = inprocess(None, "session.duration_s=12").run()
+    assert summary["estimator"] == "ekf"
+    tr = summary["tracking"]
+    assert tr["samples"] >= 690  # 7 s at 100 Hz after the 5 s of convergence
+    assert tr["rms_horizontal_m"] <= 0.3
+    assert tr["max_horizontal_m_after"] <= 0.5
+    assert 3.0 <= summary["ekf"]["anees"] <= 20.0
+    assert summary["counters"]["target_not_in_view"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", ["straight", "step_turn"])
+def test_straight_and_step_turn_tracking_within_0_3_m(path):
+    summary = inprocess(None, "session.duration_s=20", f"quadrotor.target.path={path}").run()
+    assert summary["tracking"]["rms_horizontal_m"] <= 0.3
+
+
+def test_lockstep_logs_are_bit_identical_to_inprocess(tmp_path):
+    args = ["session.seed=11", "session.duration_s=2"]
+    a, b = tmp_path / "inprocess", tmp_path / "lockstep"
+    InProcessSession(load_config(CONFIG, args), a).run()
+    s = run_two_process("lockstep", b, CONFIG, args, gcs="", timeout_s=120)
+    assert s["mode"] == "lockstep" and s["ended"] == "completed"
+    for name in ("truth.csv", "ekf.csv", "modem.tlog"):
+        assert sha(a / name) == sha(b / name), name
+    assert s["groundstation"]["vehicle_heartbeats"] >= 2  # the station heard it
+
+
+def test_realtime_session_keeps_the_rates(tmp_path):
+    s = run_two_process("realtime", tmp_path, CONFIG, ["session.duration_s=2"], gcs="",
+                        timeout_s=120)
+    assert s["mode"] == "realtime" and s["ended"] == "completed"
+    r = s["rates_hz"]
+    assert r["control_loop"] == pytest.approx(200.0, rel=0.02)
+    assert r["camera"] == pytest.approx(20.0, rel=0.02)
+    assert s["groundstation"]["downlink_messages"].get("HEARTBEAT", 0) >= 1
+    assert math.isfinite(s["tracking"]["max_horizontal_m"])
