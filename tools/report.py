@@ -51,8 +51,38 @@ def _ended(summary: dict) -> str:
     return f" · ENDED {ended.upper()}" + (f" ({how})" if how else "")
 
 
+def tracking_tables(summary: dict) -> list[Table]:
+    """The first tables of a session that follows a target (seed 002's quadrotor)."""
+    tr, ekf = summary["tracking"], summary["ekf"]
+    tgt = summary["target"]
+    t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
+               f"{summary['sim_time_s']:.1f} s · {summary['airframe']} over a "
+               f"{tgt['path']} target at {tgt['speed_m_s']:g} m/s · {summary['estimator']}"
+               + _ended(summary),
+               caption=f"on truth, after {tr['converged_after_s']:g} s ({tr['samples']} rows)")
+    for c in ("rms horiz. cm", "p99 cm", "max cm", "rms vert. cm", "max (whole) cm",
+              "real-time ×"):
+        t0.add_column(c, justify="right")
+    cm = [None if v is None or v != v else v * 100 for v in (
+        tr["rms_horizontal_m"], tr["p99_horizontal_m"], tr["max_horizontal_m_after"],
+        tr["rms_vertical_m"], tr["max_horizontal_m"])]
+    t0.add_row(*(_f(v, ".1f") for v in cm), _f(summary["real_time_factor"], ".1f"))
+    t1 = Table(title="EKF consistency (NEES on truth after convergence; NIS of every update)")
+    for c in ("ANEES (9)", "NIS altimeter (1)", "NIS pixels (2)", "NIS heading (1)",
+              "updates alt/pix/head"):
+        t1.add_column(c, justify="right")
+    nis, n = ekf["nis_mean"], ekf["updates"]
+    anees = ekf["anees"]
+    t1.add_row(_f(None if anees != anees else anees, ".2f"),
+               *(_f(nis[k], ".2f") for k in ("altimeter", "pixels", "heading")),
+               f"{n['altimeter']}/{n['pixels']}/{n['heading']}")
+    return [t0, t1]
+
+
 def tables(summary: dict, timing: dict) -> list[Table]:
     """The report as rich tables (any mode's session directory, also an interrupted one)."""
+    if "tracking" in summary:
+        return [*tracking_tables(summary), *timing_tables(summary, timing)]
     h = summary["hover"]
     t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
                f"{summary['sim_time_s']:.1f} s · {summary['position_source']}"
@@ -72,6 +102,11 @@ def tables(summary: dict, timing: dict) -> list[Table]:
         ta.add_row("error", *(_f(att[a][k], ".3f") for a in ("psi", "theta", "phi")
                               for k in ("rms", "max")))
         out.append(ta)
+    return [*out, *timing_tables(summary, timing)]
+
+
+def timing_tables(summary: dict, timing: dict) -> list[Table]:
+    """Tasks, links, the end-to-end path, the modem's queues and the computers' clocks."""
     t1 = Table(title=f"tasks ({timing['clock']} clock)")
     for c in ("task", "computer", "period µs", "rate Hz", "rate err ppm", "rel.err p50 µs",
               "p99 µs", "max µs", "exec mean µs", "exec p99 µs", "overruns", "missed"):
@@ -92,11 +127,11 @@ def tables(summary: dict, timing: dict) -> list[Table]:
         t2.add_row(name, str(lk["messages"]), str(lk["bytes"]), str(lk["lost"]),
                    str(lk["duplicates"]), _f(lat["mean"]), _f(lat["p50"]), _f(lat["p99"]),
                    _f(lat["max"]))
-    t3 = Table(title="end-to-end: camera exposure → PWM on M5–M8 (ms)")
+    e2e = timing["end_to_end_ms"]
+    t3 = Table(title=f"end-to-end: {e2e.get('path', 'camera exposure → PWM on M5–M8')} (ms)")
     for c in ("stage", "n", "mean", "p50", "p99", "max"):
         t3.add_column(c, justify="right" if c != "stage" else "left")
-    e2e = timing["end_to_end_ms"]
-    for name in STAGES:
+    for name in e2e["stages"] if "path" in e2e else STAGES:
         d = e2e["stages"].get(name)
         if d:
             t3.add_row(name, str(d["n"]), _f(d["mean"]), _f(d["p50"]), _f(d["p99"]),
@@ -105,7 +140,7 @@ def tables(summary: dict, timing: dict) -> list[Table]:
     t3.add_row("[bold]total[/bold]", str(d["n"]), _f(d["mean"]), _f(d["p50"]), _f(d["p99"]),
                _f(d["max"]))
     t5 = modem_table(summary.get("modem") or timing.get("modem"))
-    return [*out, t1, t2, t3] + ([t5] if t5 is not None else []) + \
+    return [t1, t2, t3] + ([t5] if t5 is not None else []) + \
         [clocks_table(timing["computers"])]
 
 
@@ -194,18 +229,21 @@ def plots(dir_: Path) -> list[Path]:
         plt.close(fig)
     if "end_to_end_us/stages" in s.files:
         st = s["end_to_end_us/stages"] / 1000.0
+        names = [str(n) for n in s["end_to_end_us/stage_names"]] \
+            if "end_to_end_us/stage_names" in s.files else list(STAGES)
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
         left = 0.0
-        for i, name in enumerate(STAGES):
+        for i, name in enumerate(names):
             m = float(st[:, i].mean())
             a1.barh([0], [m], left=left, label=f"{name} {m:.1f} ms")
             left += m
         a1.set_yticks([])
         a1.set_xlabel("mean latency (ms)")
-        a1.set_title("exposure → PWM, mean per stage")
+        a1.set_title("exposure → motor commands, mean per stage")
         a1.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
         a2.hist(s["end_to_end_us/total"] / 1000.0, bins=50)
-        a2.set_xlabel("exposure → PWM on M5–M8 (ms)")
+        a2.set_xlabel("exposure → motor commands (ms)" if names != list(STAGES)
+                      else "exposure → PWM on M5–M8 (ms)")
         a2.set_ylabel("fixes")
         a2.set_title("end-to-end latency")
         fig.tight_layout()
@@ -265,7 +303,7 @@ def _unfinished(dir_: Path) -> bool:
     if not (dir_ / "truth.csv").exists():
         return False
     try:
-        return "hover" not in json.loads((dir_ / "summary.json").read_text())
+        return "rates_hz" not in json.loads((dir_ / "summary.json").read_text())
     except (FileNotFoundError, ValueError):
         return True
 
@@ -296,8 +334,11 @@ def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list
         con.print(t)
     if with_plots:
         from tools.flight_plots import flight_plots
+        from tools.quadrotor_plots import quadrotor_plots
 
-        paths = plots(dir_) + flight_plots(dir_, tuple(summary["setpoint_m"]))
+        flight = quadrotor_plots(dir_, summary["tracking"]["converged_after_s"]) \
+            if "tracking" in summary else flight_plots(dir_, tuple(summary["setpoint_m"]))
+        paths = plots(dir_) + flight
         for p in paths:
             con.print(f"wrote {p}")
         return paths

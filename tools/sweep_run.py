@@ -82,8 +82,35 @@ def _get(d: dict | None, *path: str) -> Any:
     return d
 
 
+def tracking_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, Any]:
+    """A row of a session that follows a target (seed 002's quadrotor), in the hover's
+    columns: rms_xy_m / rms_z_m / final_error_m are the horizontal and vertical tracking
+    errors (on truth, after convergence) and the last horizontal one; the loop rates are the
+    on-board control loop's, the fixes used its camera updates."""
+    tr = summary["tracking"]
+    loop_hz = summary["rates_hz"]["control_loop"]
+    return {
+        "position_source": summary["position_source"],
+        "rms_xy_m": tr["rms_horizontal_m"], "rms_z_m": tr["rms_vertical_m"],
+        "max_tilt_deg": tr["max_tilt_deg"], "settle_time_s": None,
+        "final_error_m": tr["final_horizontal_m"],
+        "target_lost": summary["counters"]["target_not_in_view"] > 0,
+        "lateral_loop_hz": loop_hz, "attitude_loop_hz": loop_hz,
+        "position_fixes_used": summary["ekf"]["updates"]["pixels"],
+        "modem_latency_p50_ms": _get(summary, "latency_ms", "modem", "p50"),
+        "modem_latency_p99_ms": _get(summary, "latency_ms", "modem", "p99"),
+        "modem_up_lost": _get(summary, "links", "modem_up", "lost"),
+        "e2e_latency_p50_ms": _get(end_to_end, "p50"),
+        "e2e_latency_p99_ms": _get(end_to_end, "p99"),
+        "failsafe_events": failsafe_events(summary.get("events") or []),
+        "real_time_factor": summary["real_time_factor"],
+    }
+
+
 def summary_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, Any]:
     """A row's flight figures from a session's summary (and its end-to-end latency dist)."""
+    if "tracking" in summary:
+        return tracking_figures(summary, end_to_end)
     h = summary["hover"]
     sp = summary["setpoint_m"]
     final = h["final_position_m"]
@@ -181,7 +208,6 @@ def crashed_row(spec: RunSpec, error: str, wall_s: float | None = None) -> dict[
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
     """Fly one run in this process; its row (never raises on a failing session)."""
-    from firmware_sim.timing_report import end_to_end_timing
     from tools.config import load_config
     from tools.session import InProcessSession
 
@@ -190,7 +216,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         cfg = load_config(spec.config_path, spec.overrides())
         session = InProcessSession(cfg, spec.out_dir)
         summary = session.run()
-        e2e = end_to_end_timing(session.vehicle.probe.end_to_end)["total"]
+        e2e = session.vehicle.timing_blocks({})["end_to_end_ms"]["total"]
         fig = summary_figures(summary, e2e)
     except Exception as e:  # a failing run is a row, never the end of a sweep
         last = traceback.extract_tb(e.__traceback__)[-1:]

@@ -94,6 +94,7 @@ class QuadrotorProbe:
         self.vertical = FoldingFloats()  # m, height error vs the setpoint, after convergence
         self.nees = FoldingFloats()
         self.max_horizontal_m = 0.0  # over the whole flight
+        self.max_tilt_rad = 0.0  # over the whole flight: acos(cos φ cos θ)
         self.last_error_m = math.nan
         self.exposures = 0
 
@@ -125,6 +126,9 @@ class QuadrotorProbe:
         err = math.hypot(tr.position_ned_m[0] - n, tr.position_ned_m[1] - e)
         self.max_horizontal_m = max(self.max_horizontal_m, err)
         self.last_error_m = err
+        phi, theta = tr.euler_rad[0], tr.euler_rad[1]
+        self.max_tilt_rad = max(self.max_tilt_rad,
+                                math.acos(max(-1.0, min(1.0, math.cos(phi) * math.cos(theta)))))
         x_true = true_relative_state(tr.position_ned_m, tr.velocity_ned_m_s, tr.euler_rad, rs)
         nees = math.nan
         if self.ekf is not None:
@@ -144,6 +148,7 @@ class QuadrotorProbe:
                 "rms_horizontal_m": h["rms"], "p99_horizontal_m": h["p99"],
                 "max_horizontal_m_after": h["max"],
                 "max_horizontal_m": self.max_horizontal_m,
+                "max_tilt_deg": math.degrees(self.max_tilt_rad),
                 "rms_vertical_m": v["rms"], "final_horizontal_m": self.last_error_m}
 
     def ekf_figures(self) -> dict:

@@ -118,3 +118,37 @@ def test_realtime_session_keeps_the_rates(tmp_path):
     assert r["camera"] == pytest.approx(20.0, rel=0.02)
     assert s["groundstation"]["downlink_messages"].get("HEARTBEAT", 0) >= 1
     assert math.isfinite(s["tracking"]["max_horizontal_m"])
+
+
+def test_report_plots_tracking_and_ekf_states(tmp_path, capsys):
+    inprocess(tmp_path, "session.duration_s=3", "quadrotor.converged_after_s=1").run()
+    assert sitl_main(["report", str(tmp_path), "--plots"]) == 0
+    text = capsys.readouterr().out
+    assert "rms horiz. cm" in text and "ANEES" in text
+    assert "camera exposure → motor commands (on board)" in text
+    for name in ("tracking.png", "ekf_states.png", "latency_decomposition.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    import numpy as np
+
+    from tools.logs import load_csv
+
+    d = load_csv(tmp_path / "ekf.csv")
+    assert len(d) == 301  # 100 Hz, t = 0 … 3 s
+    # the bands the plot draws are the filter's own: σ > 0, and the truth mostly within 3σ
+    inside = np.abs(d["px_m_hat"] - d["px_m_true"]) <= 3 * d["px_m_sigma"]
+    assert (d["px_m_sigma"] > 0).all() and inside.mean() >= 0.9
+
+
+def test_sweep_over_a_quadrotor_parameter(tmp_path):
+    from tools.sweep import run_sweep
+    from tools.sweep_grid import parse_grid
+
+    rec = run_sweep(parse_grid(["quadrotor.target.speed_m_s=0.5,1.0"]), 1, 4.0, tmp_path,
+                    ["quadrotor.converged_after_s=2"], CONFIG, progress=False, plot=True)
+    rows = rec["rows"]
+    assert rec["runs"] == 2 and not any(r["crashed"] for r in rows)
+    assert [r["quadrotor.target.speed_m_s"] for r in rows] == [0.5, 1.0]
+    assert all(r["position_source"] == "down_camera" and r["rms_xy_m"] <= 0.3 for r in rows)
+    assert rows[0]["rms_xy_m"] != rows[1]["rms_xy_m"]  # the parameter reached the flight
+    assert rows[0]["e2e_latency_p50_ms"] == pytest.approx(5.0)  # on-board processing
+    assert (tmp_path / "runs.csv").exists() and (tmp_path / "sweep.png").exists()
