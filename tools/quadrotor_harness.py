@@ -26,9 +26,10 @@ from firmware_sim.control.successive_loops import (
     target_feedforward_v1,
 )
 from firmware_sim.estimation.quadrotor_ekf import N_STATES, PSI, QuadrotorEKF, QuadrotorEkfParams
+from firmware_sim.quadrotor.probe import true_relative_state
 from firmware_sim.vehicle.ground_robot import RobotState, Unicycle, straight
 from firmware_sim.vehicle.imu import Imu, ImuParams
-from firmware_sim.vehicle.quadrotor import Quadrotor
+from firmware_sim.vehicle.quadrotor import Quadrotor, QuadrotorTruth
 from firmware_sim.vehicle.quadrotor_params import QuadrotorParams, hummingbird
 from firmware_sim.vehicle.quadrotor_sensors import (
     AltimeterParams,
@@ -38,7 +39,8 @@ from firmware_sim.vehicle.quadrotor_sensors import (
     UltrasonicAltimeter,
     quadrotor_imu_params,
 )
-from protocol.frames import euler_zyx_to_R, ned_to_v1, wrap_pi
+from protocol.frames import euler_zyx_to_R, wrap_pi
+from protocol.records import ImuSample
 
 Setpoint = Callable[[float], tuple[float, float, float]]
 
@@ -117,15 +119,129 @@ class HarnessLog:
                         self.position_ned[:, 1] - self.target_ne[:, 1])
 
 
-def true_relative_state(position_ned: tuple[float, ...], velocity_ned: tuple[float, ...],
-                        euler: tuple[float, float, float], robot: RobotState) -> np.ndarray:
-    """The EKF's nine states from the truth: p and ṗ in v1, φ, θ, ψ̃."""
-    phi, theta, psi = euler
-    n, e = robot.position_ne_m
-    px, py = ned_to_v1(position_ned[0] - n, position_ned[1] - e, psi)
-    vx, vy = ned_to_v1(velocity_ned[0], velocity_ned[1], psi)
-    return np.array([px, py, position_ned[2], vx, vy, velocity_ned[2], phi, theta,
-                     wrap_pi(psi - robot.heading_rad)])
+class _Flight:
+    """One harness flight's state: the plant, the samplers, the filter, the loops, the log."""
+
+    def __init__(self, config: HarnessConfig, seed: int, robot: Unicycle,
+                 start_offset_ned: tuple[float, float, float],
+                 start_euler: tuple[float, float, float]) -> None:
+        self.config = config
+        self.robot = robot
+        rng = np.random.default_rng(seed)
+        r_imu, r_alt, r_cam, r_init = rng.spawn(4)
+        prm = config.params
+        self.plant = plant = Quadrotor(prm, config.physics_dt_us)
+        r0 = robot.state(0.0)
+        # The vehicle starts moving with the robot (hovering relative to it).
+        v0_b = euler_zyx_to_R(start_euler[2], start_euler[1], start_euler[0]).T @ np.array(
+            [*r0.velocity_ne_m_s, 0.0])
+        plant.reset(0, (r0.position_ne_m[0] + start_offset_ned[0],
+                        r0.position_ne_m[1] + start_offset_ned[1], start_offset_ned[2]),
+                    start_euler, tuple(v0_b.tolist()))  # type: ignore[arg-type]
+        self.imu = Imu(config.imu, r_imu)
+        self.alt = UltrasonicAltimeter(config.altimeter, r_alt)
+        self.cam = DownCamera(config.camera, config.patch, r_cam)
+        gains = config.gains if config.gains is not None else design_gains(prm)
+        self.ctrl = SuccessiveLoopController(prm, gains)
+        self.vision_alt = VisionAltitudeHold.from_altitude_gains(gains.z, config.camera.f_px,
+                                                                 config.patch.side_m)
+        self.last_frame_us: int | None = None
+        tr = plant.truth()
+        x_true0 = true_relative_state(tr.position_ned_m, tr.velocity_ned_m_s, tr.euler_rad, r0)
+        P0 = np.diag(np.square(config.initial_sigma))
+        x0 = x_true0 + r_init.multivariate_normal(np.zeros(N_STATES), P0)
+        self.ekf = QuadrotorEKF(config.ekf_params(), x0, P0)
+        self.T_out = config.imu.period_us * 1e-6
+        self.log: dict[str, list] = {k: [] for k in ("t", "pos", "vel", "eul", "tgt", "xt", "xh",
+                                                     "Pd", "nees", "delta")}
+        self.nis: dict[str, list[float]] = {"altimeter": [], "pixels": [], "heading": []}
+        self.frames = self.missed = 0
+        self.lpf_a = (1.0 - math.exp(-2 * math.pi * config.gyro_lpf_hz * self.T_out)
+                      if config.gyro_lpf_hz > 0 else 1.0)
+        self.rates_f = [0.0, 0.0, 0.0]
+        self.u_prev: tuple[tuple[float, float, float], float] | None = None
+        self.ff_prev = (0.0, 0.0)
+
+    def estimate(self, t_us: int, tr: QuadrotorTruth, rs: RobotState) -> ImuSample:
+        """Sample the IMU; EKF: predict over the last period with its inputs, then this
+        instant's measurements (Algorithm 2)."""
+        config, ekf = self.config, self.ekf
+        R = euler_zyx_to_R(tr.euler_rad[2], tr.euler_rad[1], tr.euler_rad[0])
+        imu_s = self.imu.sample(t_us, list(tr.body_rates_rad_s), list(self.plant.specific_force),
+                                tuple(map(tuple, R)))  # type: ignore[arg-type]
+        if self.u_prev is not None:
+            ekf.propagate(self.T_out, self.u_prev[0], self.u_prev[1], *self.ff_prev)
+        if t_us % config.altimeter.period_us == 0:
+            a = self.alt.sample(t_us, -tr.position_ned_m[2])
+            if a is not None:
+                self.nis["altimeter"].append(ekf.update_altimeter(a.height_m))
+        if t_us % config.camera.period_us == 0:
+            self._frame(t_us, tr, rs)
+        self.u_prev = (imu_s.gyro_rad_s, imu_s.accel_m_s2[2])
+        self.ff_prev = (rs.speed_m_s, rs.turn_rate_rad_s) if config.feedforward else (0.0, 0.0)
+        return imu_s
+
+    def _frame(self, t_us: int, tr: QuadrotorTruth, rs: RobotState) -> None:
+        vm = self.cam.sample(t_us, tr.position_ned_m, tr.euler_rad, rs.position_ne_m,
+                             rs.heading_rad)
+        if vm is None:
+            self.missed += 1
+            return
+        self.frames += 1
+        self.nis["pixels"].append(self.ekf.update_pixels(vm.eps_x_px, vm.eps_y_px))
+        self.nis["heading"].append(self.ekf.update_heading(vm.heading_rad))
+        self.vision_alt.frame(vm.eps_s_px, 0.0 if self.last_frame_us is None
+                              else (t_us - self.last_frame_us) * 1e-6)
+        self.last_frame_us = t_us
+
+    def control(self, imu_s: ImuSample, tr: QuadrotorTruth, rs: RobotState,
+                x_true: np.ndarray, p_des: tuple[float, float, float],
+                psi_rel_des: float) -> None:
+        """The loops on the estimate (or the truth); the motor commands to the plant."""
+        config = self.config
+        for i in range(3):
+            self.rates_f[i] += self.lpf_a * (imu_s.gyro_rad_s[i] - self.rates_f[i])  # (45)
+        # Controller input: the estimate (or the truth), relative velocity ṗ − ṁ in v1.
+        src = self.ekf.x if config.estimator == "ekf" else x_true
+        psi_hat = wrap_pi(float(src[PSI]))
+        if config.feedforward:
+            vt_v1, at_v1 = target_feedforward_v1(rs.speed_m_s, rs.accel_m_s2,
+                                                 rs.turn_rate_rad_s, psi_hat)
+        else:
+            vt_v1, at_v1 = (0.0, 0.0), (0.0, 0.0)
+        est = ControlEstimate((float(src[0]), float(src[1]), float(src[2])),
+                              (float(src[3]) - vt_v1[0], float(src[4]) - vt_v1[1],
+                               float(src[5])),
+                              float(src[6]), float(src[7]), psi_hat,
+                              tuple(self.rates_f) if config.estimator == "ekf"
+                              else tr.body_rates_rad_s)  # type: ignore[arg-type]
+        u_z = None
+        if config.altitude_source == "image":  # ε_s^d = fS/h_d, (72)
+            eps_des = config.camera.f_px * config.patch.side_m / -p_des[2]
+            u_z = self.vision_alt.u_z(eps_des, float(src[5]), self.T_out)
+        out = self.ctrl.update(self.T_out, est, p_des, at_v1,
+                               rs.turn_rate_rad_s if config.feedforward else 0.0,
+                               psi_rel_des=psi_rel_des, u_z=u_z)
+        self.plant.set_motor_commands(out.delta)
+
+    def record(self, t: float, tr: QuadrotorTruth, rs: RobotState, x_true: np.ndarray,
+               x_hat: np.ndarray) -> None:
+        log = self.log
+        log["t"].append(t)
+        log["pos"].append(tr.position_ned_m)
+        log["vel"].append(tr.velocity_ned_m_s)
+        log["eul"].append(tr.euler_rad)
+        log["tgt"].append(rs.position_ne_m)
+        log["xt"].append(x_true)
+        log["xh"].append(x_hat)
+        log["Pd"].append(np.diag(self.ekf.P).copy())
+        log["nees"].append(self.ekf.nees(x_true))
+        log["delta"].append(self.plant.delta_cmd[:])
+
+    def result(self) -> HarnessLog:
+        a = {k: np.array(v) for k, v in self.log.items()}
+        return HarnessLog(a["t"], a["pos"], a["vel"], a["eul"], a["tgt"], a["xt"], a["xh"],
+                          a["Pd"], a["nees"], a["delta"], self.nis, self.frames, self.missed)
 
 
 def run(config: HarnessConfig, duration_s: float, seed: int,
@@ -137,115 +253,22 @@ def run(config: HarnessConfig, duration_s: float, seed: int,
     `heading_setpoint(t)` the desired relative heading ψ̃ (default 0)."""
     robot = robot if robot is not None else straight(0.0)
     setpoint = setpoint if setpoint is not None else (lambda _t: (0.0, 0.0, start_offset_ned[2]))
-    rng = np.random.default_rng(seed)
-    r_imu, r_alt, r_cam, r_init = rng.spawn(4)
-    prm = config.params
-    plant = Quadrotor(prm, config.physics_dt_us)
-    r0 = robot.state(0.0)
-    # The vehicle starts moving with the robot (hovering relative to it).
-    v0_b = euler_zyx_to_R(start_euler[2], start_euler[1], start_euler[0]).T @ np.array(
-        [*r0.velocity_ne_m_s, 0.0])
-    plant.reset(0, (r0.position_ne_m[0] + start_offset_ned[0],
-                    r0.position_ne_m[1] + start_offset_ned[1], start_offset_ned[2]),
-                start_euler, tuple(v0_b.tolist()))  # type: ignore[arg-type]
-    imu = Imu(config.imu, r_imu)
-    alt = UltrasonicAltimeter(config.altimeter, r_alt)
-    cam = DownCamera(config.camera, config.patch, r_cam)
-    gains = config.gains if config.gains is not None else design_gains(prm)
-    ctrl = SuccessiveLoopController(prm, gains)
-    vision_alt = VisionAltitudeHold.from_altitude_gains(gains.z, config.camera.f_px,
-                                                        config.patch.side_m)
-    last_frame_us: int | None = None
-
-    tr = plant.truth()
-    x_true0 = true_relative_state(tr.position_ned_m, tr.velocity_ned_m_s, tr.euler_rad, r0)
-    P0 = np.diag(np.square(config.initial_sigma))
-    x0 = x_true0 + r_init.multivariate_normal(np.zeros(N_STATES), P0)
-    ekf = QuadrotorEKF(config.ekf_params(), x0, P0)
-
+    fl = _Flight(config, seed, robot, start_offset_ned, start_euler)
     dt_ctrl_us = config.imu.period_us
-    T_out = dt_ctrl_us * 1e-6
     steps_per_tick = dt_ctrl_us // config.physics_dt_us
     n_ticks = int(round(duration_s * 1e6)) // dt_ctrl_us + 1
-    log = {k: [] for k in ("t", "pos", "vel", "eul", "tgt", "xt", "xh", "Pd", "nees", "delta")}
-    nis: dict[str, list[float]] = {"altimeter": [], "pixels": [], "heading": []}
-    frames = missed = 0
-    lpf_a = (1.0 - math.exp(-2 * math.pi * config.gyro_lpf_hz * T_out)
-             if config.gyro_lpf_hz > 0 else 1.0)
-    rates_f = [0.0, 0.0, 0.0]
-    u_prev: tuple[tuple[float, float, float], float] | None = None
-    ff_prev = (0.0, 0.0)
     for k in range(n_ticks):
         t_us = k * dt_ctrl_us
         t = t_us * 1e-6
-        tr = plant.truth()
+        tr = fl.plant.truth()
         rs = robot.state(t)
         x_true = true_relative_state(tr.position_ned_m, tr.velocity_ned_m_s, tr.euler_rad, rs)
-        R = euler_zyx_to_R(tr.euler_rad[2], tr.euler_rad[1], tr.euler_rad[0])
-        imu_s = imu.sample(t_us, list(tr.body_rates_rad_s), list(plant.specific_force),
-                           tuple(map(tuple, R)))  # type: ignore[arg-type]
-        # EKF: predict over the last period with its inputs, then this instant's measurements.
-        if u_prev is not None:
-            ekf.propagate(T_out, u_prev[0], u_prev[1], *ff_prev)
-        if t_us % config.altimeter.period_us == 0:
-            a = alt.sample(t_us, -tr.position_ned_m[2])
-            if a is not None:
-                nis["altimeter"].append(ekf.update_altimeter(a.height_m))
-        if t_us % config.camera.period_us == 0:
-            vm = cam.sample(t_us, tr.position_ned_m, tr.euler_rad, rs.position_ne_m,
-                            rs.heading_rad)
-            if vm is None:
-                missed += 1
-            else:
-                frames += 1
-                nis["pixels"].append(ekf.update_pixels(vm.eps_x_px, vm.eps_y_px))
-                nis["heading"].append(ekf.update_heading(vm.heading_rad))
-                vision_alt.frame(vm.eps_s_px, 0.0 if last_frame_us is None
-                                 else (t_us - last_frame_us) * 1e-6)
-                last_frame_us = t_us
-        u_prev = (imu_s.gyro_rad_s, imu_s.accel_m_s2[2])
-        ff_prev = (rs.speed_m_s, rs.turn_rate_rad_s) if config.feedforward else (0.0, 0.0)
-        xh = ekf.x
-        for i in range(3):
-            rates_f[i] += lpf_a * (imu_s.gyro_rad_s[i] - rates_f[i])  # (45)
-        # Controller input: the estimate (or the truth), relative velocity ṗ − ṁ in v1.
-        src = xh if config.estimator == "ekf" else x_true
-        psi_hat = wrap_pi(float(src[PSI]))
-        if config.feedforward:
-            vt_v1, at_v1 = target_feedforward_v1(rs.speed_m_s, rs.accel_m_s2,
-                                                 rs.turn_rate_rad_s, psi_hat)
-        else:
-            vt_v1, at_v1 = (0.0, 0.0), (0.0, 0.0)
-        est = ControlEstimate((float(src[0]), float(src[1]), float(src[2])),
-                              (float(src[3]) - vt_v1[0], float(src[4]) - vt_v1[1],
-                               float(src[5])),
-                              float(src[6]), float(src[7]), psi_hat,
-                              tuple(rates_f) if config.estimator == "ekf"
-                              else tr.body_rates_rad_s)  # type: ignore[arg-type]
-        p_des = setpoint(t)
-        u_z = None
-        if config.altitude_source == "image":  # ε_s^d = fS/h_d, (72)
-            eps_des = config.camera.f_px * config.patch.side_m / -p_des[2]
-            u_z = vision_alt.u_z(eps_des, float(src[5]), T_out)
-        out = ctrl.update(T_out, est, p_des, at_v1,
-                          rs.turn_rate_rad_s if config.feedforward else 0.0,
-                          psi_rel_des=heading_setpoint(t) if heading_setpoint else 0.0,
-                          u_z=u_z)
-        plant.set_motor_commands(out.delta)
-        log["t"].append(t)
-        log["pos"].append(tr.position_ned_m)
-        log["vel"].append(tr.velocity_ned_m_s)
-        log["eul"].append(tr.euler_rad)
-        log["tgt"].append(rs.position_ne_m)
-        log["xt"].append(x_true)
-        log["xh"].append(xh)
-        log["Pd"].append(np.diag(ekf.P).copy())
-        log["nees"].append(ekf.nees(x_true))
-        log["delta"].append(plant.delta_cmd[:])
+        imu_s = fl.estimate(t_us, tr, rs)
+        xh = fl.ekf.x
+        fl.control(imu_s, tr, rs, x_true, setpoint(t),
+                   heading_setpoint(t) if heading_setpoint else 0.0)
+        fl.record(t, tr, rs, x_true, xh)
         if k + 1 < n_ticks:
             for _ in range(steps_per_tick):
-                plant.step()
-    return HarnessLog(np.array(log["t"]), np.array(log["pos"]), np.array(log["vel"]),
-                      np.array(log["eul"]), np.array(log["tgt"]), np.array(log["xt"]),
-                      np.array(log["xh"]), np.array(log["Pd"]), np.array(log["nees"]),
-                      np.array(log["delta"]), nis, frames, missed)
+                fl.plant.step()
+    return fl.result()

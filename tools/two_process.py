@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from groundstation.vision.calibration import save_calibration
 from protocol.shutdown import StopRequest, exit_status, supervised_env
@@ -88,6 +89,42 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     stop = stop or StopRequest()
     out.mkdir(parents=True, exist_ok=True)
     clear_session_dir(out)  # a rerun into the same directory starts clean
+    gs_cmd, veh_cmd = _commands(mode, out, config, overrides, gcs, station_args, truth,
+                                signing_key, ports)
+    logs = {name: open(out / f"{name}.log", "w", encoding="utf-8")
+            for name in ("vehicle", "groundstation")}
+    procs: dict[str, subprocess.Popen] = {}
+    live = _live_view(mode, duration_s) if show_status else None
+    try:
+        # Unbuffered child output: DIR/<name>.log holds every line at once, also after a kill.
+        env = supervised_env({**os.environ, "PYTHONUNBUFFERED": "1"})
+        for name, cmd in (("vehicle", veh_cmd), ("groundstation", gs_cmd)):
+            procs[name] = subprocess.Popen(cmd, stdout=logs[name], stderr=subprocess.STDOUT,
+                                           env=env, process_group=0)
+        failure, interrupted_by = _supervise(procs, stop, timeout_s, out, live, mode,
+                                             duration_s)
+    finally:
+        if live is not None:
+            live.stop()
+        _end_children(procs)
+        for f in logs.values():
+            f.close()
+    if failure is not None:
+        raise SessionFailed(failure)
+    summary = _merge(out, mode)
+    if interrupted_by is not None:
+        summary["ended"] = "interrupted"
+        summary["interrupted_by"] = interrupted_by
+    with open(out / "summary.json", "w", encoding="utf-8") as f:
+        json.dump(summary, f, indent=2)
+        f.write("\n")
+    return summary
+
+
+def _commands(mode: str, out: Path, config: str | None, overrides: list[str], gcs: str,
+              station_args: list[str] | None, truth: str, signing_key: str,
+              ports: dict[str, int] | None) -> tuple[list[str], list[str]]:
+    """The station's and the vehicle's command lines, on fresh loopback ports."""
     p_radio = free_port(socket.SOCK_DGRAM)
     p_ground = free_port(socket.SOCK_DGRAM)
     # The station's radio sends from a fixed port: the vehicle's radio is paired with it
@@ -113,90 +150,76 @@ def run_two_process(mode: str, out: Path, config: str | None, overrides: list[st
     if signing_key:
         gs_cmd += ["--signing-key", str(signing_key)]
         veh_cmd += ["--signing-key", str(signing_key)]
-    logs = {name: open(out / f"{name}.log", "w", encoding="utf-8")
-            for name in ("vehicle", "groundstation")}
-    procs: dict[str, subprocess.Popen] = {}
-    live = None
-    if show_status:
-        from rich.live import Live
+    return gs_cmd, veh_cmd
 
-        from groundstation.status_view import read_status, render
 
-        live = Live(render(None, mode, duration_s), refresh_per_second=4)
-        live.start()
+def _live_view(mode: str, duration_s: float) -> Any:
+    """The rich live status view, started."""
+    from rich.live import Live
+
+    from groundstation.status_view import render
+
+    live = Live(render(None, mode, duration_s), refresh_per_second=4)
+    live.start()
+    return live
+
+
+def _supervise(procs: dict[str, subprocess.Popen], stop: StopRequest, timeout_s: float,
+               out: Path, live: Any, mode: str,
+               duration_s: float) -> tuple[str | None, str | None]:
+    """Watch the children until both have ended (or one failed, or time ran out); returns
+    (why the session failed, who interrupted it) — either None."""
     interrupted_by: str | None = None
-    failure: str | None = None
-    try:
-        # Unbuffered child output: DIR/<name>.log holds every line at once, also after a kill.
-        env = supervised_env({**os.environ, "PYTHONUNBUFFERED": "1"})
-        for name, cmd in (("vehicle", veh_cmd), ("groundstation", gs_cmd)):
-            procs[name] = subprocess.Popen(cmd, stdout=logs[name], stderr=subprocess.STDOUT,
-                                           env=env, process_group=0)
-        deadline = time.monotonic() + timeout_s
-        told = False
-        while True:
-            if stop.requested and not told:
-                told = True
-                interrupted_by = stop.reason
-                _signal_all(procs, stop.signum or signal.SIGTERM)
-                deadline = min(deadline, time.monotonic() + STOP_GRACE_S)
-            codes = {n: p.poll() for n, p in procs.items()}
-            signalled = [n for n, c in codes.items() if c in INTERRUPTED or (
-                told and c is not None and c < 0)]
-            failed = [n for n, c in codes.items()
-                      if c not in (None, 0) and n not in signalled]
-            if failed and not told:
-                n = failed[0]
-                failure = (f"the {n} process exited with status {codes[n]} "
-                           f"(see {out / (n + '.log')})")
-                break
-            if signalled and not told:  # someone stopped one child: stop the session
-                n = signalled[0]
-                told = True
-                interrupted_by = f"the {n} process was interrupted " \
-                    f"(exit {codes[n]})"
-                _signal_all(procs, signal.SIGTERM)
-                deadline = min(deadline, time.monotonic() + STOP_GRACE_S)
-            if all(c is not None for c in codes.values()):
-                break
-            if codes["vehicle"] == 0 and not told:
-                try:
-                    procs["groundstation"].wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    failure = ("the groundstation process did not stop after the vehicle "
-                               "ended the session")
-                    break
-                continue
-            if time.monotonic() > deadline:
-                if not told:
-                    failure = f"session exceeded {timeout_s:.0f} s"
-                break
-            if live is not None:
-                live.update(render(read_status(out / "status.json"), mode, duration_s))
-            time.sleep(0.05)
-    finally:
+    deadline = time.monotonic() + timeout_s
+    told = False
+    while True:
+        if stop.requested and not told:
+            told = True
+            interrupted_by = stop.reason
+            _signal_all(procs, stop.signum or signal.SIGTERM)
+            deadline = min(deadline, time.monotonic() + STOP_GRACE_S)
+        codes = {n: p.poll() for n, p in procs.items()}
+        signalled = [n for n, c in codes.items() if c in INTERRUPTED or (
+            told and c is not None and c < 0)]
+        failed = [n for n, c in codes.items() if c not in (None, 0) and n not in signalled]
+        if failed and not told:
+            n = failed[0]
+            return (f"the {n} process exited with status {codes[n]} "
+                    f"(see {out / (n + '.log')})"), interrupted_by
+        if signalled and not told:  # someone stopped one child: stop the session
+            n = signalled[0]
+            told = True
+            interrupted_by = f"the {n} process was interrupted (exit {codes[n]})"
+            _signal_all(procs, signal.SIGTERM)
+            deadline = min(deadline, time.monotonic() + STOP_GRACE_S)
+        if all(c is not None for c in codes.values()):
+            return None, interrupted_by
+        if codes["vehicle"] == 0 and not told:
+            try:
+                procs["groundstation"].wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                return ("the groundstation process did not stop after the vehicle ended "
+                        "the session"), interrupted_by
+            continue
+        if time.monotonic() > deadline:
+            return (None if told else f"session exceeded {timeout_s:.0f} s"), interrupted_by
         if live is not None:
-            live.stop()
-        for p in procs.values():
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait(timeout=5)
-        for f in logs.values():
-            f.close()
-    if failure is not None:
-        raise SessionFailed(failure)
-    summary = _merge(out, mode)
-    if interrupted_by is not None:
-        summary["ended"] = "interrupted"
-        summary["interrupted_by"] = interrupted_by
-    with open(out / "summary.json", "w", encoding="utf-8") as f:
-        json.dump(summary, f, indent=2)
-        f.write("\n")
-    return summary
+            from groundstation.status_view import read_status, render
+
+            live.update(render(read_status(out / "status.json"), mode, duration_s))
+        time.sleep(0.05)
+
+
+def _end_children(procs: dict[str, subprocess.Popen]) -> None:
+    """Terminate (then kill) whatever child is still running."""
+    for p in procs.values():
+        if p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5)
 
 
 def _signal_all(procs: dict[str, subprocess.Popen], signum: int) -> None:
