@@ -152,3 +152,26 @@ def test_sweep_over_a_quadrotor_parameter(tmp_path):
     assert rows[0]["rms_xy_m"] != rows[1]["rms_xy_m"]  # the parameter reached the flight
     assert rows[0]["e2e_latency_p50_ms"] == pytest.approx(5.0)  # on-board processing
     assert (tmp_path / "runs.csv").exists() and (tmp_path / "sweep.png").exists()
+
+
+def test_the_session_flies_the_harness_loop_exactly_with_truth_in_the_loop(tmp_path):
+    """The composition — parts at their own rates on the scheduler, the on-board computer's
+    period after the sensors at each instant — against the library's plain loop written
+    apart (tools/quadrotor_harness.py): with the true state in the loops (no estimator, so no
+    random stream enters the control) the trajectories agree to the bit."""
+    import numpy as np
+
+    from firmware_sim.vehicle.ground_robot import circle
+    from tools.logs import load_csv
+    from tools.quadrotor_harness import HarnessConfig, run
+
+    log = run(HarnessConfig(estimator="truth"), 2.0, 1, robot=circle(1.0, 5.0))
+    inprocess(tmp_path, "session.duration_s=2", "quadrotor.ekf.estimator=truth",
+              "quadrotor.vision_processing_us=0", "session.truth_rate_hz=200").run()
+    t = load_csv(tmp_path / "truth.csv")
+    pos = np.stack([t["north_m"], t["east_m"], t["down_m"]], axis=1)
+    assert len(pos) == len(log.position_ned) == 401
+    assert np.allclose(t["t_s"], log.t_s, rtol=0, atol=1e-12)  # (µs / 1e6 vs k·dt·1e-6)
+    assert np.array_equal(pos, log.position_ned)
+    assert np.array_equal(np.stack([t["phi_rad"], t["theta_rad"], t["psi_rad"]], axis=1),
+                          log.euler)
