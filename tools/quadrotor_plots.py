@@ -22,6 +22,12 @@ LABELS = ("p_x (m)", "p_y (m)", "p_z (m)", "ṗ_x (m/s)", "ṗ_y (m/s)", "ṗ_z 
           "θ (°)", "ψ̃ (°)")
 
 
+def is_tracking_truth(path: Path) -> bool:
+    """Is this truth.csv a target-following session's (it logs the target)?"""
+    with open(path, encoding="ascii") as f:
+        return "target_north_m" in f.readline().split(",")
+
+
 def _save(fig, path: Path, out: list[Path]) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)

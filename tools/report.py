@@ -323,8 +323,11 @@ def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list
             con.print(t)
         if with_plots:
             from tools.flight_plots import flight_plots
+            from tools.quadrotor_plots import is_tracking_truth, quadrotor_plots
 
-            paths = flight_plots(dir_, sc.scenario.setpoint_m)
+            paths = quadrotor_plots(dir_, sc.quadrotor.converged_after_s) \
+                if is_tracking_truth(dir_ / "truth.csv") \
+                else flight_plots(dir_, sc.scenario.setpoint_m)
             for p in paths:
                 con.print(f"wrote {p}")
             return paths

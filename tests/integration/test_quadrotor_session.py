@@ -137,6 +137,12 @@ def test_report_plots_tracking_and_ekf_states(tmp_path, capsys):
     # the bands the plot draws are the filter's own: σ > 0, and the truth mostly within 3σ
     inside = np.abs(d["px_m_hat"] - d["px_m_true"]) <= 3 * d["px_m_sigma"]
     assert (d["px_m_sigma"] > 0).all() and inside.mean() >= 0.9
+    # a killed session (no summary.json): what its logs hold, and its plots
+    (tmp_path / "summary.json").unlink()
+    (tmp_path / "tracking.png").unlink()
+    assert sitl_main(["report", str(tmp_path), "--plots"]) == 0
+    assert "INCOMPLETE" in capsys.readouterr().out
+    assert (tmp_path / "tracking.png").exists()
 
 
 def test_sweep_over_a_quadrotor_parameter(tmp_path):
