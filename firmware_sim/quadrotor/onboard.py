@@ -100,6 +100,7 @@ class OnboardComputer:
         self._altimeter: list[AltimeterReading] = []
         self._vision: list[tuple[int, VisionMeasurement]] = []
         self._last_frame_us: int | None = None
+        self.last_height_m: float | None = None  # the altimeter's latest reading
         self.nis: dict[str, list[float]] = {"altimeter": [], "pixels": [], "heading": []}
         self.vision_paths: list[VisionPath] = []
         self.output: ControlOutput | None = None
@@ -151,6 +152,7 @@ class OnboardComputer:
         ekf = self.ekf
         for a in self._altimeter:
             self.nis["altimeter"].append(ekf.update_altimeter(a.height_m))
+            self.last_height_m = a.height_m
         self._altimeter = []
         ready = [(r, vm) for r, vm in self._vision if r <= t_us]
         self._vision = [(r, vm) for r, vm in self._vision if r > t_us]
@@ -161,6 +163,10 @@ class OnboardComputer:
             self.vision_alt.frame(vm.eps_s_px, dt)
             self._last_frame_us = vm.t_us
         return ready
+
+    def vision_fresh(self, t_us: int, within_us: int) -> bool:
+        """Did a camera measurement reach the filter within `within_us` before `t_us`?"""
+        return self._last_frame_us is not None and t_us - self._last_frame_us <= within_us
 
     def _control(self, t_us: int, rs: RobotState) -> ControlOutput:
         """The loops on the estimate (or the truth): §7 with the feed-forward of §7.6."""

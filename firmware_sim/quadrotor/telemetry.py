@@ -6,7 +6,10 @@ MAV_TYPE_QUADROTOR (armed, active, guided — the vehicle flies its target-relat
 ATTITUDE (the EKF's φ, θ and the relative heading ψ̃ as yaw — the seed's estimator has no
 absolute heading — with the gyro's body rates), LOCAL_POSITION_NED (the EKF's relative
 position p = vehicle − target and its velocity, in the vehicle-1 frame: north along the
-vehicle's heading) and SERVO_OUTPUT_RAW (δ ∈ [0, 1] as 1000–2000 µs on four outputs).
+vehicle's heading), SERVO_OUTPUT_RAW (δ ∈ [0, 1] as 1000–2000 µs on four outputs), and
+SYS_STATUS (gyro, accelerometer, the camera as vision_position — unhealthy when no measurement
+reached the filter for 0.5 s — and the control loops) with EXTENDED_SYS_STATE (in the air by
+the altimeter) at 1 Hz and on a change.
 Every message is built by `protocol.mavlink_mapping` and packed by pymavlink in the radio.
 """
 
@@ -18,10 +21,18 @@ from protocol import mavlink_mapping as mm
 from protocol.clock import ClockView
 from protocol.modem_traffic import MCU1_COMPID
 from protocol.scheduler import PRIO_CONTROL, TaskSpec
-from protocol.telemetry_records import Heartbeat, MotorOutputs
+from protocol.telemetry_records import ExtendedSysState, Heartbeat, MotorOutputs, SystemStatus
 
 TELEMETRY_PERIOD_US = 100_000
 BUDGET_US = 2000
+#: SYS_STATUS: the sensors and controls this vehicle has (all enabled in flight).
+PRESENT = mm.sensor_mask("3d_gyro", "3d_accel", "vision_position", "ahrs",
+                         "angular_rate_control", "attitude_stabilization", "yaw_position",
+                         "z_altitude_control", "xy_position_control", "motor_outputs")
+_VISION = mm.sensor_mask("vision_position", "xy_position_control", "yaw_position")
+#: The camera counts as healthy while a measurement reached the filter this recently.
+VISION_FRESH_US = 500_000
+AIRBORNE_M = 0.3  # the altimeter's reading above which the vehicle is in the air
 
 
 def delta_to_pwm_us(delta: float) -> int:
@@ -40,6 +51,7 @@ class QuadrotorTelemetry:
         self.clock = clock
         self.motors = motors
         self.tick = 0
+        self._sent: tuple[int, str] | None = None
 
     def task_table(self) -> list[TaskSpec]:
         return [TaskSpec("telemetry", self, TELEMETRY_PERIOD_US,
@@ -67,3 +79,23 @@ class QuadrotorTelemetry:
         if k % every["HEARTBEAT"] == 0:
             hb = Heartbeat("quadrotor", armed=True, state="active", flight_mode="guided")
             send(t_us, MCU1_COMPID, mm.heartbeat_to_msg(hb))
+        for rec in self.health(t_us, k % every["SYS_STATUS"] == 0):
+            send(t_us, MCU1_COMPID, mm.record_to_msg(rec))
+
+    def health(self, t_us: int, every_second: bool) -> list[object]:
+        """SYS_STATUS and EXTENDED_SYS_STATE: at the 1 Hz tick, or when the camera's health
+        or the landed state changed (as the octorotor's `firmware_sim.health`)."""
+        c = self.computer
+        health = PRESENT if c.vision_fresh(t_us, VISION_FRESH_US) else PRESENT & ~_VISION
+        h = c.last_height_m
+        landed = "undefined" if h is None else "in_air" if h > AIRBORNE_M else "on_ground"
+        if not every_second and (health, landed) == self._sent:
+            return []
+        self._sent = (health, landed)
+        ln = self.radio.link_health()
+        lost, received = ln.lost_frames, ln.received_frames
+        return [SystemStatus(sensors_present=PRESENT, sensors_enabled=PRESENT,
+                             sensors_health=health,
+                             drop_rate_comm=lost / (lost + received) if lost + received else 0.0,
+                             errors_comm=ln.bad_frames),
+                ExtendedSysState(landed)]

@@ -63,14 +63,19 @@ def test_telemetry_is_a_quadrotors_and_param_set_retunes_a_pid(tmp_path):
     s.sched.at(t_set, s.vehicle.radio_receive, t_set, _param_set("X_KP", 1.5))
     summary = s.run()
     assert s.vehicle.computer.ctrl.x.g.kp == pytest.approx(1.5)
-    heartbeats, values = [], []
+    heartbeats, values, kinds, landed = [], [], set(), []
     for _stamp, msg in TlogReader(tmp_path / "modem.tlog"):
+        kinds.add(msg.get_type())
         if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == VEHICLE_SYSID:
             heartbeats.append(msg.type)
         if msg.get_type() == "PARAM_VALUE":
             values.append((msg.param_id, msg.param_value))
+        if msg.get_type() == "EXTENDED_SYS_STATE":
+            landed.append(msg.landed_state)
     assert heartbeats and set(heartbeats) == {mavlink2.MAV_TYPE_QUADROTOR}
     assert values == [("X_KP", pytest.approx(1.5))]
+    assert {"ATTITUDE", "LOCAL_POSITION_NED", "SERVO_OUTPUT_RAW", "SYS_STATUS"} <= kinds
+    assert landed and set(landed) == {mavlink2.MAV_LANDED_STATE_IN_AIR}
     ev = [e for e in summary["events"] if e["action"] == "param_set"]
     assert len(ev) == 1 and ev[0]["time_s"] >= 1.0
     # the rest of the truth: the target's columns, 100 Hz
