@@ -63,6 +63,7 @@ class Octorotor:
     """The aircraft, its two microcontrollers, its sensors and radio (module docstring)."""
 
     kind = "octorotor"
+    truth_port = True  # HIL_STATE_QUATERNION on a port of its own (session_probe)
 
     def __init__(self, cfg: VehicleConfig, sched: Scheduler, out_dir: Path | None,
                  frame_sink: Callable[..., None] | None = None,

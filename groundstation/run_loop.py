@@ -244,6 +244,13 @@ def run_station(calib: StereoCalibration | None, params: VisionParams,
             for rec in items:
                 if isinstance(rec, Tick):  # lockstep: the vehicle says "it is t_us now"
                     if lockstep:
+                        if station.vision.frames == 0:
+                            # A vehicle that sends no frames (seed 002's quadrotor processes
+                            # its camera on board): its TICKs are the only times there are,
+                            # so what the GCS sent rides with the next one.
+                            for d in pending_gcs:
+                                station.gcs_input(rec.t_us, d, rec.t_us)
+                            pending_gcs = []
                         station.uplink.advance(rec.t_us)
                         feed.done(rec.seq, send_released(), station.uplink.next_release_us())
                     continue

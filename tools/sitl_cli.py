@@ -146,6 +146,11 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ArgumentError(f"--out: {out} exists and is not a directory")
+    if args.truth:
+        from firmware_sim.kinds import vehicle_kind
+
+        if not vehicle_kind(cfg.vehicle.kind).truth_port:
+            raise ArgumentError(f"--truth: a {cfg.vehicle.kind} has no simulator-truth port")
     if args.mode != "inprocess":  # the children open these: refuse a bad one first
         from protocol.transports import probe_transport
 

@@ -50,6 +50,7 @@ class QuadrotorVehicle:
     """The quadrotor, its sensors, on-board computer and radio (module docstring)."""
 
     kind = "quadrotor"
+    truth_port = False  # the simulator-truth port is the octorotor's (its paper frame)
     position_source = "down_camera"
     rig = None  # no camera rig streams frames to the ground
     # The ground station follows the session on the video stream all the same (lockstep

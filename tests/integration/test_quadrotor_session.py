@@ -48,6 +48,10 @@ def test_the_config_selects_the_quadrotor_and_refuses_a_bad_key(tmp_path, capsys
     rc = sitl_main(["run", "--config", CONFIG, "--out", str(out),
                     "--set", "session.position_source=stereo"])
     assert rc == 2 and "position_source" in capsys.readouterr().err
+    rc = sitl_main(["run", "--config", CONFIG, "--out", str(out), "--mode", "lockstep",
+                    "--truth", "udpout:127.0.0.1:14999"])
+    assert rc == 2 and "--truth" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def _param_set(name: str, value: float) -> bytes:
@@ -186,3 +190,53 @@ def test_the_session_flies_the_harness_loop_exactly_with_truth_in_the_loop(tmp_p
     assert np.array_equal(pos, log.position_ned)
     assert np.array_equal(np.stack([t["phi_rad"], t["theta_rad"], t["psi_rad"]], axis=1),
                           log.euler)
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_a_gcs_on_the_station_sees_a_quadrotor_and_tunes_its_pid(tmp_path, mode):
+    """pymavlink's mavutil as a GCS on the ground station's router port: the vehicle's
+    HEARTBEAT is a quadrotor's, its 18 PID gains are listed, a PARAM_SET is echoed and is an
+    event of the session (in lockstep it rides up with the vehicle's next TICK)."""
+    import socket
+    import threading
+    import time
+
+    from pymavlink import mavutil
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sk:
+        sk.bind(("127.0.0.1", 0))
+        port = sk.getsockname()[1]
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=250,
+                                     source_component=190)
+    result: dict = {}
+    dur = "30" if mode == "lockstep" else "12"
+    th = threading.Thread(target=lambda: result.update(summary=run_two_process(
+        mode, tmp_path, CONFIG, [f"session.duration_s={dur}"],
+        gcs=f"udpout:127.0.0.1:{port}", timeout_s=120)), daemon=True)
+    th.start()
+
+    def recv(kind: str, cond=lambda m: True, timeout_s: float = 20.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            m = gcs.recv_match(type=kind, blocking=True, timeout=0.5)
+            if m is not None and cond(m):
+                return m
+        return None
+
+    try:
+        hb = recv("HEARTBEAT", lambda m: m.get_srcSystem() == VEHICLE_SYSID)
+        assert hb is not None and hb.type == mavutil.mavlink.MAV_TYPE_QUADROTOR
+        gcs.mav.param_request_list_send(VEHICLE_SYSID, MCU1_COMPID)
+        first = recv("PARAM_VALUE")
+        assert first is not None and first.param_count == 18
+        gcs.mav.param_set_send(VEHICLE_SYSID, MCU1_COMPID, b"Y_KD", 2.0,
+                               mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        echo = recv("PARAM_VALUE", lambda m: m.param_id == "Y_KD" and m.param_value == 2.0)
+        assert echo is not None
+    finally:
+        th.join(timeout=150)
+        gcs.close()
+    s = result["summary"]
+    ev = [e for e in s["events"] if e["action"] == "param_set"]
+    assert ev and ev[0]["detail"]["Y_KD"] == pytest.approx(2.0)
+    assert s["tracking"]["rms_horizontal_m"] <= 0.3
