@@ -34,7 +34,7 @@ from firmware_sim.quadrotor.config import QuadrotorConfig
 from firmware_sim.vehicle.airframe import PlantParams
 from firmware_sim.vehicle.camera_rig import MAX_CAMERAS, PAPER_STEREO, CameraSpec
 from firmware_sim.vehicle.imu import ImuParams
-from firmware_sim.vehicle.params import RotorParams, VehicleParams
+from firmware_sim.vehicle.params import KIND_POSITION_SOURCES, RotorParams, VehicleParams
 from firmware_sim.vehicle.pilot import PilotParams
 from protocol.config import (
     GROUND_STATION_SECTIONS,
@@ -154,10 +154,11 @@ class VehicleConfig:
     quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
 
     def __post_init__(self) -> None:
-        quad = self.vehicle.kind == "quadrotor"
-        if quad != (self.session.position_source == "down_camera"):
-            raise ValueError("session.position_source must be \"down_camera\" exactly when "
-                             "vehicle.kind = \"quadrotor\" (its camera is processed on board)")
+        sources = KIND_POSITION_SOURCES[self.vehicle.kind]
+        if self.session.position_source not in sources:
+            raise ValueError(f"session.position_source must be one of {sources} for "
+                             f"vehicle.kind = \"{self.vehicle.kind}\", not "
+                             f"{self.session.position_source!r}")
         n = len(self.cameras)
         if n > MAX_CAMERAS:
             raise ValueError(f"cameras must be at most {MAX_CAMERAS} (one-byte ids), not {n}")
