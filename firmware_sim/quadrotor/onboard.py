@@ -39,6 +39,7 @@ from protocol.clock import ClockView
 from protocol.frames import wrap_pi
 from protocol.records import ImuSample
 from protocol.scheduler import PRIO_CONTROL, TaskSpec
+from protocol.stats import FoldingFloats, FoldingRows
 
 #: Host time (µs) one period may take on a wall clock (a pixel update is ~0.1 ms, a period
 #: with every update ~0.5 ms on the reference machine).
@@ -49,6 +50,12 @@ _GAIN_MAX = 1000.0
 
 #: (exposure, ready for the EKF, folded in at the period starting, command written) in µs.
 VisionPath = tuple[int, int, int, int]
+
+
+def vision_path_series(rows: np.ndarray) -> list[np.ndarray]:
+    """What folding keeps of the camera → command rows: the 3 stage durations and the
+    total, µs (`firmware_sim.quadrotor.report.QUAD_STAGES`)."""
+    return [*(rows[:, i + 1] - rows[:, i] for i in range(3)), rows[:, 3] - rows[:, 0]]
 TrueState = tuple[np.ndarray, tuple[float, float, float]]
 
 
@@ -101,8 +108,9 @@ class OnboardComputer:
         self._vision: list[tuple[int, VisionMeasurement]] = []
         self._last_frame_us: int | None = None
         self.last_height_m: float | None = None  # the altimeter's latest reading
-        self.nis: dict[str, list[float]] = {"altimeter": [], "pixels": [], "heading": []}
-        self.vision_paths: list[VisionPath] = []
+        # Bounded in long sessions: the oldest entries fold into statistics (protocol.stats).
+        self.nis = {k: FoldingFloats() for k in ("altimeter", "pixels", "heading")}
+        self.vision_paths = FoldingRows(vision_path_series)
         self.output: ControlOutput | None = None
         self.periods = 0
 
@@ -145,7 +153,8 @@ class OnboardComputer:
         self.set_motors(self.output.delta)
         self.periods += 1
         end = self.now_us()
-        self.vision_paths += [(vm.t_us, ready, t_us, end) for ready, vm in folded]
+        for ready, vm in folded:
+            self.vision_paths.append((vm.t_us, ready, t_us, end))
 
     def _measurements(self, t_us: int) -> list[tuple[int, VisionMeasurement]]:
         """Algorithm 2, lines 9–13: every reading that has reached the computer."""

@@ -16,10 +16,12 @@ from typing import Any
 import numpy as np
 
 from firmware_sim.ingress_report import ingress_block
+from firmware_sim.quadrotor.onboard import vision_path_series
 from firmware_sim.summary import radio_blocks
 from firmware_sim.timing_report import dist, records_rate_hz
 from protocol.rejections import merged
 from protocol.scheduler import Scheduler
+from protocol.stats import FoldingFloats, FoldingRows, dist_from_hist
 
 #: The camera → command path's stages (timing.json `end_to_end_ms.stages`, in order).
 QUAD_STAGES = ("image_processing", "wait_for_control_period", "period_execution")
@@ -27,8 +29,9 @@ PATH = "camera exposure → motor commands (on board)"
 RATE_TASKS = ("physics", "imu", "altimeter", "camera", "control_loop", "telemetry")
 
 
-def _nis(values: list[float]) -> float | None:
-    return float(np.mean(values)) if values else None
+def _nis(values: FoldingFloats) -> float | None:
+    f = values.figures()
+    return f["mean"] if f["n"] else None
 
 
 def summary_blocks(vehicle: Any, sched: Scheduler) -> dict:
@@ -50,7 +53,7 @@ def summary_blocks(vehicle: Any, sched: Scheduler) -> dict:
         "tracking": probe.figures(),
         "ekf": {**probe.ekf_figures(),
                 "nis_mean": {k: _nis(v) for k, v in c.nis.items()},
-                "updates": {k: len(v) for k, v in c.nis.items()}},
+                "updates": {k: v.figures()["n"] for k, v in c.nis.items()}},
         "rates_hz": {name: rate(name) for name in RATE_TASKS},
         "counters": {"camera_frames": vehicle.camera.frames,
                      "target_not_in_view": vehicle.camera.not_in_view,
@@ -67,19 +70,29 @@ def summary_blocks(vehicle: Any, sched: Scheduler) -> dict:
 
 
 def _paths(vehicle: Any) -> np.ndarray:
+    """The raw (unfolded) camera → command rows."""
     return np.asarray(vehicle.computer.vision_paths, dtype=np.int64).reshape(-1, 4)
+
+
+def end_to_end(paths: FoldingRows) -> dict:
+    """timing.json's `end_to_end_ms`: per stage and in total, from every row (folded or raw)."""
+    if paths.folded is not None:
+        hs = paths.histograms()
+        return {"path": PATH, "total": dist_from_hist(hs[3], 1e-3),
+                "stages": {n: dist_from_hist(h, 1e-3)
+                           for n, h in zip(QUAD_STAGES, hs[:3], strict=True)}}
+    a = np.asarray(paths, dtype=np.int64).reshape(-1, 4)
+    series = vision_path_series(a)
+    return {"path": PATH, "total": dist(series[3] * 1e-3),
+            "stages": {n: dist(v * 1e-3) for n, v in zip(QUAD_STAGES, series[:3],
+                                                           strict=True)} if len(a) else {}}
 
 
 def timing_blocks(vehicle: Any, tasks: dict) -> dict:
     """timing.json's camera → command path and the on-board computer's clock."""
-    a = _paths(vehicle)
-    ms = 1e-3
-    stages = {name: dist(np.diff(a, axis=1)[:, i] * ms) for i, name in enumerate(QUAD_STAGES)} \
-        if len(a) else {}
     view = vehicle.board_clock
     t = tasks.get("control_loop", {})
-    return {"end_to_end_ms": {"path": PATH, "stages": stages,
-                              "total": dist((a[:, 3] - a[:, 0]) * ms if len(a) else [])},
+    return {"end_to_end_ms": end_to_end(vehicle.computer.vision_paths),
             "computers": {"onboard": {"configured_offset_us": view.offset_us,
                                       "configured_drift_ppm": view.drift_ppm,
                                       "measured_drift_ppm": t.get("rate_error_ppm"),
