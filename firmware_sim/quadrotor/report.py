@@ -62,7 +62,6 @@ def summary_blocks(vehicle: Any, sched: Scheduler) -> dict:
                      "uplink_messages": dict(radio.uplink_counts),
                      "uplink_internal_errors": radio.internal_errors},
         "events": vehicle.events.to_json(),
-        "armed_at_end": True,
         "rejected": dict(sorted(merged(ledgers).items())),
         "ingress": ingress_block(ledgers), "signing": radio.signing,
         **radio_blocks(vehicle),
