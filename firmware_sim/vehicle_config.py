@@ -159,6 +159,10 @@ class VehicleConfig:
             raise ValueError(f"session.position_source must be one of {sources} for "
                              f"vehicle.kind = \"{self.vehicle.kind}\", not "
                              f"{self.session.position_source!r}")
+        if self.session.position_source == "down_camera" and self.camera.video == "on":
+            raise ValueError("camera.video must be \"off\" with session.position_source = "
+                             "\"down_camera\": that camera is processed on board, it streams "
+                             "no frames")
         n = len(self.cameras)
         if n > MAX_CAMERAS:
             raise ValueError(f"cameras must be at most {MAX_CAMERAS} (one-byte ids), not {n}")

@@ -41,10 +41,11 @@ def _rows(v: Octorotor) -> dict[str, tuple[int | None, int, str]]:
 
 # -- kinds ------------------------------------------------------------------------------------
 def test_an_unknown_kind_is_refused_naming_the_known_ones() -> None:
-    with pytest.raises(ValueError, match=r"vehicle\.kind must be one of \['octorotor'\], "
-                                         r"not 'hexarotor'"):
+    with pytest.raises(ValueError, match=r"vehicle\.kind must be one of \['octorotor', "
+                                         r"'quadrotor'\], not 'hexarotor'"):
         vehicle_kind("hexarotor")
-    assert vehicle_kind("octorotor") is Octorotor and sorted(KINDS) == ["octorotor"]
+    assert vehicle_kind("octorotor") is Octorotor
+    assert sorted(KINDS) == ["octorotor", "quadrotor"]  # seed 002's: firmware_sim/quadrotor
     with pytest.raises(ValueError, match="kind must be one of"):
         VehicleParams(kind="hexarotor")
 

@@ -48,6 +48,8 @@ def test_the_config_selects_the_quadrotor_and_refuses_a_bad_key(tmp_path, capsys
     rc = sitl_main(["run", "--config", CONFIG, "--out", str(out),
                     "--set", "session.position_source=stereo"])
     assert rc == 2 and "position_source" in capsys.readouterr().err
+    rc = sitl_main(["run", "--config", CONFIG, "--out", str(out), "--set", "camera.video=on"])
+    assert rc == 2 and "camera.video" in capsys.readouterr().err
     rc = sitl_main(["run", "--config", CONFIG, "--out", str(out), "--mode", "lockstep",
                     "--truth", "udpout:127.0.0.1:14999"])
     assert rc == 2 and "--truth" in capsys.readouterr().err
