@@ -129,6 +129,10 @@ class QuadrotorConfig:
     camera: DownCameraParams = field(default_factory=DownCameraParams)
     # On-board image processing: exposure → measurement ready for the EKF (µs).
     vision_processing_us: int = 5000
+    # true: the camera renders the patch and measures it with OpenCV (`image_camera`); false:
+    # the seed's pixel model plus the camera's noise figures (which the EKF assumes in both).
+    camera_images: bool = False
+    image_noise_grey: float = 2.0  # σ of the rendered image's per-pixel noise (0–255)
     target: TargetParams = field(default_factory=TargetParams)
     # summary.json's tracking figures count from here (the start's transient excluded).
     converged_after_s: float = 5.0
@@ -145,6 +149,8 @@ class QuadrotorConfig:
             raise ValueError("vision_processing_us must be ≥ 0")
         if self.converged_after_s < 0:
             raise ValueError("converged_after_s must be ≥ 0")
+        if not 0 <= self.image_noise_grey < 100:
+            raise ValueError("image_noise_grey must be in [0, 100)")
 
     def params(self) -> QuadrotorParams:
         return AIRFRAMES[self.airframe]()

@@ -28,6 +28,7 @@ from firmware_sim.mcu2.link_monitor import LinkMonitor
 from firmware_sim.mcu2.radio import Radio, Uplink
 from firmware_sim.parts import bind, task_table
 from firmware_sim.parts.plant import physics_period_us, physics_task
+from firmware_sim.quadrotor.image_camera import ImageDownCamera, ImageNoise
 from firmware_sim.quadrotor.onboard import OnboardComputer
 from firmware_sim.quadrotor.parts import AltimeterPart, DownCameraPart, GroundRobot, ImuPart
 from firmware_sim.quadrotor.probe import QuadrotorProbe, true_relative_state
@@ -129,9 +130,11 @@ class QuadrotorVehicle:
         self.altimeter = AltimeterPart(
             UltrasonicAltimeter(qc.altimeter, child_rng(seed, "altimeter")), self.plant,
             c.on_altimeter)
+        patch, rng = TargetPatch(qc.target.patch_side_m), child_rng(seed, "camera")
+        camera = ImageDownCamera(qc.camera, patch, rng, ImageNoise(qc.image_noise_grey)) \
+            if qc.camera_images else DownCamera(qc.camera, patch, rng)
         self.camera = DownCameraPart(
-            DownCamera(qc.camera, TargetPatch(qc.target.patch_side_m),
-                       child_rng(seed, "camera")),
+            camera,  # type: ignore[arg-type]
             self.plant, self.robot, self.sched, qc.vision_processing_us, c.on_vision,
             self.probe.on_exposure)
 

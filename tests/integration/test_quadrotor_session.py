@@ -242,3 +242,12 @@ def test_a_gcs_on_the_station_sees_a_quadrotor_and_tunes_its_pid(tmp_path, mode)
     ev = [e for e in s["events"] if e["action"] == "param_set"]
     assert ev and ev[0]["detail"]["Y_KD"] == pytest.approx(2.0)
     assert s["tracking"]["rms_horizontal_m"] <= 0.3
+
+
+def test_circle_tracking_on_rendered_images_is_within_0_3_m():
+    """`quadrotor.camera_images = true`: each frame rendered and measured with OpenCV on
+    board (firmware_sim/quadrotor/image_camera.py) — the same bound, EKF in the loop."""
+    summary = inprocess(None, "session.duration_s=10", "quadrotor.camera_images=true").run()
+    assert summary["tracking"]["rms_horizontal_m"] <= 0.3
+    assert summary["ekf"]["updates"]["pixels"] == summary["counters"]["camera_frames"] - 1
+    assert summary["counters"]["target_not_in_view"] == 0
