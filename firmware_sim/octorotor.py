@@ -63,6 +63,7 @@ class Octorotor:
     """The aircraft, its two microcontrollers, its sensors and radio (module docstring)."""
 
     kind = "octorotor"
+    truth_port = True  # HIL_STATE_QUATERNION on a port of its own (session_probe)
 
     def __init__(self, cfg: VehicleConfig, sched: Scheduler, out_dir: Path | None,
                  frame_sink: Callable[..., None] | None = None,
@@ -186,6 +187,12 @@ class Octorotor:
 
     # -- the session's side ----------------------------------------------------------------
     @property
+    def station_on_video(self) -> bool:
+        """Does a ground station follow this vehicle on the video stream? Only when the
+        cameras' frames travel it."""
+        return self.cfg.video_streams
+
+    @property
     def rig(self) -> CameraRig | None:
         return self.cameras.rig if self.cameras is not None else None
 
@@ -211,6 +218,30 @@ class Octorotor:
         text = f"FS {ev.cause}: {ev.action}"[:50]
         compid = MCU1_COMPID if ev.source == "mcu1" else MCU2_COMPID
         self.radio.send(ev.t_us, compid, mm.status_text_to_msg(StatusText("warning", text)))
+
+    # -- what the session's files say of it -------------------------------------------------
+    def summary_blocks(self, sched: Scheduler) -> dict:
+        """summary.json's octorotor blocks (`firmware_sim.summary.octorotor_blocks`)."""
+        from firmware_sim.summary import octorotor_blocks
+
+        return octorotor_blocks(self.cfg, self, sched)
+
+    def triggered_period_us(self) -> int:
+        """The nominal period of the triggered tasks (the ground PC's vision: a frame's)."""
+        cfg = self.cfg
+        return cfg.camera.period_us if self.position_source == "stereo" \
+            else cfg.ideal_sensor.period_us
+
+    def timing_blocks(self, tasks: dict) -> dict:
+        """timing.json's end-to-end path (exposure → PWM on M5–M8) and the MCUs' clocks."""
+        from firmware_sim.timing_report import octorotor_timing_blocks
+
+        return octorotor_timing_blocks(self, tasks)
+
+    def timing_arrays(self) -> dict:
+        from firmware_sim.timing_report import octorotor_timing_arrays
+
+        return octorotor_timing_arrays(self)
 
     def flush_logs(self) -> None:
         """Hand every log's buffered records to the OS (truth.csv, fixes.csv, modem.tlog)."""

@@ -30,10 +30,11 @@ from firmware_sim.config import (
     Mcu2Params,
 )
 from firmware_sim.faults import FaultParams
+from firmware_sim.quadrotor.config import QuadrotorConfig
 from firmware_sim.vehicle.airframe import PlantParams
 from firmware_sim.vehicle.camera_rig import MAX_CAMERAS, PAPER_STEREO, CameraSpec
 from firmware_sim.vehicle.imu import ImuParams
-from firmware_sim.vehicle.params import RotorParams, VehicleParams
+from firmware_sim.vehicle.params import KIND_POSITION_SOURCES, RotorParams, VehicleParams
 from firmware_sim.vehicle.pilot import PilotParams
 from protocol.config import (
     GROUND_STATION_SECTIONS,
@@ -46,7 +47,7 @@ from protocol.config_aliases import expand_aliases
 from protocol.link import LinkConfig, default_modem
 from protocol.plausibility import PlausibilityLimits
 
-POSITION_SOURCES = ("stereo", "ideal")
+POSITION_SOURCES = ("stereo", "ideal", "down_camera")
 ALTITUDE_MODES = ("vision", "manual")
 
 
@@ -60,6 +61,7 @@ class SessionParams:
     truth_rate_hz: float = 100.0
     # "stereo" = rendered stereo pairs through the ground station's vision pipeline;
     # "ideal" = truth + Gaussian noise: an IDEAL POSITION SENSOR standing in for vision.
+    # "down_camera" = seed 002's quadrotor: its downward camera, processed on board.
     position_source: str = "stereo"
     settle_window_s: float = 10.0
     settle_tolerance_m: float = 0.05
@@ -148,8 +150,19 @@ class VehicleConfig:
     faults: FaultParams = field(default_factory=FaultParams)
     # What an ingress may act on (protocol/plausibility.py).
     plausibility: PlausibilityLimits = field(default_factory=PlausibilityLimits)
+    # Seed 002's quadrotor (`vehicle.kind = "quadrotor"`): airframe, sensors, target, EKF, PID.
+    quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
 
     def __post_init__(self) -> None:
+        sources = KIND_POSITION_SOURCES[self.vehicle.kind]
+        if self.session.position_source not in sources:
+            raise ValueError(f"session.position_source must be one of {sources} for "
+                             f"vehicle.kind = \"{self.vehicle.kind}\", not "
+                             f"{self.session.position_source!r}")
+        if self.session.position_source == "down_camera" and self.camera.video == "on":
+            raise ValueError("camera.video must be \"off\" with session.position_source = "
+                             "\"down_camera\": that camera is processed on board, it streams "
+                             "no frames")
         n = len(self.cameras)
         if n > MAX_CAMERAS:
             raise ValueError(f"cameras must be at most {MAX_CAMERAS} (one-byte ids), not {n}")
