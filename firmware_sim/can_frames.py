@@ -161,3 +161,19 @@ class CanInbox:
         """Count a refused frame (e.g. ``wrong_target``: a record for the other computer)."""
         self.rejected += 1
         self.causes[cause] = self.causes.get(cause, 0) + 1
+
+
+class CanNode:
+    """A computer on the bus: its `can_inbox` and the refusal counts the summary reads."""
+
+    can_inbox: CanInbox
+
+    @property
+    def can_rejected(self) -> int:
+        """CAN frames this computer refused."""
+        return self.can_inbox.rejected
+
+    @property
+    def can_causes(self) -> dict[str, int]:
+        """Refused CAN frames by cause."""
+        return self.can_inbox.causes

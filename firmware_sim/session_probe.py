@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from firmware_sim.csv_log import CsvLog
 from firmware_sim.vehicle.dynamics import Aircraft
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol import mavlink_mapping as mm
@@ -66,9 +67,7 @@ class TruthLog:
 
     def __init__(self, path: Path | None, flush_every_us: int = 100_000,
                  hover: HoverAccumulator | None = None) -> None:
-        self.f = open(path, "w", encoding="ascii", newline="") if path else None
-        if self.f:
-            self.f.write(",".join(TRUTH_COLUMNS) + "\n")
+        self.log = CsvLog(path, TRUTH_COLUMNS)
         self.flush_every_us = flush_every_us
         self._last_flush = 0
         self.hover = hover
@@ -80,9 +79,9 @@ class TruthLog:
         self.rows += 1
         if self.hover is not None:
             self.hover.add(t_us / 1e6, plant.pos, th, ph)
-        if self.f:
-            self.f.write(",".join(repr(float(v)) for v in vals) + ","
-                         + ",".join(str(p) for p in plant.pwm) + "\n")
+        if self.log.f:
+            self.log.line(",".join(repr(float(v)) for v in vals) + ","
+                          + ",".join(str(p) for p in plant.pwm))
             if t_us - self._last_flush >= self.flush_every_us:
                 self.flush()
                 self._last_flush = t_us
@@ -90,13 +89,10 @@ class TruthLog:
     def flush(self) -> None:
         """Hand the buffered rows to the OS (no fsync: a killed process loses nothing
         the OS has; see docs/durable_logs.md)."""
-        if self.f:
-            self.f.flush()
+        self.log.flush()
 
     def close(self) -> None:
-        if self.f:
-            self.f.close()
-            self.f = None
+        self.log.close()
 
 
 class SessionProbe:

@@ -50,7 +50,7 @@ from protocol.records import (
 )
 
 
-class Mcu1:
+class Mcu1(can_frames.CanNode):
     """Attitude and altitude controller fed by the IMU; drives M1..M4."""
 
     def __init__(self, params: Mcu1Params, gains: ControlGains, vehicle: VehicleParams,
@@ -149,16 +149,6 @@ class Mcu1:
         """Ground alignment before the flight on IMU samples taken at rest (attitude, gyro
         bias: `AttitudeEstimator.align`)."""
         self.estimator.align(samples)
-
-    @property
-    def can_rejected(self) -> int:
-        """CAN frames this computer refused."""
-        return self.can_inbox.rejected
-
-    @property
-    def can_causes(self) -> dict[str, int]:
-        """Refused CAN frames by cause."""
-        return self.can_inbox.causes
 
     def on_can(self, now_us: int, msg: can.Message) -> None:
         """CAN receive from MCU2: lateral forces, altitude and acceleration estimates."""

@@ -45,7 +45,7 @@ from protocol.records import (
 from protocol.telemetry_records import LocalPosition
 
 
-class Mcu2:
+class Mcu2(can_frames.CanNode):
     """Lateral position controller fed by position fixes; drives M5..M8."""
 
     def __init__(self, params: Mcu2Params, gains: ControlGains, vehicle: VehicleParams,
@@ -104,16 +104,6 @@ class Mcu2:
         any fix."""
         e = self.last_estimate
         return None if e is None else LocalPosition(t_us, e.position, e.velocity)
-
-    @property
-    def can_rejected(self) -> int:
-        """CAN frames this computer refused."""
-        return self.can_inbox.rejected
-
-    @property
-    def can_causes(self) -> dict[str, int]:
-        """Refused CAN frames by cause."""
-        return self.can_inbox.causes
 
     def on_can(self, now_us: int, msg: can.Message) -> None:
         """CAN receive from MCU1: its attitude (for the yaw rotation)."""

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from firmware_sim.csv_log import CsvLog
 from firmware_sim.estimation.quadrotor_ekf import QuadrotorEKF
 from firmware_sim.quadrotor.parts import GroundRobot
 from firmware_sim.session_probe import LOG_FLUSH_PERIOD_US
@@ -51,28 +52,6 @@ def true_relative_state(position_ned: tuple[float, ...], velocity_ned: tuple[flo
                      wrap_pi(psi - robot.heading_rad)])
 
 
-class _Csv:
-    """A CSV log handed to the OS every 100 ms of session time."""
-
-    def __init__(self, path: Path | None, columns: list[str]) -> None:
-        self.f = open(path, "w", encoding="ascii", newline="") if path else None
-        if self.f:
-            self.f.write(",".join(columns) + "\n")
-
-    def row(self, values: list[float]) -> None:
-        if self.f:
-            self.f.write(",".join(repr(float(v)) for v in values) + "\n")
-
-    def flush(self) -> None:
-        if self.f:
-            self.f.flush()
-
-    def close(self) -> None:
-        if self.f:
-            self.f.close()
-            self.f = None
-
-
 class QuadrotorProbe:
     """Truth, scoring and logs of one quadrotor flight (module docstring)."""
 
@@ -85,8 +64,8 @@ class QuadrotorProbe:
         self.converged_after_us = int(round(converged_after_s * 1e6))
         self.setpoint_down_m = setpoint_down_m
         self._flush_others = flush_others
-        self.truth = _Csv(out_dir / "truth.csv" if out_dir else None, QUAD_TRUTH_COLUMNS)
-        self.ekf_csv = _Csv(out_dir / "ekf.csv" if out_dir else None, EKF_COLUMNS)
+        self.truth = CsvLog(out_dir / "truth.csv" if out_dir else None, QUAD_TRUTH_COLUMNS)
+        self.ekf_csv = CsvLog(out_dir / "ekf.csv" if out_dir else None, EKF_COLUMNS)
         # The on-board estimator, observed (set by the vehicle; None: not running).
         self.ekf: QuadrotorEKF | None = None
         self.rows = 0
