@@ -167,3 +167,23 @@ def zup_rotation_to_ned(R: np.ndarray) -> np.ndarray:
     """A body → world rotation between z-up frames (paper / RotorPy: x fwd, y left, z up) as the
     same rotation between FRD and NED: D R D with D = diag(1, −1, −1). Its own inverse."""
     return PAPER_TO_NED @ np.asarray(R, dtype=float) @ PAPER_TO_NED
+
+
+def R_to_quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Rotation matrix → unit quaternion (w, x, y, z), w ≥ 0 (through the Z–Y–X angles)."""
+    q = euler_zyx_to_quat(*R_to_euler_zyx(np.asarray(R, dtype=float)))
+    return q if q[0] >= 0 else (-q[0], -q[1], -q[2], -q[3])
+
+
+def camera_motion_to_body_pose(R_c0c1: np.ndarray, p_c0: np.ndarray, R_BC: np.ndarray,
+                               p0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Seed 003 §6.1's camera motion → the body's pose in the pad frame P.
+
+    (R_c0c1, p_c0): the current camera relative to the reference camera (the reference image
+    was taken with the body at p0, level and aligned with P: R_PB0 = I), p_c0 in the reference
+    camera's axes; R_BC: camera axes in body coordinates (columns); camera at the body origin.
+    Then R_PC0 = R_BC, so R_PB = R_BC R_c0c1 R_BCᵀ and p = p0 + R_BC p_c0.
+    """
+    Rbc = np.asarray(R_BC, dtype=float)
+    return (Rbc @ np.asarray(R_c0c1, float) @ Rbc.T,
+            np.asarray(p0, float) + Rbc @ np.asarray(p_c0, float))

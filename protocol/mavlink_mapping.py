@@ -38,7 +38,9 @@ from protocol.frames import (
     paper_euler_to_mavlink,
     paper_to_ned,
     quat_to_euler_zyx,
+    quat_to_R,
 )
+from protocol.landing_fix import PadFix, PadVelocity
 from protocol.records import AttitudeEstimate, ImuSample, PositionMeasurement, TargetSighting
 from protocol.telemetry_records import (
     CommandAck,
@@ -319,6 +321,77 @@ def msg_to_target_sighting(msg: Message, source: str = "stereo") -> TargetSighti
         size_y_rad=float(msg.size_y),
         source=source,
     )
+
+
+# ------------------------------------------------------------------------------------------
+# LANDING_TARGET + VISION_SPEED_ESTIMATE for seed 003's pad (uplink: ground station → vehicle)
+
+#: LANDING_TARGET.target_num of the seed-003 landing pad (the stereo target is 0).
+PAD_TARGET_NUM = 1
+
+
+def pad_fix_to_msg(fix: PadFix) -> mavlink2.MAVLink_landing_target_message:
+    """PadFix → LANDING_TARGET (``time_usec`` = exposure, MAV_FRAME_BODY_FRD, target 1).
+
+    The pad as the vehicle sees it: x, y, z its centre in body FRD (−R_PBᵀ p), ``q`` the pad
+    frame's orientation in the body frame (R_BP = R_PBᵀ, a valid unit quaternion: the homography
+    measures it), ``distance`` the height above the pad plane (d, Prop. 6.1). The body frame
+    is FRD and the pad frame NED-like already, so no axis change is needed.
+    """
+    R_PB = quat_to_R(fix.quaternion)
+    p = np.asarray(_vec3(fix.position_m), dtype=float)
+    c = -(R_PB.T @ p)
+    w, qx, qy, qz = fix.quaternion
+    return mavlink2.MAVLink_landing_target_message(
+        time_usec=_usec(fix.exposure_us, "exposure_us"),
+        target_num=PAD_TARGET_NUM,
+        frame=LANDING_TARGET_FRAME,
+        angle_x=math.atan2(float(c[1]), float(c[2])),
+        angle_y=math.atan2(-float(c[0]), float(c[2])),
+        distance=float(fix.distance_m),
+        size_x=0.0,
+        size_y=0.0,
+        x=float(c[0]), y=float(c[1]), z=float(c[2]),
+        q=(float(w), float(-qx), float(-qy), float(-qz)),  # the conjugate: R_BP
+        type=mavlink2.LANDING_TARGET_TYPE_VISION_FIDUCIAL,
+        position_valid=1,
+    )
+
+
+def msg_to_pad_fix(msg: Message) -> PadFix:
+    """LANDING_TARGET of the pad (target 1, body FRD, valid position and quaternion) → PadFix;
+    anything else raises ValueError."""
+    _expect(msg, "LANDING_TARGET")
+    if int(msg.target_num) != PAD_TARGET_NUM or int(msg.frame) != LANDING_TARGET_FRAME \
+            or int(msg.position_valid) != 1:
+        raise ValueError("LANDING_TARGET is not a body-FRD fix of the landing pad")
+    w, qx, qy, qz = (float(v) for v in msg.q)
+    n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+    if not (math.isfinite(n) and abs(n - 1.0) < 1e-3):
+        raise ValueError(f"LANDING_TARGET of the pad without a unit quaternion (|q| = {n:.4g})")
+    q_pb = (w / n, -qx / n, -qy / n, -qz / n)
+    c = np.array([float(msg.x), float(msg.y), float(msg.z)])
+    p = -(quat_to_R(q_pb) @ c)
+    return PadFix(exposure_us=int(msg.time_usec), position_m=(float(p[0]), float(p[1]),
+                  float(p[2])), quaternion=q_pb, distance_m=float(msg.distance))
+
+
+def pad_velocity_to_msg(rec: PadVelocity) -> mavlink2.MAVLink_vision_speed_estimate_message:
+    """PadVelocity → VISION_SPEED_ESTIMATE (``usec`` = its instant; x, y, z = ṗ in the pad
+    frame, m/s; covariance unknown: NaN first element, as the message defines)."""
+    vx, vy, vz = _vec3(rec.velocity_m_s)
+    return mavlink2.MAVLink_vision_speed_estimate_message(
+        usec=_usec(rec.t_us, "t_us"), x=vx, y=vy, z=vz,
+        covariance=(math.nan,) + (0.0,) * 8, reset_counter=0)
+
+
+def msg_to_pad_velocity(msg: Message) -> PadVelocity:
+    """VISION_SPEED_ESTIMATE → PadVelocity (ValueError on another type or a non-finite speed)."""
+    _expect(msg, "VISION_SPEED_ESTIMATE")
+    v = (float(msg.x), float(msg.y), float(msg.z))
+    if not all(math.isfinite(a) for a in v):
+        raise ValueError("VISION_SPEED_ESTIMATE with a non-finite speed")
+    return PadVelocity(t_us=int(msg.usec), velocity_m_s=v)
 
 
 # ------------------------------------------------------------------------------------------
