@@ -38,6 +38,9 @@ class LandingSection:
     start_offset_m: tuple[float, float, float] = (2.0, 1.0, -5.0)
     start_euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.4)  # (φ, θ, ψ)
     reference_height_m: float = 1.0  # d0: the desired pose, where the reference image is taken
+    # how the vehicle turns a fix into its position: "ahrs" (the pad's body-frame vector of
+    # LANDING_TARGET turned by its own attitude) or "vision" (the homography's pose as is)
+    fix_attitude: str = "ahrs"
 
 
 @dataclass(frozen=True)
@@ -160,6 +163,8 @@ def _check(cfg: LandingConfig) -> None:
         bad("[vehicle] airframe", "must be \"hummingbird\" (seed 002's quadrotor)")
     if cfg.landing.reference_height_m <= 0:
         bad("[landing] reference_height_m", "must be > 0")
+    if cfg.landing.fix_attitude not in ("ahrs", "vision"):
+        bad("[landing] fix_attitude", "must be \"ahrs\" or \"vision\"")
     if cfg.landing.start_offset_m[2] - cfg.landing.reference_height_m >= 0:
         bad("[landing] start_offset_m", "puts the start below the ground (z is down)")
     n = cfg.noise

@@ -23,6 +23,7 @@ Control (docs/seed003_landing.md, "Closed loop"):
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,11 +59,18 @@ class LandingProgramParams:
     t_hold_s: float = 2.0
     t_descent_s: float = 6.0
     touchdown_speed_m_s: float = 0.2
+    # how a fix becomes a position: "ahrs" turns LANDING_TARGET's body-frame pad vector by the
+    # vehicle's own attitude at the exposure (p = −R_PB c_B, as precision landing uses the
+    # message); "vision" takes the homography's pose as it is (p of §6.1, R_est included)
+    fix_attitude: str = "ahrs"
     filter: PadFilterParams = field(default_factory=PadFilterParams)
 
     def __post_init__(self) -> None:
         if not (self.rate_hz > 0 and round(1e6 / self.rate_hz) >= 1):
             raise ValueError(f"rate_hz must be > 0, got {self.rate_hz}")
+        if self.fix_attitude not in ("ahrs", "vision"):
+            raise ValueError(f"fix_attitude must be \"ahrs\" or \"vision\", got "
+                             f"{self.fix_attitude!r}")
 
     @property
     def period_us(self) -> int:
@@ -108,6 +116,8 @@ class LandingProgram:
         self.thrust_c = airframe.mass_kg * airframe.gravity_m_s2
         self.last_distance_m = 5.0
         self.landed = False
+        self._attitude: deque[tuple[int, np.ndarray]] = deque(maxlen=400)  # (t, R_PB), 2 s
+        self.fix_log: list[tuple] = []  # (exposure µs, p used (3))
         self.bad_messages = 0
         self.log: list[tuple] = []  # (t, p_est, pdot_est, p_ref, thrust) per release
 
@@ -123,6 +133,7 @@ class LandingProgram:
         self.theta = np.array(attitude, dtype=float)
         self.rates = np.array(gyro, dtype=float)
         R = euler_zyx_to_R(attitude[2], attitude[1], attitude[0])
+        self._attitude.append((t_us, R))
         a = R @ np.asarray(accel, dtype=float)
         a[2] += self.airframe.gravity_m_s2
         self.filter.add_acceleration(t_us, a)
@@ -139,16 +150,36 @@ class LandingProgram:
                 if msg.get_type() == "LANDING_TARGET":
                     fix = msg_to_pad_fix(msg)
                     self.last_distance_m = fix.distance_m
-                    self.filter.add_fix(fix.exposure_us, np.array(fix.position_m),
-                                        fix.distance_m)
+                    pos = self._fix_position(fix)
+                    if pos is None:
+                        continue
+                    self.fix_log.append((fix.exposure_us, *pos))
+                    self.filter.add_fix(fix.exposure_us, pos, fix.distance_m)
                     if self.plan is None:
-                        self._start_plan(t_us, fix.position_m)
+                        self._start_plan(t_us, tuple(pos))
                 elif msg.get_type() == "VISION_SPEED_ESTIMATE":
                     v = msg_to_pad_velocity(msg)
                     self.filter.add_velocity(v.t_us, np.array(v.velocity_m_s),
                                              self.last_distance_m)
             except ValueError:
                 self.bad_messages += 1
+
+    def attitude_at(self, t_us: int) -> np.ndarray | None:
+        """The AHRS's R_PB at the latest sample at or before t_us (None if none kept)."""
+        best = None
+        for t, R in self._attitude:
+            if t > t_us:
+                break
+            best = R
+        return best
+
+    def _fix_position(self, fix) -> np.ndarray | None:
+        if self.p.fix_attitude == "vision" or fix.pad_centre_body_m is None:
+            return np.array(fix.position_m)
+        R = self.attitude_at(fix.exposure_us)
+        if R is None:
+            return None
+        return -(R @ np.array(fix.pad_centre_body_m))
 
     def _start_plan(self, t_us: int, position: tuple[float, float, float]) -> None:
         p = self.p

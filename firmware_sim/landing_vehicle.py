@@ -62,11 +62,14 @@ def program_params(cfg: LandingConfig) -> LandingProgramParams:
                                           complex(re1, -k.attitude_poles_imag)),
                           thrust_pole=k.thrust_pole)
     filt = PadFilterParams(correspondence_noise_px=n.correspondence_px,
-                           velocity_noise_px_s=n.image_velocity_px_s)
+                           velocity_noise_px_s=n.image_velocity_px_s,
+                           attitude_noise_rad=n.attitude_rad
+                           if cfg.landing.fix_attitude == "ahrs" else 0.0)
     return LandingProgramParams(rate_hz=k.rate_hz, gains=gains, feedforward=k.feedforward,
                                 hover_height_m=d.hover_height_m, t_approach_s=d.t_approach_s,
                                 t_hold_s=d.t_hold_s, t_descent_s=d.t_descent_s,
-                                touchdown_speed_m_s=d.touchdown_speed_m_s, filter=filt)
+                                touchdown_speed_m_s=d.touchdown_speed_m_s,
+                                fix_attitude=cfg.landing.fix_attitude, filter=filt)
 
 
 class LandingVehicle:

@@ -20,13 +20,18 @@ class PadFix:
     """The vehicle's pose in the pad frame at `exposure_us` (session µs).
 
     position_m: body origin in P (m); quaternion: (w, x, y, z) of R_PB, body → pad;
-    distance_m: the height above the pad plane (d of Prop. 6.1).
+    distance_m: the height above the pad plane (d of Prop. 6.1). `pad_centre_body_m`: the
+    pad's centre seen from the vehicle in body FRD, −R_PBᵀ p — what LANDING_TARGET's x, y, z
+    carry, and the part of the fix the image determines well: its direction is the pad's
+    image position, its length follows from d, while the split of the image motion between
+    R and p is ill-conditioned for a small pad far away (docs/seed003_landing.md).
     """
 
     exposure_us: int
     position_m: tuple[float, float, float]
     quaternion: tuple[float, float, float, float]
     distance_m: float
+    pad_centre_body_m: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -373,7 +373,8 @@ def msg_to_pad_fix(msg: Message) -> PadFix:
     c = np.array([float(msg.x), float(msg.y), float(msg.z)])
     p = -(quat_to_R(q_pb) @ c)
     return PadFix(exposure_us=int(msg.time_usec), position_m=(float(p[0]), float(p[1]),
-                  float(p[2])), quaternion=q_pb, distance_m=float(msg.distance))
+                  float(p[2])), quaternion=q_pb, distance_m=float(msg.distance),
+                  pad_centre_body_m=(float(c[0]), float(c[1]), float(c[2])))
 
 
 def pad_velocity_to_msg(rec: PadVelocity) -> mavlink2.MAVLink_vision_speed_estimate_message:

@@ -48,6 +48,8 @@ class LandingResult:
     reference: np.ndarray  # (m, 4): t, p_d (3)
     fixes: np.ndarray  # (k, 7): exposure s, arrival s at the vehicle… see `fix_errors`
     fix_truth: np.ndarray  # (k, 3): the true position at each fix's exposure
+    used: np.ndarray  # (j, 4): exposure s, the position the vehicle made of the fix (3)
+    used_truth: np.ndarray  # (j, 3): the true position at those exposures
     stats: dict = field(default_factory=dict)
 
     @property
@@ -127,6 +129,10 @@ def run_landing(cfg: LandingConfig, log_rate_hz: float = 50.0, settle_s: float =
     prog = veh.program
     est = np.array([(r[0] * 1e-6, *r[1:7]) for r in prog.log]) if prog.log else np.zeros((0, 7))
     ref = np.array([(r[0] * 1e-6, *r[7:10]) for r in prog.log]) if prog.log else np.zeros((0, 4))
+    used = np.array([(r[0] * 1e-6, *r[1:4]) for r in prog.fix_log]) if prog.fix_log \
+        else np.zeros((0, 4))
+    used_truth = np.array([fix_truth[r[0]] for r in prog.fix_log]) if prog.fix_log \
+        else np.zeros((0, 3))
     fixes = np.array([(s[1] * 1e-6, s[0] * 1e-6, *s[2]) for s in gcs.sent]) \
         if gcs.sent else np.zeros((0, 5))
     truth = np.array([fix_truth[s[1]] for s in gcs.sent]) if gcs.sent else np.zeros((0, 3))
@@ -141,7 +147,8 @@ def run_landing(cfg: LandingConfig, log_rate_hz: float = 50.0, settle_s: float =
     return LandingResult(touchdown=td, diverged=bool(state["diverged"]), reason=state["reason"],
                          t=np.array(log["t"]), position=np.array(log["pos"]),
                          velocity=np.array(log["vel"]), euler=np.array(log["eul"]),
-                         estimate=est, reference=ref, fixes=fixes, fix_truth=truth, stats=stats)
+                         estimate=est, reference=ref, fixes=fixes, fix_truth=truth, used=used,
+                         used_truth=used_truth, stats=stats)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,8 +12,9 @@ a slow random walk: what the accelerometer's bias and the attitude reference's e
 
 Measurement noise follows the vision's error model (docs/seed003_landing.md): the pose error of
 a homography from m corners grows with the square of the distance for a pad of fixed size,
-σ_p = c·d²·√(σ_px² + σ_det²) per axis (c from the pad bench's figures), σ_v likewise with the
-image-velocity noise. Fixes whose innovation is improbable (χ² gate) are counted and dropped.
+σ_p = c·d²·√(σ_px² + σ_det²) per axis (c from the pad bench's figures; plus d·σ_att when the
+fix is turned by the AHRS's attitude), σ_v likewise with the image-velocity noise. Fixes
+whose innovation is improbable (χ² gate) are counted and dropped.
 Once the pad leaves the image (below ~0.7 m for the 0.6 m pad) the filter runs on the IMU
 alone.
 """
@@ -41,6 +42,7 @@ class PadFilterParams:
     detector_px: float = 0.03  # the corner detector's own error
     detector_velocity_px_s: float = 1.3  # … differenced over a frame time (33 ms)
     floor_m: float = 0.002
+    attitude_noise_rad: float = 0.0  # the AHRS's error, which turns the body-frame fix (σ d)
     gate_chi2: float = 16.0  # 3 dof, ≈ 99.9 %
     history_s: float = 2.0  # IMU samples kept (longest latency a fix may have)
 
@@ -50,7 +52,8 @@ class PadFilterParams:
                 raise ValueError(f"{k} must be ≥ 0, got {v}")
 
     def position_sigma(self, d: float) -> float:
-        return math.hypot(self.floor_m, self.sigma_m_per_px_m2 * d * d
+        return math.hypot(self.floor_m, self.attitude_noise_rad * d,
+                          self.sigma_m_per_px_m2 * d * d
                           * math.hypot(self.correspondence_noise_px, self.detector_px))
 
     def velocity_sigma(self, d: float) -> float:

@@ -1,4 +1,4 @@
-"""Seed 003's pad fix on the wire: LANDING_TARGET and VISION_SPEED_ESTIMATE through pymavlink bytes."""
+"""Seed 003's pad fix on the wire: LANDING_TARGET and VISION_SPEED_ESTIMATE as pymavlink bytes."""
 
 from __future__ import annotations
 

@@ -35,7 +35,7 @@ def test_fix_and_velocity_match_the_rendered_motion(mount):
     psi_rate = 0.2
     dt = 1 / 30
     fixes = []
-    for k, t in enumerate((0.0, dt)):
+    for t in (0.0, dt):
         R = euler_zyx_to_R(0.3 + psi_rate * t, 0.05, -0.04)
         fix, vel = vis.process(int(round(t * 1e6)), render.render(R, p1 + v * t).image)
         fixes.append((fix, vel, R, p1 + v * t))
