@@ -6,7 +6,8 @@
 Each landing is `tools.landing_harness.run_landing` of the config with σ px on the
 correspondences and σ px/s on the image velocities (the seed's §6.2 study). Per landing:
 touchdown position error (horizontal distance from the pad's centre), vertical speed at
-touchdown, whether it diverged (left 10 m, tilted past 60°, or never touched down), the
+touchdown, whether it diverged (left 10 m, tilted past 60°, or never touched down) or came
+down hard (> 0.5 m/s, the issue's limit at ≤ 1 px), the
 fixes sent and used, the height of the last fix, the RMS error of the positions the vehicle
 made of the fixes (against the truth at their exposures), and the CPU time of the run. Then
 per noise level: median and worst over the seeds, and the issue's targets (≤ 1 px: within
@@ -40,6 +41,7 @@ def _row(px: float, seed: int, res: LandingResult, cpu_s: float) -> dict:
                 fixes=res.stats["fixes"], used=res.stats["filter_fixes"],
                 gated=res.stats["filter_gated"], last_fix_h=res.stats["last_fix_height_m"],
                 fix_rms=float(np.sqrt(np.mean(err ** 2))), fix_median=float(np.median(err)),
+                sigma_td=res.stats["filter_sigma_touchdown_m"],
                 t_td=None if res.touchdown is None else res.touchdown.t_us * 1e-6, cpu=cpu_s)
 
 
@@ -86,8 +88,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# config {args.config}, fix_attitude = {base.landing.fix_attitude}, camera "
           f"{base.pad_camera.rate_hz:g} Hz, modem {base.modem.baud:g} baud")
     print("| σ px | seed | touchdown error m | vertical speed m/s | diverged | fixes sent/used "
-          "(gated) | last fix h m | fix error median / RMS m | touchdown s | CPU s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "(gated) | last fix h m | fix error median / RMS m | filter σ at touchdown m "
+          "| touchdown s | CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     first: dict = {}
     for px in args.noise:
@@ -104,16 +107,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {px:g} | {seed} | {r['error_m']:.3f} | {r['speed']:.3f} | "
                   f"{'yes' if r['diverged'] else 'no'} | {r['fixes']}/{r['used']} "
                   f"({r['gated']}) | {lf} | {r['fix_median']:.3f} / {r['fix_rms']:.3f} | "
+                  f"{'—' if r['sigma_td'] is None else format(r['sigma_td'], '.3f')} | "
                   f"{td} | {r['cpu']:.1f} |", flush=True)
     print()
     print("| σ px | touchdown error m (median, worst) | vertical speed m/s (median, worst) "
-          "| diverged | target | met |")
-    print("|---|---|---|---|---|---|")
+          "| diverged | hard (> 0.5 m/s) | target | met |")
+    print("|---|---|---|---|---|---|---|")
     for px in args.noise:
         rs = [r for r in rows if r["px"] == px]
         e = np.array([r["error_m"] for r in rs])
         v = np.array([r["speed"] for r in rs])
         nd = sum(r["diverged"] for r in rs)
+        hard = sum(bool(r["speed"] > 0.5) for r in rs)
         if px <= 1:
             target = "≤ 0.1 m, ≤ 0.5 m/s"
             met = nd == 0 and np.all(e <= 0.1) and np.all(v <= 0.5)
@@ -126,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{np.nanmax(e) if np.isfinite(e).any() else math.nan:.3f} | "
               f"{np.nanmedian(v) if np.isfinite(v).any() else math.nan:.3f}, "
               f"{np.nanmax(v) if np.isfinite(v).any() else math.nan:.3f} | {nd}/{len(rs)} | "
+              f"{hard}/{len(rs)} | "
               f"{target} | {'—' if met is None else ('yes' if met else 'NO')} |")
     if args.plot:
         _plot(first, args.plot)

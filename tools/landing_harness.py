@@ -137,13 +137,27 @@ def run_landing(cfg: LandingConfig, log_rate_hz: float = 50.0, settle_s: float =
         if gcs.sent else np.zeros((0, 5))
     truth = np.array([fix_truth[s[1]] for s in gcs.sent]) if gcs.sent else np.zeros((0, 3))
     lat = modem.latencies_us()
+    # the filter's own prediction of the horizontal error at touchdown: its covariance at the
+    # last measurement carried over the blind descent (F P Fᵀ + Q)
+    f = prog.filter
+    sigma_td = None
+    if td is not None and f.t_us is not None:
+        from firmware_sim.estimation.pad_landing_filter import _transition
+        step_us = int(round(1e6 / cfg.pad_camera.rate_hz))  # the cadence the filter ran at
+        P = np.array(f.kf.P)
+        F, Q = _transition(step_us * 1e-6, f.p.accel_noise_m_s2, f.p.bias_walk_m_s2)
+        for _ in range(max(0, (td.t_us - f.t_us) // step_us)):
+            P = F @ P @ F.T + Q
+        sigma_td = float(math.sqrt(P[0, 0] + P[1, 1]))
     vs = vision.stats
     stats = dict(frames=vs.frames, fixes=vs.fixes, velocities=vs.velocities,
                  not_found=vs.not_found, degenerate=vs.degenerate,
                  filter_fixes=prog.filter.fixes, filter_velocities=prog.filter.velocities,
                  filter_gated=prog.filter.gated, bad_messages=prog.bad_messages,
                  modem_latency_ms_median=float(np.median(lat)) * 1e-3 if len(lat) else None,
-                 last_fix_height_m=float(-fixes[-1, 4]) if len(fixes) else None)
+                 last_fix_height_m=float(-fixes[-1, 4]) if len(fixes) else None,
+                 filter_last_update_s=None if f.t_us is None else f.t_us * 1e-6,
+                 filter_sigma_touchdown_m=sigma_td)
     return LandingResult(touchdown=td, diverged=bool(state["diverged"]), reason=state["reason"],
                          t=np.array(log["t"]), position=np.array(log["pos"]),
                          velocity=np.array(log["vel"]), euler=np.array(log["eul"]),
