@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,6 +41,7 @@ from firmware_sim.vehicle.quadrotor_mixing import mix
 from firmware_sim.vehicle.quadrotor_params import QuadrotorParams
 from protocol.clock import ClockView
 from protocol.frames import body_rates_to_euler_rates, euler_zyx_to_R
+from protocol.landing_fix import PadFix
 from protocol.mavlink_endpoint import MavlinkEndpoint
 from protocol.mavlink_mapping import msg_to_pad_fix, msg_to_pad_velocity
 from protocol.scheduler import PRIO_CONTROL, TaskSpec
@@ -98,16 +100,17 @@ class LandingProgram:
     name = "flight_computer"
 
     def __init__(self, params: LandingProgramParams, airframe: QuadrotorParams,
-                 set_motors, clock: ClockView | None = None) -> None:
+                 set_motors: Callable[[tuple[float, float, float, float]], None],
+                 clock: ClockView | None = None) -> None:
         """`set_motors(δ)`: the four motor commands to the ESCs (the plant's input)."""
         self.p = params
         self.airframe = airframe
         self.set_motors = set_motors
         self.clock = clock or ClockView()
         self.filter = PadLandingFilter(params.filter)
-        a, b = InMemoryPair("uplink")
-        self._rx_transport = a
-        self.endpoint = MavlinkEndpoint(b, sysid=1, compid=1)
+        # the radio's bytes are handed in (`receive`); the endpoint parses and counts them
+        self._radio = InMemoryPair("uplink")
+        self.endpoint = MavlinkEndpoint(self._radio.b, sysid=1, compid=1)
         self.plan: DescentPlan | None = None
         self.t_plan0_us = 0
         self.theta = np.zeros(3)  # AHRS (φ, θ, ψ)
@@ -173,7 +176,7 @@ class LandingProgram:
             best = R
         return best
 
-    def _fix_position(self, fix) -> np.ndarray | None:
+    def _fix_position(self, fix: PadFix) -> np.ndarray | None:
         if self.p.fix_attitude == "vision" or fix.pad_centre_body_m is None:
             return np.array(fix.position_m)
         R = self.attitude_at(fix.exposure_us)

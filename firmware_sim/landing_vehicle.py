@@ -19,7 +19,7 @@ import numpy as np
 
 from firmware_sim.control.flatness_landing import FlatnessGains
 from firmware_sim.estimation.pad_landing_filter import PadFilterParams
-from firmware_sim.landing_config import LandingConfig
+from firmware_sim.landing_config import LandingConfig, LinkSection
 from firmware_sim.landing_program import LandingProgram, LandingProgramParams
 from firmware_sim.parts import task_table
 from firmware_sim.parts.landing_imu import LandingImu
@@ -48,13 +48,15 @@ def pad_camera_model(cfg: LandingConfig) -> PinholeCamera:
                          cy=(c.height - 1) / 2.0, R_BC=np.array(R_BC))
 
 
-def link_config(section) -> LinkConfig:
+def link_config(section: LinkSection) -> LinkConfig:
+    """A `[video_link]`/`[modem]` section as the link model's configuration."""
     return LinkConfig(baud=section.baud, bits_per_byte=section.bits_per_byte,
                       propagation_us=section.propagation_us,
                       tx_buffer_bytes=section.tx_buffer_bytes)
 
 
 def program_params(cfg: LandingConfig) -> LandingProgramParams:
+    """The flight computer's parameters from `[controller]`, `[descent]`, `[noise]`, `[landing]`."""
     k, d, n = cfg.controller, cfg.descent, cfg.noise
     re0, re1 = k.attitude_poles_real
     gains = FlatnessGains(outer_poles=tuple(k.outer_poles),  # type: ignore[arg-type]

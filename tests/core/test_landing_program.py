@@ -80,3 +80,41 @@ def test_filter_noise_model_grows_with_the_square_of_the_height():
     assert p.position_sigma(5.0) == pytest.approx(0.025 * 25)  # the pad bench: 0.62 m at 5 m
     with pytest.raises(ValueError, match="accel_noise_m_s2"):
         PadFilterParams(accel_noise_m_s2=-1.0)
+
+
+def test_program_takes_fixes_from_bytes_counts_bad_ones_and_stops_on_contact():
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from firmware_sim.landing_program import LandingProgram, LandingProgramParams
+    from firmware_sim.vehicle.quadrotor_params import hummingbird
+    from protocol.frames import R_to_quat
+    from protocol.landing_fix import PadFix
+    from protocol.mavlink_endpoint import MavlinkEndpoint
+    from protocol.mavlink_mapping import pad_fix_to_msg
+    from protocol.transports.memory import InMemoryPair
+
+    motors = []
+    prog = LandingProgram(LandingProgramParams(), hummingbird(), motors.append)
+    gcs = MavlinkEndpoint(InMemoryPair().a, sysid=255, compid=190)
+    prog.on_imu(0, (0.0, 0.0, 0.0), (0.0, 0.0, -9.80665), (0.0, 0.0, 0.4))
+    prog.control(10_000)  # no fix yet: level hover at the hover thrust
+    hover = hummingbird().hover_delta
+    assert motors[-1] == pytest.approx((hover,) * 4, rel=1e-6)
+    stereo = mavlink2.MAVLink_landing_target_message(
+        time_usec=1, target_num=0, frame=mavlink2.MAV_FRAME_BODY_FRD, angle_x=0, angle_y=0,
+        distance=1, size_x=0, size_y=0, x=0, y=0, z=1, q=(0, 0, 0, 0), position_valid=1)
+    frame = gcs.send(stereo)
+    prog.receive(20_000, b"\xfd\x00garbage" + frame)
+    assert prog.bad_messages == 1 and not prog.filter.initialised
+    assert prog.endpoint.junk_bytes + prog.endpoint.parse_errors + prog.endpoint.crc_errors > 0
+    # a pad fix: the pad 1 m ahead and 6 m below in body FRD at ψ = 0.4 → p = −R c_B
+    R = np.array([[np.cos(0.4), -np.sin(0.4), 0], [np.sin(0.4), np.cos(0.4), 0], [0, 0, 1]])
+    p_true = np.array([2.0, 1.0, -6.0])
+    fix = PadFix(5_000, tuple(p_true), R_to_quat(R), 6.0)
+    prog.receive(60_000, gcs.send(pad_fix_to_msg(fix)))
+    assert prog.filter.initialised and prog.plan is not None
+    assert np.array(prog.plan.start) == pytest.approx(p_true, abs=1e-5)
+    prog.control(70_000)
+    prog.on_contact(80_000)
+    prog.control(90_000)
+    assert motors[-1] == (0.0, 0.0, 0.0, 0.0) and prog.landed
