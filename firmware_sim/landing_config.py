@@ -1,17 +1,26 @@
 """Typed configuration of seed 003's closed-loop landing (`configs/landing.toml`).
 
-Every section and key is checked: an unknown one, a wrong type or an invalid value raises
-`LandingConfigError` naming `[section] key` (the CLI exits with status 2, nothing started).
+`configs/landing.toml` is a session file (`[vehicle] kind = "landing"`): the landing's own
+sections are rooted at `[landing]` (`LandingParams`, a typed field of `VehicleConfig`:
+`[landing.noise]`, `[landing.pad_camera]`, `[landing.groundstation]`, `[landing.controller]`,
+`[landing.descent]`), its wires are the session's `[video_link]` and `[modem]`. The harness's
+flat view of it is `LandingConfig` (`landing_config_of`). Every key is checked: an unknown one,
+a wrong type or an invalid value raises naming the dotted key (`LandingConfigError` from the
+loaders here, `ConfigError` from the session's; the CLIs exit with status 2, nothing started).
 Units SI; angles in radians unless the key says otherwise.
 """
 
 from __future__ import annotations
 
-import math
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from protocol.config import ConfigError
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle_config import VehicleConfig
 
 
 class LandingConfigError(ValueError):
@@ -120,34 +129,6 @@ class LandingConfig:
                                                                      seed=int(seed)))
 
 
-def _coerce(section: str, key: str, value: Any, default: Any) -> Any:
-    where = f"[{section}] {key}"
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise LandingConfigError(f"{where} must be true or false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise LandingConfigError(f"{where} must be an integer, got {value!r}")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, int | float) \
-                or not math.isfinite(value):
-            raise LandingConfigError(f"{where} must be a finite number, got {value!r}")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise LandingConfigError(f"{where} must be a string, got {value!r}")
-        return value
-    if isinstance(default, tuple):
-        if not isinstance(value, list) or (len(default) and len(value) != len(default)
-                                           and key != "attitude_poles_real"):
-            raise LandingConfigError(f"{where} must be a list of {len(default)} numbers, "
-                                     f"got {value!r}")
-        return tuple(_coerce(section, key, v, 0.0) for v in value)
-    raise LandingConfigError(f"{where}: unsupported type")  # pragma: no cover
-
-
 def _check(cfg: LandingConfig) -> None:
     def bad(where: str, why: str) -> None:
         raise LandingConfigError(f"{where} {why}")
@@ -203,37 +184,86 @@ def _check(cfg: LandingConfig) -> None:
         bad("[descent] t_hold_s/touchdown_speed_m_s", "must be ≥ 0")
 
 
+@dataclass(frozen=True)
+class LandingParams:
+    """The `[landing]` section of a session file: start, reference, how a fix is used, and the
+    sub-tables of the noise, pad camera, ground station's vision cost, controller, descent."""
+
+    start_offset_m: tuple[float, float, float] = (2.0, 1.0, -5.0)
+    start_euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.4)
+    reference_height_m: float = 1.0
+    fix_attitude: str = "ahrs"
+    airframe: str = "hummingbird"
+    noise: NoiseSection = field(default_factory=NoiseSection)
+    pad_camera: PadCameraSection = field(default_factory=PadCameraSection)
+    groundstation: GroundStationSection = field(default_factory=GroundStationSection)
+    controller: ControllerSection = field(default_factory=ControllerSection)
+    descent: DescentSection = field(default_factory=DescentSection)
+
+    def __post_init__(self) -> None:
+        try:
+            _check(_flat(self, SessionSection(), LinkSection(), LinkSection()))
+        except LandingConfigError as exc:  # "[noise] key why" → landing.noise.key
+            text = str(exc)
+            section, _, rest = text[1:].partition("] ")
+            key, _, why = rest.partition(" ")
+            where = "landing" if section == "landing" else f"landing.{section}"
+            raise ConfigError(f"{where}.{key}".replace("/", ","), why) from None
+
+
+def _flat(L: LandingParams, session: SessionSection, video: LinkSection,
+          modem: LinkSection) -> LandingConfig:
+    return LandingConfig(
+        session=session, vehicle=VehicleSection("landing", L.airframe),
+        landing=LandingSection(L.start_offset_m, L.start_euler_rad, L.reference_height_m,
+                               L.fix_attitude),
+        noise=L.noise, pad_camera=L.pad_camera, video_link=video,
+        groundstation=L.groundstation, modem=modem, controller=L.controller, descent=L.descent)
+
+
+def _link_section(lk: Any) -> LinkSection:
+    return LinkSection(baud=float(lk.baud), bits_per_byte=float(lk.bits_per_byte),
+                       propagation_us=int(lk.propagation_us),
+                       tx_buffer_bytes=int(lk.tx_buffer_bytes))
+
+
+def landing_config_of(cfg: VehicleConfig) -> LandingConfig:
+    """The harness's flat view of a session config of `[vehicle] kind = "landing"` (the
+    links' modelled figures beyond baud, byte size, propagation and buffer — jitter, loss —
+    are the session's alone: `LandingVehicle` takes the session's link model itself)."""
+    s = cfg.session
+    return _flat(cfg.landing, SessionSection(s.duration_s, s.seed, s.physics_rate_hz),
+                 _link_section(cfg.video_link), _link_section(cfg.modem))
+
+
+#: What a landing file need not say: the kind, its one position source, the seed's default.
+LANDING_DEFAULTS = {"vehicle": {"kind": "landing"},
+                    "session": {"position_source": "pad_camera", "seed": 1}}
+
+
 def landing_config_from_dict(data: dict[str, Any]) -> LandingConfig:
-    """A LandingConfig from parsed TOML (defaults for what is absent), checked."""
-    base = LandingConfig()
-    known = {f.name: f for f in fields(LandingConfig)}
-    sections = {}
-    for name, table in data.items():
-        if name not in known:
-            raise LandingConfigError(f"[{name}]: unknown section (known: {', '.join(known)})")
-        if not isinstance(table, dict):
-            raise LandingConfigError(f"[{name}] must be a table")
-        default = getattr(base, name)
-        keys = {f.name for f in fields(default)}
-        values = {}
-        for key, value in table.items():
-            if key not in keys:
-                raise LandingConfigError(f"[{name}] {key}: unknown key (known: "
-                                         f"{', '.join(sorted(keys))})")
-            values[key] = _coerce(name, key, value, getattr(default, key))
-        sections[name] = replace(default, **values)
-    cfg = replace(base, **sections)
+    """A LandingConfig from a parsed session file of the landing (defaults for what is
+    absent; `LANDING_DEFAULTS`), checked (LandingConfigError naming the dotted key)."""
+    from firmware_sim.vehicle_config import load_vehicle_config
+
+    table = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for section, keys in LANDING_DEFAULTS.items():
+        if not isinstance(table.setdefault(section, {}), dict):
+            raise LandingConfigError(f"[{section}] must be a table")
+        for k, v in keys.items():
+            table[section].setdefault(k, v)
     try:
-        _check(cfg)
-    except LandingConfigError:
-        raise
-    except ValueError as exc:  # pragma: no cover - a dataclass's own check
-        raise LandingConfigError(str(exc)) from exc
-    return cfg
+        cfg = load_vehicle_config(table=table)
+    except ConfigError as exc:
+        raise LandingConfigError(str(exc)) from None
+    if cfg.vehicle.kind != "landing":
+        raise LandingConfigError(f"config key 'vehicle.kind': must be \"landing\" here, "
+                                 f"not {cfg.vehicle.kind!r}")
+    return landing_config_of(cfg)
 
 
 def load_landing_config(path: str | Path) -> LandingConfig:
-    """Read and check a landing TOML file (LandingConfigError naming the key)."""
+    """Read and check a landing session file (LandingConfigError naming the key)."""
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text())

@@ -77,7 +77,10 @@ def program_params(cfg: LandingConfig) -> LandingProgramParams:
 class LandingVehicle:
     """Plant, IMU, pad camera and flight computer of the landing (module notes)."""
 
-    def __init__(self, cfg: LandingConfig, sched: Scheduler, frame_sink: FrameSink) -> None:
+    def __init__(self, cfg: LandingConfig, sched: Scheduler, frame_sink: FrameSink,
+                 video_link: LinkConfig | None = None) -> None:
+        """`video_link`: the session's whole link model (jitter, loss…) instead of the
+        `[video_link]` figures of `cfg` (`firmware_sim.landing_session`)."""
         self.cfg = cfg
         seed = cfg.session.seed
         self.airframe = hummingbird()
@@ -103,7 +106,7 @@ class LandingVehicle:
         pc = PadCamera(camera=self.camera_model, scene=self.scene,
                        noise_grey=cfg.pad_camera.sensor_noise_grey, corner_noise_px=0.0,
                        seed=seed)
-        self.video_link = Link("video", link_config(cfg.video_link), seed)
+        self.video_link = Link("video", video_link or link_config(cfg.video_link), seed)
         self.camera = PadCameraPart(pc, self.quad, int(round(1e6 / cfg.pad_camera.rate_hz)),
                                     cfg.pad_camera.phase_us, self.video_link, sched,
                                     frame_sink)

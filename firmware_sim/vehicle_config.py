@@ -30,6 +30,7 @@ from firmware_sim.config import (
     Mcu2Params,
 )
 from firmware_sim.faults import FaultParams
+from firmware_sim.landing_config import LandingParams
 from firmware_sim.quadrotor.config import QuadrotorConfig
 from firmware_sim.vehicle.airframe import PlantParams
 from firmware_sim.vehicle.camera_rig import MAX_CAMERAS, PAPER_STEREO, CameraSpec
@@ -47,7 +48,7 @@ from protocol.config_aliases import expand_aliases
 from protocol.link import LinkConfig, default_modem
 from protocol.plausibility import PlausibilityLimits
 
-POSITION_SOURCES = ("stereo", "ideal", "down_camera")
+POSITION_SOURCES = ("stereo", "ideal", "down_camera", "pad_camera")
 ALTITUDE_MODES = ("vision", "manual")
 
 
@@ -62,6 +63,7 @@ class SessionParams:
     # "stereo" = rendered stereo pairs through the ground station's vision pipeline;
     # "ideal" = truth + Gaussian noise: an IDEAL POSITION SENSOR standing in for vision.
     # "down_camera" = seed 002's quadrotor: its downward camera, processed on board.
+    # "pad_camera" = seed 003's landing: the downward pad camera, the pad vision on the ground.
     position_source: str = "stereo"
     settle_window_s: float = 10.0
     settle_tolerance_m: float = 0.05
@@ -152,6 +154,8 @@ class VehicleConfig:
     plausibility: PlausibilityLimits = field(default_factory=PlausibilityLimits)
     # Seed 002's quadrotor (`vehicle.kind = "quadrotor"`): airframe, sensors, target, EKF, PID.
     quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
+    # Seed 003's landing (`vehicle.kind = "landing"`): start, noise, pad camera, controller.
+    landing: LandingParams = field(default_factory=LandingParams)
 
     def __post_init__(self) -> None:
         sources = KIND_POSITION_SOURCES[self.vehicle.kind]

@@ -6,7 +6,8 @@ so runs repeat bit for bit — measured in `benchmarks/bench_pad_vision.py`), pa
 (`MavlinkEndpoint`, sysid 255: a GCS): VISION_SPEED_ESTIMATE first (its stamp, the two frames'
 mid-time, is older), then LANDING_TARGET (the exposure). The bytes go on the modem link
 (`protocol.link.Link`) and reach `deliver(t_us, bytes)` — the vehicle's radio — at their
-arrival.
+arrival. With no `modem` (a session, whose vehicle models the modem at its radio, as MCU2's
+does) the bytes go to `deliver(t_send, bytes)` when they are sent.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from protocol.transports.memory import InMemoryPair
 class LandingGroundStation:
     """Pad vision on arriving frames; its fixes sent to the vehicle over the modem."""
 
-    def __init__(self, vision: PadVision, modem: Link, sched: Scheduler,
+    def __init__(self, vision: PadVision, modem: Link | None, sched: Scheduler,
                  deliver: Callable[[int, bytes], None], processing_us: int) -> None:
         if processing_us < 0:
             raise ValueError(f"processing_us must be ≥ 0, got {processing_us}")
@@ -51,5 +52,8 @@ class LandingGroundStation:
         self._peer.read()  # the frames are taken from the endpoint's return values
         data = b"".join(frames)
         self.sent.append((t_send, exposure_us, fix.position_m))
+        if self.modem is None:
+            self.sched.at(t_send, self.deliver, t_send, data, priority=PRIO_DELIVERY)
+            return
         for t in self.modem.send(t_send, len(data)):
             self.sched.at(t, self.deliver, t, data, priority=PRIO_DELIVERY)

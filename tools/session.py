@@ -31,6 +31,7 @@ from protocol.shutdown import StopRequest
 from protocol.stereo_calibration import StereoCalibration
 from protocol.target import TargetGeometry
 from tools.config import SessionConfig
+from tools.landing_ground import ground_side
 
 __all__ = ["InProcessSession", "TRUTH_COLUMNS", "build_summary", "child_rng", "write_timing"]
 
@@ -61,6 +62,8 @@ class InProcessSession:
                                      frame_sink=self._frame_to_station,
                                      downlink_sink=self._downlink_to_station,
                                      signing_key=signing_key)
+        # A vehicle that names its own ground side (the landing's pad vision) gets it here.
+        self.ground = ground_side(self.vehicle, self.sched)
         if cfg.video_streams:
             # The ground PC receives the rig's frames; with a stereo pair it locates the
             # target (a rig of another shape is recorded and counted, its fixes come from
@@ -104,6 +107,9 @@ class InProcessSession:
     # -- the ground side in this process ---------------------------------------------------
     def _frame_to_station(self, exposure_us: int, arrival_us: int,
                           images: tuple[np.ndarray, ...], camera_ids: tuple[int, ...]) -> None:
+        if self.ground is not None:  # its processing time is its own model
+            self.ground.on_frame(exposure_us, arrival_us, images, camera_ids)
+            return
         self.sched.trigger(self.vision_task, arrival_us, (exposure_us, images, camera_ids))
 
     def gcs_send(self, datagram: bytes) -> None:
@@ -167,8 +173,11 @@ class InProcessSession:
     def summary(self, wall_s: float) -> dict:
         report = station_report(self.station, self.cfg.vision.processing_ms) \
             if self.station is not None else None
-        return build_summary(self.mode, self.cfg, self.vehicle, self.sched, wall_s, report,
-                             ended=getattr(self, "ended", None))
+        summary = build_summary(self.mode, self.cfg, self.vehicle, self.sched, wall_s, report,
+                                ended=getattr(self, "ended", None))
+        if self.ground is not None:
+            summary["vision"] = self.ground.report()
+        return summary
 
 
 def station_report(station: GroundStation, processing_ms: float) -> dict:

@@ -91,12 +91,34 @@ def _print_tracking(s: dict, out: str) -> None:
     print(f"next: sitl report {out} --plots")
 
 
+def _print_landing(s: dict, out: str) -> None:
+    """The figures of a landing session (seed 003)."""
+    from tools.session_dir import written_files
+
+    L, v = s["landing"], s.get("vision", {})
+    print(f"session {s['mode']}  seed {s['seed']}  {s['sim_time_s']:.1f} s simulated in "
+          f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:.1f}x real time)")
+    td = L["touchdown"]
+    where = "no touchdown" if td is None else (
+        f"touchdown at {td['t_s']:.2f} s, {td['position_error_m'] * 100:.1f} cm from the pad "
+        f"centre, {td['vertical_speed_m_s']:.2f} m/s down")
+    print(f"landing from {L['start_offset_m']} m ({L['noise_px']:g} px noise): "
+          f"{L['outcome']}; {where}")
+    print(f"pad vision: {v.get('frames')} frames, {v.get('fixes')} fixes sent, pad not found "
+          f"in {v.get('not_found')}; {L['filter_fixes']} fixes used on board")
+    print(f"written: {out}/ " + ", ".join(written_files(Path(out))))
+    print(f"next: sitl report {out}")
+
+
 def _print_summary(s: dict, out: str) -> None:
     from tools.hover_figures import hover_note
     from tools.session_dir import written_files
 
     if "tracking" in s:
         _print_tracking(s, out)
+        return
+    if "landing" in s:
+        _print_landing(s, out)
         return
     h = s["hover"]
     r = s["rates_hz"]
@@ -164,6 +186,9 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
         raise ConfigError("session.position_source",
                           "--record-frames needs the cameras (session.position_source = "
                           "\"stereo\" or camera.video = \"on\")")
+    if args.signing_key and cfg.vehicle.kind == "landing":
+        raise ArgumentError("--signing-key: the landing's program reads LANDING_TARGET "
+                            "unsigned; not for vehicle.kind = \"landing\"")
     key = None
     if args.signing_key:
         from protocol.signing import SigningKeyError, load_key_file
@@ -189,6 +214,9 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
         if cfg.session.position_source == "ideal":
             raise ConfigError("session.position_source",
                               f"{args.mode} sessions need the stereo ground station")
+        if cfg.vehicle.kind == "landing":  # the station's pad vision: in process only, so far
+            raise ConfigError("vehicle.kind", f"a landing runs --mode inprocess only (the "
+                              f"{args.mode} ground station has no pad vision yet)")
         try:
             show = args.status if args.status is not None else sys.stdout.isatty()
             summary = run_two_process(args.mode, Path(args.out), args.config, overrides,

@@ -41,11 +41,12 @@ def _rows(v: Octorotor) -> dict[str, tuple[int | None, int, str]]:
 
 # -- kinds ------------------------------------------------------------------------------------
 def test_an_unknown_kind_is_refused_naming_the_known_ones() -> None:
-    with pytest.raises(ValueError, match=r"vehicle\.kind must be one of \['octorotor', "
-                                         r"'quadrotor'\], not 'hexarotor'"):
+    with pytest.raises(ValueError, match=r"vehicle\.kind must be one of \['landing', "
+                                         r"'octorotor', 'quadrotor'\], not 'hexarotor'"):
         vehicle_kind("hexarotor")
     assert vehicle_kind("octorotor") is Octorotor
-    assert sorted(KINDS) == ["octorotor", "quadrotor"]  # seed 002's: firmware_sim/quadrotor
+    # seed 002's: firmware_sim/quadrotor; seed 003's: firmware_sim/landing_session
+    assert sorted(KINDS) == ["landing", "octorotor", "quadrotor"]
     with pytest.raises(ValueError, match="kind must be one of"):
         VehicleParams(kind="hexarotor")
 

@@ -86,13 +86,17 @@ def test_full_landing_from_the_seed_start(px):
 
 
 @pytest.mark.parametrize("table, match", [
-    ({"landing": {"start_offset": [1, 2, 3]}}, r"\[landing\] start_offset: unknown key"),
-    ({"nosuch": {}}, r"\[nosuch\]: unknown section"),
-    ({"noise": {"correspondence_px": -1.0}}, r"\[noise\] correspondence_px must be ≥ 0"),
-    ({"noise": {"correspondence_px": "1"}}, r"\[noise\] correspondence_px must be a finite"),
-    ({"pad_camera": {"mount": "up"}}, r"\[pad_camera\] mount"),
+    ({"landing": {"start_offset": [1, 2, 3]}}, r"'landing.start_offset': unknown key"),
+    ({"nosuch": {}}, r"'nosuch': unknown key"),
+    ({"landing": {"noise": {"correspondence_px": -1.0}}},
+     r"'landing.noise.correspondence_px': must be ≥ 0"),
+    ({"landing": {"noise": {"correspondence_px": "1"}}},
+     r"'landing.noise.correspondence_px': expected a number"),
+    ({"landing": {"pad_camera": {"mount": "up"}}}, r"'landing.pad_camera.mount'"),
     ({"landing": {"start_offset_m": [0, 0, 2.0]}}, r"below the ground"),
-    ({"controller": {"outer_poles": [-2.0]}}, r"\[controller\] outer_poles must be a list of 2"),
+    ({"landing": {"controller": {"outer_poles": [-2.0]}}},
+     r"'landing.controller.outer_poles': expected an array of 2"),
+    ({"vehicle": {"kind": "quadrotor"}}, r"vehicle.kind"),
 ])
 def test_bad_config_names_the_key(table, match):
     with pytest.raises(LandingConfigError, match=match):
@@ -101,9 +105,9 @@ def test_bad_config_names_the_key(table, match):
 
 def test_cli_bad_input_exits_2_and_starts_nothing(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[noise]\ncorrespondence_px = -2.0\n")
+    bad.write_text("[landing.noise]\ncorrespondence_px = -2.0\n")
     assert main(["--config", str(bad)]) == 2
-    assert "[noise] correspondence_px" in capsys.readouterr().err
+    assert "landing.noise.correspondence_px" in capsys.readouterr().err
     assert main(["--config", str(tmp_path / "none.toml")]) == 2
     r = subprocess.run([sys.executable, "-m", "tools.landing_harness", "--config", str(CONFIG),
                         "--noise-px", "-1"], cwd=ROOT, capture_output=True, text=True)

@@ -1,0 +1,56 @@
+"""The ground side of a landing session in this process: the pad vision on the video link.
+
+A session's vehicle names its ground side (`ground_side`; the octorotor and the quadrotor
+have none: their station is `groundstation.station.GroundStation`); `ground_side` builds it.
+For the landing (`"pad_vision"`) it is the harness's ground station
+(`groundstation.landing_station.LandingGroundStation` running `PadVision`) given the camera's
+intrinsics and mount, the pad, the reference image at the desired pose (handed over once,
+before the flight) and the noise study's σ from the same config; its bytes go to the
+vehicle's radio (`radio_receive`), whose modem model carries them, at their send time.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from groundstation.landing_station import LandingGroundStation
+from groundstation.landing_vision import PadVision, PadVisionParams
+from protocol.scheduler import Scheduler
+
+
+class PadVisionGround:
+    """The landing's ground PC in an in-process session."""
+
+    def __init__(self, vehicle: Any, sched: Scheduler) -> None:
+        lc, lv = vehicle.landing_cfg, vehicle.landing
+        params = PadVisionParams(K=lv.camera_K, R_BC=lv.R_BC,
+                                 d0_m=lc.landing.reference_height_m, pad=lv.scene.pad,
+                                 correspondence_noise_px=lc.noise.correspondence_px,
+                                 velocity_noise_px_s=lc.noise.image_velocity_px_s,
+                                 seed=lc.session.seed)
+        self.vision = PadVision(params, vehicle.reference_image())
+        self.processing_us = lc.groundstation.processing_us
+        self.station = LandingGroundStation(self.vision, None, sched, vehicle.radio_receive,
+                                            self.processing_us)
+
+    def on_frame(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
+                 camera_ids: tuple[int, ...]) -> None:
+        self.station.on_frame(exposure_us, arrival_us, images[0])
+
+    def report(self) -> dict:
+        """summary.json's ``vision``: frames, fixes and velocities sent, frames refused."""
+        s = self.vision.stats
+        return {"frames": s.frames, "fixes": s.fixes, "velocities": s.velocities,
+                "not_found": s.not_found, "degenerate": s.degenerate,
+                "modelled_processing_ms": self.processing_us / 1000.0}
+
+
+GROUND_SIDES: dict[str, type] = {"pad_vision": PadVisionGround}
+
+
+def ground_side(vehicle: Any, sched: Scheduler) -> PadVisionGround | None:
+    """The ground side the vehicle names (None: the session's `GroundStation`, if any)."""
+    name = getattr(vehicle, "ground_side", None)
+    return None if name is None else GROUND_SIDES[name](vehicle, sched)
