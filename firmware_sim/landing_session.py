@@ -184,8 +184,9 @@ class LandingSessionVehicle:
 
     def timing_blocks(self, tasks: dict) -> dict:
         return {"end_to_end_ms": {
-            "path": "pad camera exposure → LANDING_TARGET used on board",
-            "total": dist(np.asarray(self.fix_latency_us, dtype=float) / 1000.0)}}
+            "path": "pad camera exposure → LANDING_TARGET used on board", "stages": {},
+            "total": dist(np.asarray(self.fix_latency_us, dtype=float) / 1000.0)},
+            "computers": {}}  # one clock: the session's (no MCU clock views)
 
     def timing_arrays(self) -> dict[str, np.ndarray]:
         return {"end_to_end_us/total": np.asarray(self.fix_latency_us, dtype=np.int64)}

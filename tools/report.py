@@ -79,10 +79,33 @@ def tracking_tables(summary: dict) -> list[Table]:
     return [t0, t1]
 
 
+def landing_tables(summary: dict) -> list[Table]:
+    """The first table of a landing session (seed 003): its outcome and touchdown."""
+    L, v = summary["landing"], summary.get("vision") or {}
+    td = L["touchdown"] or {}
+    t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
+               f"{summary['sim_time_s']:.1f} s · landing from {L['start_offset_m']} m · "
+               f"{L['noise_px']:g} px · {L['outcome']}" + _ended(summary),
+               caption="touchdown: first ground contact, pad frame; error = horizontal "
+                       "distance from the pad centre")
+    for c in ("touchdown s", "error cm", "vertical m/s", "horizontal m/s", "frames",
+              "fixes sent", "fixes used", "pad not found", "real-time ×"):
+        t0.add_column(c, justify="right")
+    err = td.get("position_error_m")
+    t0.add_row(_f(td.get("t_s"), ".2f"), _f(None if err is None else err * 100, ".1f"),
+               _f(td.get("vertical_speed_m_s"), ".3f"), _f(td.get("horizontal_speed_m_s"),
+                                                           ".3f"),
+               str(v.get("frames")), str(v.get("fixes")), str(L["filter_fixes"]),
+               str(v.get("not_found")), _f(summary["real_time_factor"], ".1f"))
+    return [t0]
+
+
 def tables(summary: dict, timing: dict) -> list[Table]:
     """The report as rich tables (any mode's session directory, also an interrupted one)."""
     if "tracking" in summary:
         return [*tracking_tables(summary), *timing_tables(summary, timing)]
+    if "landing" in summary:
+        return [*landing_tables(summary), *timing_tables(summary, timing)]
     h = summary["hover"]
     t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
                f"{summary['sim_time_s']:.1f} s · {summary['position_source']}"
@@ -141,7 +164,7 @@ def timing_tables(summary: dict, timing: dict) -> list[Table]:
                _f(d["max"]))
     t5 = modem_table(summary.get("modem") or timing.get("modem"))
     return [t1, t2, t3] + ([t5] if t5 is not None else []) + \
-        [clocks_table(timing["computers"])]
+        ([clocks_table(timing["computers"])] if timing["computers"] else [])
 
 
 def clocks_table(computers: dict) -> Table:
@@ -165,8 +188,8 @@ def clocks_table(computers: dict) -> Table:
 
 def modem_table(modem: dict | None) -> Table | None:
     """The modem's transmit queues per class (summary.json ``modem``), None if absent."""
-    if not modem:
-        return None
+    if not modem or not (modem.get("up") or modem.get("down")):
+        return None  # (a landing's station and vehicle have no transmit queues)
     plan = modem.get("telemetry_plan") or {}
     cap = plan.get("capacity_Bps")
     cap_txt = f"{cap:.0f} bytes/s each way" if cap else "speed not modelled"
@@ -339,8 +362,14 @@ def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list
         from tools.flight_plots import flight_plots
         from tools.quadrotor_plots import quadrotor_plots
 
-        flight = quadrotor_plots(dir_, summary["tracking"]["converged_after_s"]) \
-            if "tracking" in summary else flight_plots(dir_, tuple(summary["setpoint_m"]))
+        if "landing" in summary:
+            from tools.landing_plots import landing_plot
+
+            flight = [landing_plot(dir_)]
+        elif "tracking" in summary:
+            flight = quadrotor_plots(dir_, summary["tracking"]["converged_after_s"])
+        else:
+            flight = flight_plots(dir_, tuple(summary["setpoint_m"]))
         paths = plots(dir_) + flight
         for p in paths:
             con.print(f"wrote {p}")

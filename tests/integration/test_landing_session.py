@@ -11,6 +11,7 @@ the suite flies its first 3 s.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import replace
@@ -18,11 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rich.console import Console
 
 from firmware_sim.landing_config import landing_config_of, load_landing_config
 from protocol.tlog import TlogReader
 from tools.config import load_config
 from tools.landing_harness import run_landing
+from tools.report import report
 from tools.session import InProcessSession
 from tools.sitl_cli import main as sitl_main
 
@@ -85,6 +88,15 @@ def test_inprocess_is_the_harness_bit_for_bit_and_descends_on_fixes(tmp_path):
     assert all(t - s[0] >= 5000 for t, s in zip(targets, sent, strict=False))
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert timing["end_to_end_ms"]["total"]["p50"] > 20.0 + 2.0  # vision + USB at least
+    # sitl report: the landing's table, not the octorotor's hover
+    text = _report(tmp_path)
+    assert "landing from [2.0, 1.0, -5.0] m" in text and "not landed" in text
+
+
+def _report(dir_: Path, plots: bool = False) -> str:
+    buf = io.StringIO()
+    report(dir_, plots, Console(file=buf, width=200))
+    return buf.getvalue()
 
 
 @pytest.mark.slow
@@ -103,3 +115,6 @@ def test_full_landing_from_the_seed_start_through_the_cli(tmp_path, capsys):
     assert td["t_s"] == res.touchdown.t_us * 1e-6
     assert td["position_ned_m"] == list(res.touchdown.position_ned_m)
     assert td["vertical_speed_m_s"] == res.touchdown.vertical_speed_m_s
+    text = _report(out, plots=True)
+    assert f"{td['position_error_m'] * 100:.1f}" in text and "landed" in text
+    assert (out / "landing.png").stat().st_size > 10_000
