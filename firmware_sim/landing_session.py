@@ -149,6 +149,7 @@ class LandingSessionVehicle:
     # -- summary.json, timing.json ---------------------------------------------------------
     def summary_blocks(self, sched: Scheduler) -> dict:
         return {"position_source": self.position_source, "landing": self.landing_block(),
+                "counters": {"camera_exposures": self.landing.camera.exposures},
                 "rates_hz": {n: records_rate_hz(sched.tasks[n].records)
                              for n in ("physics", "pad_camera") if n in sched.tasks
                              and sched.tasks[n].records is not None},

@@ -128,10 +128,17 @@ class LandingVehicle:
         return np.asarray(self.camera_model.R_BC, dtype=float)
 
     def reference_image(self) -> np.ndarray:
-        """The image at the desired pose (d0 above the pad, level, heading 0): §6.1's frame 0,
-        taken before the flight with the same camera (its own sensor-noise stream)."""
-        cam = PadCamera(camera=self.camera_model, scene=self.scene,
-                        noise_grey=self.cfg.pad_camera.sensor_noise_grey,
-                        seed=self.cfg.session.seed + 1_000_003)
-        return cam.render(np.eye(3), np.array([0.0, 0.0, -self.cfg.landing.reference_height_m])
-                          ).image
+        """The image at the desired pose (`reference_image`)."""
+        return reference_image(self.cfg, self.camera_model, self.scene)
+
+
+def reference_image(cfg: LandingConfig, camera: PinholeCamera | None = None,
+                    scene: PadScene | None = None) -> np.ndarray:
+    """The image at the desired pose (d0 above the pad, level, heading 0): §6.1's frame 0,
+    taken before the flight with the same camera (its own sensor-noise stream) — what the
+    ground station is handed once (in process, or `tools.landing_ground.write_pad_reference`
+    for `groundstation run`)."""
+    cam = PadCamera(camera=camera or pad_camera_model(cfg), scene=scene or PadScene(),
+                    noise_grey=cfg.pad_camera.sensor_noise_grey,
+                    seed=cfg.session.seed + 1_000_003)
+    return cam.render(np.eye(3), np.array([0.0, 0.0, -cfg.landing.reference_height_m])).image

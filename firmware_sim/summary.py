@@ -51,7 +51,10 @@ def modem_block(vehicle: Any) -> dict:
     """summary.json / timing.json ``modem``: the two ends' transmit queues per class —
     frames and bytes offered / sent / dropped by cause, queueing delay p50/p99
     (`protocol.modem_sender.ModemSender.report`) — and the downlink's telemetry budget.
-    ``up`` is the ground station's (None until a station's report is merged in)."""
+    ``up`` is the ground station's (None until a station's report is merged in). A vehicle
+    without MCU2's radio (seed 003's landing) has no queues: both None."""
+    if getattr(vehicle, "radio", None) is None:
+        return {"up": None, "down": None}
     return {"up": None, "down": vehicle.radio.downlink_queue.report(),
             "telemetry_plan": vehicle.radio.telemetry_plan.report()}
 

@@ -21,7 +21,11 @@ from protocol.scheduler import Scheduler, Task, TaskSpec
 
 
 class Vehicle(Protocol):
-    """What a session needs of a vehicle, whatever its kind."""
+    """What a session needs of a vehicle, whatever its kind.
+
+    Optional: `ground_side` (a name, `tools.landing_ground.GROUND_SIDES`) — the ground
+    station's side the in-process session builds for it instead of `GroundStation` (the
+    landing's pad vision); a vehicle without it has none of its own."""
 
     kind: str
     cfg: VehicleConfig

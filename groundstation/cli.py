@@ -355,6 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--uplink", metavar="CONN", help="modem out, e.g. udpout:127.0.0.1:P")
     r.add_argument("--lockstep", action="store_true",
                    help="answer each simulator frame with DONE (sitl --mode lockstep)")
+    r.add_argument("--pad-reference", metavar="FILE",
+                   help="seed 003's landing: run the pad vision on the simulator's frames "
+                        "with this reference (written by sitl; lockstep only)")
     r.add_argument("--config", help="session TOML; only its [vision], [plausibility], "
                    "[modem] and [uplink] tables are read")
     r.add_argument("--set", dest="overrides", action="append", default=[],
@@ -474,6 +477,8 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not out.is_dir():
         raise UsageError(f"--out: {out} exists and is not a directory")
+    if args.pad_reference:
+        return _serve_pad(args, video, out, stop)
     feed = None
     if video is None:
         from groundstation.frame_source import FrameSourceError
@@ -515,6 +520,28 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
     if report.get("frame_source_error"):
         return 1
     return stop.exit_status
+
+
+def _serve_pad(args: argparse.Namespace, video: tuple[str, int] | None, out: Path | None,
+               stop: Any) -> int:
+    """`--pad-reference`: the landing's pad station (`groundstation.landing_run`)."""
+    from groundstation.landing_run import load_pad_station, run_pad_station
+    from protocol.frame_port import FramePort
+
+    if video is None or not args.lockstep:
+        raise UsageError("--pad-reference needs the simulator's frames in lockstep "
+                         "(--video with --lockstep)")
+    try:
+        station = load_pad_station(args.pad_reference)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "groundstation.json").unlink(missing_ok=True)
+    modem = FramePort.open(args.modem) if args.modem else \
+        FramePort.open(args.downlink, args.uplink)
+    report = run_pad_station(station, video, modem, out, stop)
+    return 1 if report.get("frame_source_error") else stop.exit_status
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

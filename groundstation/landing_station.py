@@ -27,8 +27,9 @@ from protocol.transports.memory import InMemoryPair
 class LandingGroundStation:
     """Pad vision on arriving frames; its fixes sent to the vehicle over the modem."""
 
-    def __init__(self, vision: PadVision, modem: Link | None, sched: Scheduler,
-                 deliver: Callable[[int, bytes], None], processing_us: int) -> None:
+    def __init__(self, vision: PadVision, modem: Link | None, sched: Scheduler | None,
+                 deliver: Callable[[int, bytes], None] | None, processing_us: int) -> None:
+        """`sched`/`deliver` None: only `fix_datagram` is used (`groundstation run`)."""
         if processing_us < 0:
             raise ValueError(f"processing_us must be ≥ 0, got {processing_us}")
         self.vision = vision
@@ -40,18 +41,29 @@ class LandingGroundStation:
         self.endpoint = MavlinkEndpoint(self._out, sysid=255, compid=190)
         self.sent: list[tuple[int, int, tuple]] = []  # (send µs, exposure µs, position)
 
-    def on_frame(self, exposure_us: int, arrival_us: int, image: np.ndarray) -> None:
+    def fix_datagram(self, exposure_us: int, arrival_us: int, image: np.ndarray
+                     ) -> tuple[int, bytes] | None:
+        """The pad vision on one frame: (send µs, the packed VISION_SPEED_ESTIMATE +
+        LANDING_TARGET) — or None when it gives no fix. `groundstation run` sends it itself
+        (`groundstation.landing_run`)."""
         fix, vel = self.vision.process(exposure_us, image)
         if fix is None:
-            return
+            return None
         t_send = arrival_us + self.processing_us
         frames = []
         if vel is not None:
             frames.append(self.endpoint.send(pad_velocity_to_msg(vel)))
         frames.append(self.endpoint.send(pad_fix_to_msg(fix)))
         self._peer.read()  # the frames are taken from the endpoint's return values
-        data = b"".join(frames)
         self.sent.append((t_send, exposure_us, fix.position_m))
+        return t_send, b"".join(frames)
+
+    def on_frame(self, exposure_us: int, arrival_us: int, image: np.ndarray) -> None:
+        out = self.fix_datagram(exposure_us, arrival_us, image)
+        if out is None:
+            return
+        t_send, data = out
+        assert self.sched is not None and self.deliver is not None
         if self.modem is None:
             self.sched.at(t_send, self.deliver, t_send, data, priority=PRIO_DELIVERY)
             return

@@ -11,10 +11,13 @@ vehicle's radio (`radio_receive`), whose modem model carries them, at their send
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from firmware_sim.landing_config import landing_config_of
+from firmware_sim.landing_vehicle import pad_camera_model, reference_image
 from groundstation.landing_station import LandingGroundStation
 from groundstation.landing_vision import PadVision, PadVisionParams
 from protocol.scheduler import Scheduler
@@ -48,6 +51,36 @@ class PadVisionGround:
 
 
 GROUND_SIDES: dict[str, type] = {"pad_vision": PadVisionGround}
+
+
+def write_pad_reference(path: Path, cfg: Any) -> None:
+    """What `groundstation run --pad-reference` is handed once, before the flight: the
+    camera's K and mount, d0, the noise study's σ and seed, the modelled processing time and
+    the reference image — the same figures `PadVisionGround` takes in process."""
+    lc = landing_config_of(cfg)
+    cam = pad_camera_model(lc)
+    np.savez(path, K=np.asarray(cam.K, dtype=float), R_BC=np.asarray(cam.R_BC, dtype=float),
+             d0_m=lc.landing.reference_height_m,
+             correspondence_noise_px=lc.noise.correspondence_px,
+             velocity_noise_px_s=lc.noise.image_velocity_px_s, seed=lc.session.seed,
+             processing_us=lc.groundstation.processing_us, reference=reference_image(lc, cam))
+
+
+def pad_reference_args(out: Path, config: str | None, overrides: list[str]) -> list[str]:
+    """The station's `--pad-reference` arguments for a landing session (DIR/pad_reference.npz
+    written), none for another kind or a config the children will refuse."""
+    from protocol.config import ConfigError
+    from tools.config import load_config
+
+    try:
+        cfg = load_config(config, overrides)
+    except ConfigError:
+        return []
+    if getattr(cfg.vehicle, "kind", None) != "landing":
+        return []
+    out.mkdir(parents=True, exist_ok=True)
+    write_pad_reference(out / "pad_reference.npz", cfg)
+    return ["--pad-reference", str(out / "pad_reference.npz")]
 
 
 def ground_side(vehicle: Any, sched: Scheduler) -> PadVisionGround | None:

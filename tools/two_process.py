@@ -134,6 +134,9 @@ def _commands(mode: str, out: Path, config: str | None, overrides: list[str], gc
         ports.update(radio=p_radio, ground=p_ground)
     p_video = free_port(socket.SOCK_STREAM)
     calib_args = rig_calibration(out, config, overrides)
+    from tools.landing_ground import pad_reference_args
+
+    calib_args += pad_reference_args(out, config, overrides)  # seed 003's landing
     common = (["--config", config] if config else []) + \
         [a for o in overrides for a in ("--set", o)]
     py = sys.executable
@@ -252,6 +255,8 @@ def _merge(out: Path, mode: str) -> dict:
     from tools.session import merge_station
 
     merge_station(summary, gs)
+    if "landing" in summary and "vision" in gs:  # the pad station's figures
+        summary["vision"] = gs["vision"]
     summary["groundstation"] = gs
     ts = gs.get("timesync", {})
     timing_file = out / "timing.json"

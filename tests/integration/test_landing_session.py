@@ -11,6 +11,7 @@ the suite flies its first 3 s.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -22,12 +23,14 @@ import pytest
 from rich.console import Console
 
 from firmware_sim.landing_config import landing_config_of, load_landing_config
+from groundstation.cli import main as gs_main
 from protocol.tlog import TlogReader
 from tools.config import load_config
 from tools.landing_harness import run_landing
 from tools.report import report
 from tools.session import InProcessSession
 from tools.sitl_cli import main as sitl_main
+from tools.two_process import run_two_process
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = str(ROOT / "configs" / "landing.toml")
@@ -52,9 +55,16 @@ def test_the_config_is_a_session_config_and_bad_keys_exit_2(tmp_path, capsys):
         assert sitl_main(["run", "--config", CONFIG, "--out", str(out), "--set", bad]) == 2
         assert key in capsys.readouterr().err
         assert not out.exists()  # nothing started
-    assert sitl_main(["run", "--mode", "lockstep", "--config", CONFIG, "--out",
+    assert sitl_main(["run", "--mode", "realtime", "--config", CONFIG, "--out",
                       str(out)]) == 2
-    assert "inprocess only" in capsys.readouterr().err
+    assert "vehicle.kind" in capsys.readouterr().err
+    # the station refuses a reference that is not one, naming the flag (exit 2)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a reference")
+    assert gs_main(["run", "--pad-reference", str(bad), "--video", "127.0.0.1:9",
+                    "--lockstep", "--downlink", "udpin:127.0.0.1:0",
+                    "--uplink", "udpout:127.0.0.1:9", "--no-status"]) == 2
+    assert "--pad-reference" in capsys.readouterr().err
 
 
 def test_inprocess_is_the_harness_bit_for_bit_and_descends_on_fixes(tmp_path):
@@ -91,6 +101,25 @@ def test_inprocess_is_the_harness_bit_for_bit_and_descends_on_fixes(tmp_path):
     # sitl report: the landing's table, not the octorotor's hover
     text = _report(tmp_path)
     assert "landing from [2.0, 1.0, -5.0] m" in text and "not landed" in text
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_lockstep_is_inprocess_bit_for_bit(tmp_path):
+    a, b = tmp_path / "inprocess", tmp_path / "lockstep"
+    args = ["session.duration_s=2.0"]
+    InProcessSession(load_config(CONFIG, args), a).run()
+    s = run_two_process("lockstep", b, CONFIG, args, gcs="", timeout_s=120)
+    assert s["mode"] == "lockstep" and s["ended"] == "completed"
+    for name in ("truth.csv", "modem.tlog"):
+        assert sha(a / name) == sha(b / name), name
+    # the frames crossed the video stream to `groundstation run`'s pad vision, and every
+    # fix it made came back over the modem and was used
+    assert s["groundstation"]["vision"]["frames"] == s["frames_sent"] >= 59
+    assert s["vision"]["fixes"] == s["groundstation"]["uplink_datagrams"] \
+        == s["links"]["modem"]["delivered"] >= s["landing"]["filter_fixes"] >= 55
 
 
 def _report(dir_: Path, plots: bool = False) -> str:
