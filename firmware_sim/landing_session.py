@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from firmware_sim.csv_log import CsvLog
 from firmware_sim.landing_config import landing_config_of
 from firmware_sim.landing_vehicle import LandingVehicle
+from firmware_sim.parts.pad_camera import PadFrameRenderer
 from firmware_sim.timing_report import dist, records_rate_hz
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol.link import Link
@@ -93,7 +94,6 @@ class LandingSessionVehicle:
         self.cfg = cfg
         self.landing_cfg = landing_config_of(cfg)
         self.sched = sched
-        self.exposure_sink: Callable[..., None] | None = None
         self._frame_sink = frame_sink
         self.landing = LandingVehicle(self.landing_cfg, sched, self._frame,
                                       video_link=cfg.video_link)
@@ -106,6 +106,19 @@ class LandingSessionVehicle:
         self._split = mavlink2.MAVLink(None)
         self._split.robust_parsing = True
         self.fix_latency_us: list[int] = []  # exposure → LANDING_TARGET used on board
+
+    # -- realtime: the pad camera in the camera process (firmware_sim.render_worker) --------
+    @property
+    def frame_renderer(self) -> PadFrameRenderer:
+        return PadFrameRenderer(self.landing.pad_camera())
+
+    @property
+    def exposure_sink(self) -> Callable[..., None] | None:
+        return self.landing.camera.exposure_sink
+
+    @exposure_sink.setter
+    def exposure_sink(self, sink: Callable[..., None] | None) -> None:
+        self.landing.camera.exposure_sink = sink
 
     # -- the ground station's knowledge (tools.landing_ground) ------------------------------
     def reference_image(self) -> np.ndarray:

@@ -103,9 +103,7 @@ class LandingVehicle:
                               self.program.on_imu)
         self.camera_model = pad_camera_model(cfg)
         self.scene = PadScene()
-        pc = PadCamera(camera=self.camera_model, scene=self.scene,
-                       noise_grey=cfg.pad_camera.sensor_noise_grey, corner_noise_px=0.0,
-                       seed=seed)
+        pc = self.pad_camera()
         self.video_link = Link("video", video_link or link_config(cfg.video_link), seed)
         self.camera = PadCameraPart(pc, self.quad, int(round(1e6 / cfg.pad_camera.rate_hz)),
                                     cfg.pad_camera.phase_us, self.video_link, sched,
@@ -126,6 +124,13 @@ class LandingVehicle:
     @property
     def R_BC(self) -> np.ndarray:
         return np.asarray(self.camera_model.R_BC, dtype=float)
+
+    def pad_camera(self) -> PadCamera:
+        """A new copy of the vehicle's downward camera, its sensor-noise stream from the
+        start (the part's own; a realtime session's camera process renders with another)."""
+        return PadCamera(camera=self.camera_model, scene=self.scene,
+                         noise_grey=self.cfg.pad_camera.sensor_noise_grey, corner_noise_px=0.0,
+                         seed=self.cfg.session.seed)
 
     def reference_image(self) -> np.ndarray:
         """The image at the desired pose (`reference_image`)."""

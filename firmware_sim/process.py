@@ -161,9 +161,12 @@ class VehicleProcess:
     def start_camera_process(self) -> None:
         """Realtime: render in a separate process (firmware_sim.render_worker)."""
         assert self.video is not None
-        self.camera = RenderProcess(self.video, self.cfg.cameras, self.vehicle.rig.options,
+        renderer = getattr(self.vehicle, "frame_renderer", None)  # a camera of its own
+        self.camera = RenderProcess(self.video, self.cfg.cameras,
+                                    None if renderer else self.vehicle.rig.options,
                                     self.cfg.session.seed, self.clock,
-                                    listener=self.listener)  # a restarted station reconnects
+                                    listener=self.listener,  # a restarted station reconnects
+                                    renderer=renderer)
         self.vehicle.exposure_sink = self.camera
 
     def _frame(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
@@ -275,7 +278,7 @@ def _connect(vp: VehicleProcess, stop: StopRequest) -> None:
         # No simulated cameras served (`--video-port 0`): the fixes come from a real rig's
         # ground station; the camera task only keeps its bookkeeping, nothing is rendered.
         vp.vehicle.exposure_sink = lambda *a: None
-    elif vp.cfg.video_streams:
+    elif vp.cfg.video_streams or getattr(vp.vehicle, "frame_renderer", None) is not None:
         if vp.accept_ground_station(stop=stop) and vp.mode == "realtime":
             vp.start_camera_process()
     elif vp.vehicle.station_on_video:

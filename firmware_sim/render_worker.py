@@ -51,8 +51,8 @@ def _accept(listener: socket.socket) -> socket.socket | None:
 
 
 def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...],
-                 options: RenderOptions, seed: int,
-                 listener: socket.socket | None = None) -> None:
+                 options: RenderOptions | None, seed: int,
+                 listener: socket.socket | None = None, renderer: Any = None) -> None:
     """The camera process: render each requested exposure, send it at its arrival.
 
     With `listener` (the vehicle's video port), a ground station that goes away does not end
@@ -79,7 +79,9 @@ def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...
     # falls behind would make a send fail mid-frame. Writing frames whole, waiting for the
     # station, is this process's job.
     video.setblocking(True)
-    rig = build_rig(cameras, options)
+    # `renderer`: a vehicle's own camera (its `render(R, p, rng)` and `camera_ids`, e.g. the
+    # landing's pad camera, `firmware_sim.parts.pad_camera.PadFrameRenderer`) instead of a rig.
+    rig = renderer if renderer is not None else build_rig(cameras, options)
     rng = child_rng(seed, "camera")
     seq = sent = late = dropped = reconnects = 0
     original = video
@@ -155,19 +157,22 @@ class RenderProcess:
     """The vehicle's handle on the camera process (`exposure_sink` of `VehicleSim`)."""
 
     def __init__(self, video: socket.socket, cameras: tuple[CameraSpec, ...],
-                 options: RenderOptions, seed: int,
+                 options: RenderOptions | None, seed: int,
                  clock: Any, start_timeout_s: float = 60.0,
-                 listener: socket.socket | None = None) -> None:
+                 listener: socket.socket | None = None, renderer: Any = None) -> None:
         """`cameras`, `options`: the rig's `CameraSpec`s and degradations (the camera
         process builds the same rig); `clock`: the vehicle's WallClock (its session epoch on
         the host's monotonic clock turns arrival times into instants the camera process can
         wait for);
-        `listener`: the video port, to serve a restarted ground station."""
+        `listener`: the video port, to serve a restarted ground station; `renderer`: a
+        picklable camera of the vehicle's own to render with instead of the rig (`cameras`,
+        `options` then unused)."""
         self._clock = clock
         ctx = mp.get_context("spawn")  # a clean interpreter: no inherited threads or locks
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_worker_main, name="camera",
-                                 args=(child, video, cameras, options, seed, listener),
+                                 args=(child, video, cameras, options, seed, listener,
+                                       renderer),
                                  daemon=True)
         self._proc.start()
         child.close()

@@ -357,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="answer each simulator frame with DONE (sitl --mode lockstep)")
     r.add_argument("--pad-reference", metavar="FILE",
                    help="seed 003's landing: run the pad vision on the simulator's frames "
-                        "with this reference (written by sitl; lockstep only)")
+                        "with this reference (written by sitl)")
     r.add_argument("--config", help="session TOML; only its [vision], [plausibility], "
                    "[modem] and [uplink] tables are read")
     r.add_argument("--set", dest="overrides", action="append", default=[],
@@ -528,9 +528,8 @@ def _serve_pad(args: argparse.Namespace, video: tuple[str, int] | None, out: Pat
     from groundstation.landing_run import load_pad_station, run_pad_station
     from protocol.frame_port import FramePort
 
-    if video is None or not args.lockstep:
-        raise UsageError("--pad-reference needs the simulator's frames in lockstep "
-                         "(--video with --lockstep)")
+    if video is None:
+        raise UsageError("--pad-reference needs the simulator's frames (--video)")
     try:
         station = load_pad_station(args.pad_reference)
     except ValueError as exc:
@@ -540,7 +539,7 @@ def _serve_pad(args: argparse.Namespace, video: tuple[str, int] | None, out: Pat
         (out / "groundstation.json").unlink(missing_ok=True)
     modem = FramePort.open(args.modem) if args.modem else \
         FramePort.open(args.downlink, args.uplink)
-    report = run_pad_station(station, video, modem, out, stop)
+    report = run_pad_station(station, video, modem, out, stop, args.lockstep)
     return 1 if report.get("frame_source_error") else stop.exit_status
 
 

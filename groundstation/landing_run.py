@@ -1,10 +1,11 @@
-"""`groundstation run --pad-reference FILE`: seed 003's ground PC as a process, in lockstep.
+"""`groundstation run --pad-reference FILE`: seed 003's ground PC as a process.
 
 The simulator's frames (one downward camera, camera id 0) come over the video stream; each
 goes through the pad vision (`landing_station.LandingGroundStation.fix_datagram`) and its
 VISION_SPEED_ESTIMATE + LANDING_TARGET go up the modem as one datagram, started `processing_us`
 after the frame's arrival — the DONE record tells the vehicle that start time, which enters
-its radio's modem model, as in process. TICKs are answered with an empty DONE; the vehicle's
+its radio's modem model, as in process (in realtime the datagram goes up when the vision
+is done, on the host's clock). TICKs are answered with an empty DONE; the vehicle's
 END ends the loop. What the station knows of the camera, the pad's reference image and the
 noise study is handed over once, before the flight, in FILE (`write_pad_reference` in
 `tools.landing_ground`: K, R_BC, d0, σ px and px/s, the seed, processing_us, the reference
@@ -48,8 +49,9 @@ def load_pad_station(path: str | Path) -> LandingGroundStation:
 
 
 def run_pad_station(station: LandingGroundStation, video: tuple[str, int], modem: FramePort,
-                    out: Path | None, stop: StopRequest) -> dict:
-    """Serve one lockstep session (module docstring); return groundstation.json's content."""
+                    out: Path | None, stop: StopRequest, lockstep: bool = True) -> dict:
+    """Serve one session (module docstring); return groundstation.json's content. Realtime
+    (`lockstep` False): each fix goes up as soon as the vision has made it, no DONE."""
     decoder = VideoStreamDecoder()
     feed = SimVideoFeed.connect(*video, decoder, lambda: decoder.ledger.reject("unsupported"),
                                 stopped=lambda: stop.requested)
@@ -65,12 +67,11 @@ def run_pad_station(station: LandingGroundStation, video: tuple[str, int], modem
                     feed.done(rec.seq, [], None)
                     continue
                 got = station.fix_datagram(rec.exposure_us, rec.arrival_us, rec.images[0])
-                if got is None:
-                    feed.done(rec.seq, [], None)
-                    continue
-                modem.write(got[1])
-                datagrams += 1
-                feed.done(rec.seq, [got[0]], None)
+                if got is not None:
+                    modem.write(got[1])
+                    datagrams += 1
+                if lockstep:
+                    feed.done(rec.seq, [] if got is None else [got[0]], None)
             if ended == "completed":
                 break
     finally:

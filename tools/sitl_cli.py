@@ -214,9 +214,6 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
         if cfg.session.position_source == "ideal":
             raise ConfigError("session.position_source",
                               f"{args.mode} sessions need the stereo ground station")
-        if cfg.vehicle.kind == "landing" and args.mode == "realtime":
-            raise ConfigError("vehicle.kind", "a landing runs --mode inprocess or lockstep "
-                              "(realtime: the pad camera is not on the render worker yet)")
         try:
             show = args.status if args.status is not None else sys.stdout.isatty()
             summary = run_two_process(args.mode, Path(args.out), args.config, overrides,

@@ -4,7 +4,9 @@ At each exposure (`period_us`, `phase_us`) the camera (`firmware_sim.vehicle.pad
 exact-area rendering, seeded sensor noise) draws the pad from the plant's true pose; the frame
 (width × height bytes) is sent on the video link (`protocol.link.Link`: serialisation and
 delay), and `frame_sink(exposure_us, arrival_us, image)` — the ground station's vision — is
-called at its arrival.
+called at its arrival. In a realtime session the rendering is the camera process's
+(`firmware_sim.render_worker`, with `PadFrameRenderer`): with `exposure_sink` set the part only
+takes the pose at the exposure and the frame's modelled arrival, as the octorotor's rig does.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ class PadCameraPart:
         self.frame_bytes = camera.camera.width * camera.camera.height
         self.exposures = 0
         self.on_exposure: Callable[[int], None] | None = None  # an observer (the truth)
+        # realtime: (exposure µs, R, p, blank, arrivals µs) to the camera process
+        self.exposure_sink: Callable[..., None] | None = None
 
     def task_table(self) -> list[TaskSpec]:
         return [TaskSpec("pad_camera", self.expose, self.period_us, phase_us=self.phase_us,
@@ -49,7 +53,26 @@ class PadCameraPart:
         if self.on_exposure is not None:
             self.on_exposure(t_us)
         R = euler_zyx_to_R(q.x[8], q.x[7], q.x[6])
+        if self.exposure_sink is not None:
+            self.exposures += 1
+            self.exposure_sink(t_us, R, tuple(q.x[0:3]), False,
+                               self.video_link.send(t_us, self.frame_bytes))
+            return
         image = self.camera.render(R, np.array(q.x[0:3])).image
         self.exposures += 1
         for t in self.video_link.send(t_us, self.frame_bytes):
             self.sched.at(t, self.frame_sink, t_us, t, image, priority=PRIO_DELIVERY)
+
+
+class PadFrameRenderer:
+    """The pad camera as the camera process renders with it (`render_worker`): a fresh copy
+    of the vehicle's camera (same model, scene and sensor-noise seed), one image per frame,
+    camera id 0 — the frames an in-line render gives, in exposure order."""
+
+    camera_ids = (0,)
+
+    def __init__(self, camera: PadCamera) -> None:
+        self.camera = camera
+
+    def render(self, R: np.ndarray, p: np.ndarray, rng: object = None) -> tuple[np.ndarray]:
+        return (self.camera.render(R, np.asarray(p, dtype=float)).image,)

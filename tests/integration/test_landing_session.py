@@ -55,9 +55,6 @@ def test_the_config_is_a_session_config_and_bad_keys_exit_2(tmp_path, capsys):
         assert sitl_main(["run", "--config", CONFIG, "--out", str(out), "--set", bad]) == 2
         assert key in capsys.readouterr().err
         assert not out.exists()  # nothing started
-    assert sitl_main(["run", "--mode", "realtime", "--config", CONFIG, "--out",
-                      str(out)]) == 2
-    assert "vehicle.kind" in capsys.readouterr().err
     # the station refuses a reference that is not one, naming the flag (exit 2)
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a reference")
@@ -120,6 +117,23 @@ def test_lockstep_is_inprocess_bit_for_bit(tmp_path):
     assert s["groundstation"]["vision"]["frames"] == s["frames_sent"] >= 59
     assert s["vision"]["fixes"] == s["groundstation"]["uplink_datagrams"] \
         == s["links"]["modem"]["delivered"] >= s["landing"]["filter_fixes"] >= 55
+
+
+def test_realtime_landing_renders_in_the_camera_process_and_descends(tmp_path):
+    s = run_two_process("realtime", tmp_path, CONFIG, ["session.duration_s=3.0"], gcs="",
+                        timeout_s=120)
+    assert s["mode"] == "realtime" and s["ended"] == "completed"
+    cam = s["camera_process"]  # the pad camera rendered off the vehicle's scheduler
+    assert cam["requests"] >= 85 and cam["frames_sent"] >= 0.9 * cam["requests"]
+    assert s["rates_hz"]["physics"] == pytest.approx(1000.0, rel=0.05)
+    # the station's pad vision answered on the host's clock, and the vehicle used its fixes
+    assert s["vision"]["frames"] >= 0.9 * cam["frames_sent"]
+    assert s["landing"]["filter_fixes"] >= 60 and s["landing"]["bad_messages"] == 0
+    assert 20.0 < s["latency_ms"]["fix"]["p50"] < 250.0
+    rows = truth_rows(tmp_path / "truth.csv")
+    first, last = rows[min(rows)], rows[max(rows)]
+    assert last[2] > first[2] + 0.05  # descending
+    assert math.hypot(*last[0:2]) < math.hypot(*first[0:2]) + 0.05
 
 
 def _report(dir_: Path, plots: bool = False) -> str:
