@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,3 +46,30 @@ def landing_plot(dir_: Path) -> Path:
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
+
+
+def is_landing_truth(path: Path) -> bool:
+    """Is this truth.csv a landing session's (`LANDING_TRUTH_COLUMNS`)?"""
+    try:
+        with open(path, newline="") as f:
+            header = f.readline().strip().split(",")
+    except OSError:
+        return False
+    return header[-1:] == ["on_ground"] and header[:1] == ["t_s"]
+
+
+def partial_landing_table(dir_: Path) -> Any:
+    """A killed landing session (no summary.json): where its truth.csv left the vehicle."""
+    from rich.table import Table
+
+    with open(dir_ / "truth.csv", newline="") as f:
+        rows = list(csv.reader(f))[1:]
+    t = Table(title=f"landing session {dir_} · INCOMPLETE (no summary.json): its truth.csv",
+              caption="pad frame; the touchdown figures are in summary.json only")
+    for c in ("rows", "last t s", "height m", "from the pad centre m", "on the ground"):
+        t.add_column(c, justify="right")
+    if rows:
+        last = [float(v) for v in rows[-1]]
+        t.add_row(str(len(rows)), f"{last[0]:.2f}", f"{-last[3]:.3f}",
+                  f"{np.hypot(last[1], last[2]):.3f}", "yes" if last[10] else "no")
+    return t

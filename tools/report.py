@@ -336,6 +336,14 @@ def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list
     if _unfinished(dir_):
         # A killed session (or one stopped before the vehicle wrote its summary): report
         # what its (durable) logs hold instead of failing.
+        from tools.landing_plots import is_landing_truth, landing_plot, partial_landing_table
+
+        if is_landing_truth(dir_ / "truth.csv"):  # seed 003's landing: no hover to score
+            con.print(partial_landing_table(dir_))
+            paths = [landing_plot(dir_)] if with_plots else []
+            for p in paths:
+                con.print(f"wrote {p}")
+            return paths
         from tools.config import load_config
         from tools.logs import partial_report
 

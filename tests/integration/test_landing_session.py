@@ -98,6 +98,12 @@ def test_inprocess_is_the_harness_bit_for_bit_and_descends_on_fixes(tmp_path):
     # sitl report: the landing's table, not the octorotor's hover
     text = _report(tmp_path)
     assert "landing from [2.0, 1.0, -5.0] m" in text and "not landed" in text
+    # a killed session (no summary.json): the report says where truth.csv left the vehicle
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    (killed / "truth.csv").write_bytes((tmp_path / "truth.csv").read_bytes())
+    text = _report(killed)
+    assert "INCOMPLETE" in text and "from the pad centre" in text
 
 
 def sha(path: Path) -> str:
