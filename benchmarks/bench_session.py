@@ -182,6 +182,8 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--no-components", action="store_true",
                     help="skip the per-component replays")
+    ap.add_argument("--stereo-runs", type=int, default=0,
+                    help="in-process STEREO (default config) hovers to time; 0 = none")
     ap.add_argument("--lockstep-runs", type=int, default=3,
                     help="lockstep two-process sessions (stereo vision) to time; 0 = none")
     args = ap.parse_args()
@@ -212,6 +214,17 @@ def main() -> int:
               "ms per 30 s flight):")
         for name, (us, calls) in component_costs().items():
             print(f"  {name:52s} {us:8.2f} µs × {calls:6d} = {us * calls / 1000:6.1f} ms")
+    if args.stereo_runs:
+        srtf = []
+        for _ in range(args.stereo_runs):
+            cfg = load_config(overrides=[f"session.duration_s={args.duration}",
+                                         "session.seed=7"])
+            s3 = InProcessSession(cfg, None).run()
+            assert s3["position_source"] != "ideal"
+            srtf.append(s3["real_time_factor"])
+        print(f"inprocess STEREO hover (default config), {args.duration:.0f} s: real-time "
+              f"factor median {statistics.median(srtf):.1f}x "
+              f"({args.stereo_runs} runs: {', '.join(f'{x:.1f}' for x in srtf)})")
     if args.lockstep_runs:
         import tempfile
         from pathlib import Path as _P
