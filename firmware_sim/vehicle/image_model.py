@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from statistics import NormalDist
 
 import cv2
 import numpy as np
@@ -19,15 +18,11 @@ import numpy as np
 Array = np.ndarray
 
 
-def _gaussian_byte_table() -> Array:
-    """N(0, 1) quantiles at (i + ½)/256, rescaled to unit variance: byte → noise sample."""
-    inv = NormalDist().inv_cdf
-    q = np.array([inv((i + 0.5) / 256.0) for i in range(256)])
-    q = q / np.sqrt(np.mean(q * q))
-    return q.astype(np.float32).reshape(1, 256)
-
-
-_NOISE_TABLE = _gaussian_byte_table()
+#: Seed of the sensor-noise bank (a constant of the model, like a quantile table: the
+#: session's seeded generator chooses where in the bank each frame reads).
+_BANK_SEED = 0x5E_2502
+#: Distinct frame starts in the bank, per sample of one image.
+_BANK_FRAMES = 4
 
 
 @dataclass(frozen=True)
@@ -39,10 +34,11 @@ class RenderOptions:
     image_noise: σ (grey levels) of additive per-pixel, per-channel sensor noise.
     blur_sigma_px: σ (px) of a Gaussian lens blur (0: none).
     brightness_gain, brightness_offset: exposure, out = gain·in + offset (grey levels).
-    image_noise_exact: draw sensor noise with rng.standard_normal (true Gaussian, ~4 ms per
-        image on the development machine) instead of one random byte per sample mapped
-        through the 256 quantiles of N(0, 1) (unit variance, tails cut at ±2.9σ, ~10× faster).
-        Either way the noise is rounded to whole grey levels and added to the 8-bit image.
+    image_noise_exact: draw every frame's sensor noise afresh with rng.standard_normal
+        (~4 ms per image) instead of reading it from the noise bank (`NoiseBank`: rounded
+        N(0, σ²) samples drawn once, each frame a window of it at a start the generator
+        draws; ~0.05 ms). Either way the noise is rounded to whole grey levels and added to
+        the 8-bit image with saturation.
     """
 
     pixel_noise_px: float = 0.0
@@ -69,12 +65,58 @@ class RenderOptions:
                 or self.brightness_gain != 1.0 or self.brightness_offset != 0.0)
 
 
+class NoiseBank:
+    """Rounded N(0, σ²) sensor noise for `size`-sample images, drawn once, read per frame.
+
+    The bank holds `_BANK_FRAMES` + 1 images' worth of i.i.d. samples (drawn with a fixed
+    seed, `_BANK_SEED`) split into its positive and negative parts as two uint8 arrays, so a
+    frame's noise is a contiguous window of both at one start drawn from the session's
+    generator and costs two saturating 8-bit passes (cv2.add, cv2.subtract): one of the two
+    parts is zero at every sample, so this is exactly the saturating addition of the signed
+    noise. Within a frame the samples are i.i.d. N(0, σ²) rounded (true Gaussian tails, not
+    the 256-quantile table this replaces); two frames share samples only at shifted pixels,
+    which no per-frame measurement sees.
+    """
+
+    def __init__(self, sigma: float, size: int) -> None:
+        n = size * (_BANK_FRAMES + 1)
+        z = np.random.default_rng(_BANK_SEED).standard_normal(n, dtype=np.float32)
+        q = np.rint(np.clip(z * np.float32(sigma), -255.0, 255.0)).astype(np.int16)
+        self.size = size
+        self.positive = np.maximum(q, 0).astype(np.uint8)
+        self.negative = np.maximum(-q, 0).astype(np.uint8)
+
+    def add_to(self, img: Array, rng: np.random.Generator) -> Array:
+        """`img` (uint8, `size` samples) plus one frame of noise, saturating at 0 and 255."""
+        start = int(rng.integers(0, _BANK_FRAMES * self.size + 1))
+        shape = img.shape
+        pos = self.positive[start:start + self.size].reshape(shape)
+        neg = self.negative[start:start + self.size].reshape(shape)
+        return cv2.subtract(cv2.add(img, pos), neg)
+
+
+_BANKS: dict[tuple[float, int], NoiseBank] = {}
+
+
+def noise_bank(sigma: float, size: int) -> NoiseBank:
+    """The (cached) noise bank for σ grey levels and `size`-sample images."""
+    key = (float(sigma), int(size))
+    bank = _BANKS.get(key)
+    if bank is None:
+        if len(_BANKS) > 8:
+            _BANKS.clear()
+        bank = _BANKS[key] = NoiseBank(sigma, size)
+    return bank
+
+
 def finish(image: Array, opt: RenderOptions, rng: np.random.Generator) -> Array:
     """Blur, exposure and sensor noise on the 8-bit rendering, saturating at 0 and 255.
 
     All in uint8 with OpenCV's rounding, saturating arithmetic: the image is integer, so
     adding rounded noise equals rounding the noisy value; the extra roundings after blur
-    and exposure (≤ ½ grey level) are far below what the detector can see.
+    and exposure (≤ ½ grey level) are far below what the detector can see. Sensor noise
+    takes one draw of `rng` per image (its start in the bank), or, with
+    `image_noise_exact`, one standard normal per sample.
     """
     img = image
     if opt.blur_sigma_px > 0.0:
@@ -85,23 +127,7 @@ def finish(image: Array, opt: RenderOptions, rng: np.random.Generator) -> Array:
         if opt.image_noise_exact:
             z = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(opt.image_noise)
             noise = np.rint(np.clip(z, -255.0, 255.0)).astype(np.int16)
+            img = cv2.add(img, noise, dtype=cv2.CV_8U)
         else:
-            raw = np.frombuffer(rng.bytes(img.size), dtype=np.uint8)
-            noise = cv2.LUT(raw.reshape(img.shape[0], -1), _noise_table(opt.image_noise))
-            noise = noise.reshape(img.shape)
-        img = cv2.add(img, noise, dtype=cv2.CV_8U)
+            img = noise_bank(opt.image_noise, img.size).add_to(img, rng)
     return img
-
-
-_NOISE_TABLES: dict[float, Array] = {}
-
-
-def _noise_table(sigma: float) -> Array:
-    """(1, 256) int16: the byte → noise table for σ grey levels (rounded), cached."""
-    t = _NOISE_TABLES.get(sigma)
-    if t is None:
-        if len(_NOISE_TABLES) > 16:
-            _NOISE_TABLES.clear()
-        t = np.rint(np.clip(_NOISE_TABLE * sigma, -255, 255)).astype(np.int16)
-        _NOISE_TABLES[sigma] = t
-    return t

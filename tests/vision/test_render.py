@@ -159,6 +159,28 @@ def test_image_noise_has_the_requested_sigma() -> None:
         assert diff.std() == pytest.approx(3.0, rel=0.05)  # + 8-bit rounding (1/√12 level)
 
 
+def test_noise_bank_is_the_saturating_sum_of_rounded_gaussian_noise() -> None:
+    """Each frame's noise is a window of i.i.d. rounded N(0, σ²) samples, added with
+    saturation at 0 and 255 (the positive/negative split must not change that)."""
+    from firmware_sim.vehicle.image_model import noise_bank
+
+    sigma = 40.0  # large, so that many samples saturate at both ends
+    img = np.zeros((60, 80, 3), np.uint8)
+    img[:, 40:] = 255
+    img[30:, :] = 128
+    bank = noise_bank(sigma, img.size)
+    out = bank.add_to(img, np.random.default_rng(9))
+    start = int(np.random.default_rng(9).integers(0, 4 * img.size + 1))  # the same draw
+    q = (bank.positive.astype(int) - bank.negative.astype(int))[start:start + img.size]
+    expected = np.clip(img.astype(int) + q.reshape(img.shape), 0, 255)
+    assert np.array_equal(out, expected)
+    assert q.std() == pytest.approx(sigma, rel=0.03) and abs(q.mean()) < 1.0
+    # Two frames read different samples at every pixel (almost surely).
+    a = bank.add_to(np.full_like(img, 128), np.random.default_rng(1)).astype(int) - 128
+    b = bank.add_to(np.full_like(img, 128), np.random.default_rng(2)).astype(int) - 128
+    assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < 0.02
+
+
 def test_exposure_gain_and_offset(rig: StereoRig) -> None:
     dim = StereoRig.paper_default(RenderOptions(brightness_gain=0.5, brightness_offset=10.0))
     img = dim.render_pair(LEVEL, HOVER, np.random.default_rng(0))[0]
