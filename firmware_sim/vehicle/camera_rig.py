@@ -23,7 +23,7 @@ import numpy as np
 
 from firmware_sim.vehicle.camera import PinholeCamera
 from firmware_sim.vehicle.image_model import RenderOptions, finish
-from firmware_sim.vehicle.scene import TargetScene, render_target_view
+from firmware_sim.vehicle.scene import TargetScene, render_target_views
 
 Array = np.ndarray
 Vec3 = tuple[float, float, float]
@@ -146,8 +146,8 @@ class CameraRig:
         opt = self.options
         noise = [rng.standard_normal((TARGET_VERTICES, 2)) * opt.pixel_noise_px
                  for _ in self.cameras]
-        views = [render_target_view(cam, self.scene, R_world_body, p_world_body, n)
-                 for cam, n in zip(self.cameras, noise, strict=True)]
+        views = render_target_views(self.cameras, self.scene, R_world_body, p_world_body,
+                                    noise)
         images = tuple(finish(v.image, opt, rng) if opt.needs_post else v.image
                        for v in views)
         return RigRender(images, tuple(v.vertices_true_px for v in views),

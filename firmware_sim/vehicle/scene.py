@@ -1,27 +1,15 @@
-"""The scene the stereo rig looks at, and a sub-pixel-exact rasteriser for it.
+"""The scene the stereo rig looks at, and each camera's exact-area view of it.
 
 The scene (seed 000, section VII): a white board carrying a red rectangle that holds a smaller
 white rectangle, same centre and orientation (protocol.target.TargetGeometry), in front of a
 mid-grey background.
 
-Rendering model — why not cv2.fillPoly(LINE_AA)? OpenCV's anti-aliased polygon fill grows the
-polygon by about half a pixel per side and its edge ramp is not linear in the sub-pixel offset
-(measured on OpenCV 5.1: an edge moved by ¼ px changes the boundary pixel by 53 → 18 → 0/173 →
-109 grey levels). The detector is benchmarked at ≪ 0.1 px, so the renderer must be better than that.
-Here every pixel gets the exact *area* of its 1×1 footprint covered by a straight edge (a box
-filter, what an ideal sensor pixel integrates): for a half-plane with unit normal n the covered
-fraction is the CDF of |n_x|·U₁ + |n_y|·U₂, U ~ U(−½, ½), a trapezoid whose CDF has a closed
-form (`_halfplane_coverage`). A convex polygon's coverage is the product of its edges'
-coverages — exact along every edge, a close approximation only in the pixel or two at each
-corner. All projected polygons are convex: they are convex planar polygons clipped in 3-D
-against the camera's near plane (Sutherland–Hodgman) and then projected by a pinhole.
-
-Cost ∝ perimeter, not area: cv2.fillConvexPoly paints each interior, and only the pixels an
-edge can touch (a 3-pixel band along it) are recomputed analytically and overwritten. For the
-target's nested layers (board ⊃ red ⊃ white) kept ≥ a few pixels apart, each band pixel needs
-only its own edge and small patches around the vertices need their polygon's edges — the fast
-path of `render_convex_layers`; anything else (touching polygons, chessboards) takes the
-general path, which evaluates every band pixel against every polygon.
+Rendering: each camera's view is the three nested convex polygons — board, red, white —
+projected by its pinhole and drawn with exact-area edges (`raster`: the uniform background
+by a template copy, interiors by fill, only the edge pixels computed); a rig of same-sized
+pinhole cameras is drawn in one pass (`render_target_views`). All projected polygons are
+convex: they are convex planar polygons clipped in 3-D against the camera's near plane
+(Sutherland–Hodgman) and then projected by a pinhole.
 
 Lens distortion: the view is rendered as an ideal pinhole image on a canvas large enough to
 cover the whole distorted field of view, then every real (distorted) pixel pulls its value from
@@ -40,6 +28,12 @@ import cv2
 import numpy as np
 
 from firmware_sim.vehicle.camera import PinholeCamera
+from firmware_sim.vehicle.raster import (  # noqa: F401 (the rasteriser's public names, here too)
+    clip_polygon_rect,
+    coverage_at,
+    render_convex_layers,
+    render_nested_stacks,
+)
 from protocol.target import TargetGeometry
 
 Array = np.ndarray
@@ -119,394 +113,6 @@ def clip_polygon_near(points_cam: Array, z_near: float = Z_NEAR_M) -> Array:
     return np.array(out) if out else np.zeros((0, 3))
 
 
-def clip_polygon_rect(poly_uv: Array, x_min: float, y_min: float, x_max: float,
-                      y_max: float) -> Array:
-    """Sutherland–Hodgman clip of a 2-D polygon (M, 2) to an axis-aligned rectangle.
-
-    Keeps fixed-point rasterisation in range when vertices project far outside the image.
-    """
-    P = np.asarray(poly_uv, dtype=float).reshape(-1, 2)
-    for axis, bound, keep_below in ((0, x_min, False), (0, x_max, True), (1, y_min, False),
-                                    (1, y_max, True)):
-        if P.shape[0] == 0:
-            break
-        v = P[:, axis]
-        inside = v <= bound if keep_below else v >= bound
-        if inside.all():
-            continue
-        if not inside.any():
-            return np.zeros((0, 2))
-        out: list[Array] = []
-        n = P.shape[0]
-        for i in range(n):
-            a, b = P[i], P[(i + 1) % n]
-            ia, ib = inside[i], inside[(i + 1) % n]
-            if ia:
-                out.append(a)
-            if ia != ib:
-                s = (bound - a[axis]) / (b[axis] - a[axis])
-                out.append(a + s * (b - a))
-        P = np.array(out) if out else np.zeros((0, 2))
-    return P
-
-
-def _clip_to_grid(P: Array, width: int, height: int) -> Array:
-    """A polygon (pixel coordinates relative to the grid) clipped to the grid ± 4 px."""
-    lo = P.min(axis=0)
-    hi = P.max(axis=0)
-    if lo[0] >= -4.0 and lo[1] >= -4.0 and hi[0] <= width + 3.0 and hi[1] <= height + 3.0:
-        return P
-    if hi[0] < -4.0 or hi[1] < -4.0 or lo[0] > width + 3.0 or lo[1] > height + 3.0:
-        return np.zeros((0, 2))
-    return clip_polygon_rect(P, -4.0, -4.0, width + 3.0, height + 3.0)
-
-
-def _halfplane_coverage(t: Array, a: Array, b: Array) -> Array:
-    """Fraction of a unit pixel inside a half-plane whose edge is at signed distance t.
-
-    t > 0 means the pixel centre is inside; a ≥ b ≥ 0 are |n_x|, |n_y| sorted (a² + b² = 1),
-    broadcast against t. The covered fraction is the CDF of a·U₁ + b·U₂ (U ~ U(−½, ½)) at t:
-    linear for |t| ≤ (a − b)/2, quadratic up to (a + b)/2, then 0 or 1.
-    """
-    hw = 0.5 * (a + b)
-    tt = np.minimum(np.maximum(t, -hw), hw)  # np.clip has a much larger call overhead
-    s = np.abs(tt)
-    d = hw - s
-    bb = np.maximum(b, 1e-9)  # b → 0: the quadratic zone vanishes, the linear one is exact
-    g = np.where(s <= 0.5 * (a - b), s / a, 0.5 - d * d * (0.5 / (a * bb)))
-    return 0.5 + np.copysign(g, tt)
-
-
-def _signed_area2(Q: Array) -> float:
-    """Twice the signed area of a polygon (M, 2); > 0 means clockwise on screen (y down)."""
-    x, y = Q[:, 0], Q[:, 1]
-    return float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
-
-
-class _Edges:
-    """All edges of a list of convex polygons, vectorised (edge-major layouts throughout).
-
-    For edge e: start A[e], end B[e]; inward unit normal (nx, ny) and offset so that
-    t = x·nx + y·ny + off is the signed distance of pixel centre (x, y), > 0 inside;
-    a ≥ b the sorted |nx|, |ny|. `polygon[e]` is the edge's polygon; `table` holds the same
-    five quantities as (5, M, K) arrays, polygon k's edges in column k, padded with edges that
-    cover everything.
-    """
-
-    def __init__(self, polys: list[Array]) -> None:
-        counts = np.array([len(p) for p in polys], dtype=np.intp)
-        self.counts = counts
-        self.starts = np.cumsum(counts) - counts
-        self.polygon = np.repeat(np.arange(len(polys)), counts)
-        A = np.concatenate(polys).astype(np.float64)
-        nxt = np.arange(1, A.shape[0] + 1)
-        nxt[self.starts + counts - 1] = self.starts
-        B = A[nxt]
-        cross = A[:, 0] * B[:, 1] - B[:, 0] * A[:, 1]
-        self.area2 = np.add.reduceat(cross, self.starts)  # > 0: clockwise on screen
-        sign = np.where(self.area2 > 0, 1.0, -1.0)[self.polygon]
-        D = B - A
-        L = np.hypot(D[:, 0], D[:, 1])
-        ok = L > 1e-9
-        Ls = np.where(ok, L, 1.0)
-        nx = np.where(ok, -D[:, 1] / Ls * sign, 1.0)
-        ny = np.where(ok, D[:, 0] / Ls * sign, 0.0)
-        # A degenerate edge gets a far-away offset: it covers everything (factor 1).
-        self.off = np.where(ok, -(A[:, 0] * nx + A[:, 1] * ny), 1e9)
-        self.nx, self.ny = nx, ny
-        anx, any_ = np.abs(nx), np.abs(ny)
-        self.a = np.maximum(anx, any_)
-        self.b = np.minimum(anx, any_)
-        self.A, self.B, self.D = A, B, D
-
-    @cached_property
-    def table(self) -> Array:
-        """(5, M, K): nx, ny, off, a, b of polygon k's edges in column k, padded (M = most
-        edges of any polygon) with edges that cover everything."""
-        M, K = int(self.counts.max()), len(self.counts)
-        table = np.empty((5, M, K))
-        table[0], table[1], table[2], table[3], table[4] = 1.0, 0.0, 1e9, 1.0, 0.0
-        slot = np.arange(self.A.shape[0]) - self.starts[self.polygon]
-        table[:, slot, self.polygon] = np.stack([self.nx, self.ny, self.off, self.a, self.b])
-        return table
-
-    def band_pixels(self, width: int, height: int) -> tuple[Array, Array, Array, Array]:
-        """(flat index y·width + x, edge, x, y) of every pixel an edge can partly cover.
-
-        Per edge, along its major axis every pixel from one end to the other (±1 beyond), and
-        across it the three pixels nearest to the line: a pixel touches a line of slope ≤ 1
-        only if its centre is within 1 px of it along the minor axis. Duplicates are harmless.
-        """
-        A, B, D = self.A, self.B, self.D
-        horiz = np.abs(D[:, 0]) >= np.abs(D[:, 1])
-        maj_a = np.where(horiz, A[:, 0], A[:, 1])
-        min_a = np.where(horiz, A[:, 1], A[:, 0])
-        maj_b = np.where(horiz, B[:, 0], B[:, 1])
-        dmaj = np.where(horiz, D[:, 0], D[:, 1])
-        dmin = np.where(horiz, D[:, 1], D[:, 0])
-        ok = np.abs(dmaj) > 1e-12
-        slope = dmin / np.where(ok, dmaj, 1.0)
-        lo = np.floor(np.minimum(maj_a, maj_b)) - 1.0
-        hi = np.ceil(np.maximum(maj_a, maj_b)) + 1.0
-        counts = np.where(ok, hi - lo + 1.0, 0.0).astype(np.intp)
-        total = int(counts.sum())
-        if total == 0:
-            z = np.zeros(0, np.intp)
-            return z, z, z.astype(float), z.astype(float)
-        eid = np.repeat(np.arange(counts.size), counts)
-        u = np.arange(total) + np.repeat(lo - (np.cumsum(counts) - counts), counts)
-        vc = np.rint(np.repeat(min_a - maj_a * slope, counts) + u * np.repeat(slope, counts))
-        v3 = np.concatenate([vc - 1.0, vc, vc + 1.0])
-        u3 = np.concatenate([u, u, u])
-        h3 = np.tile(np.repeat(horiz, counts), 3)
-        xs = np.where(h3, u3, v3)
-        ys = np.where(h3, v3, u3)
-        eid3 = np.tile(eid, 3)
-        lo_xy = np.minimum(A.min(axis=0), B.min(axis=0))
-        hi_xy = np.maximum(A.max(axis=0), B.max(axis=0))
-        if not (lo_xy[0] >= 3 and lo_xy[1] >= 3 and hi_xy[0] <= width - 4
-                and hi_xy[1] <= height - 4):
-            keep = (xs >= 0) & (xs < width) & (ys >= 0) & (ys < height)
-            xs, ys, eid3 = xs[keep], ys[keep], eid3[keep]
-        return (ys * width + xs).astype(np.intp), eid3, xs, ys
-
-    def coverage(self, xs: Array, ys: Array) -> Array:
-        """(K, N) area coverage of pixels (xs, ys) by each of the K polygons.
-
-        Per polygon, the product of its edges' half-plane coverages: exact wherever a single
-        edge crosses the pixel, a close approximation in the pixel or two at a corner. Only
-        the (edge, pixel) pairs within reach of the edge get the closed form; the rest are 0/1.
-        """
-        x = np.asarray(xs, dtype=np.float64).ravel()
-        y = np.asarray(ys, dtype=np.float64).ravel()
-        T = np.outer(self.nx, x) + np.outer(self.ny, y) + self.off[:, None]  # (E, N)
-        F = _coverage_from_distance(T, self.a, self.b)
-        return np.multiply.reduceat(F, self.starts, axis=0)
-
-    def corner_patch_radius(self) -> int:
-        """Half-size of the square around each vertex where two edges of a polygon interact.
-
-        A pixel centred within 1.5 px of edge i (its band) is also within reach (0.71 px) of
-        the adjacent edge j only if it is within (0.71 + 1.5|cos α|)/sin α of the vertex, α the
-        interior angle; 1 px is added for rounding of the patch centre.
-        """
-        prv = np.arange(-1, self.A.shape[0] - 1)
-        prv[self.starts] = self.starts + self.counts - 1
-        L = np.hypot(self.D[:, 0], self.D[:, 1])
-        d = self.D / np.where(L > 1e-12, L, 1.0)[:, None]
-        dp = d[prv]
-        cos_a = -(dp[:, 0] * d[:, 0] + dp[:, 1] * d[:, 1])
-        sin_a = np.abs(dp[:, 0] * d[:, 1] - dp[:, 1] * d[:, 0])
-        if float(sin_a.min()) < 1e-3:
-            return 1000
-        return int(np.ceil(float(((0.71 + 1.5 * np.abs(cos_a)) / sin_a).max()))) + 1
-
-    def block_extents(self) -> tuple[Array, Array]:
-        """(width (K,), gap (K, K)) from one table of edge-line distances of all vertices.
-
-        width[k]: polygon k's smallest width (min over its edges of the farthest own vertex);
-        gap[j, k]: the smallest signed distance of polygon k's vertices to polygon j's edge
-        lines — for nested convex polygons (k inside j) the distance between the boundaries.
-        """
-        A = self.A
-        Tm = np.outer(self.nx, A[:, 0]) + np.outer(self.ny, A[:, 1]) + self.off[:, None]
-        per_poly_max = np.maximum.reduceat(Tm, self.starts, axis=1)  # (E, K)
-        own = per_poly_max[np.arange(A.shape[0]), self.polygon]
-        width = np.minimum.reduceat(own, self.starts)
-        gap = np.minimum.reduceat(np.minimum.reduceat(Tm, self.starts, axis=1), self.starts,
-                                  axis=0)
-        return width, gap
-
-
-def _nested_fast_colours(
-    edges: _Edges, band: tuple[Array, Array, Array, Array], radius: int, outside: Array,
-    step: Array, width: int, height: int,
-) -> list[tuple[Array, Array, Array]]:
-    """Colours of the edge pixels of well-separated nested polygons, cheaply.
-
-    A pixel near polygon k's boundary is wholly inside polygons < k and outside those > k,
-    so its colour is outside[:, k] + coverage_k·step[:, k]. Along an edge only that edge
-    matters (one distance per pixel); within `radius` of a vertex the product over the
-    polygon's edges is evaluated on a small square patch, written after (over) the bands.
-    Returns [(flat pixel indices, coverage, polygon)] in write order.
-    """
-    idx, eid, xs, ys = band
-    t = xs * edges.nx[eid] + ys * edges.ny[eid] + edges.off[eid]
-    cov = _halfplane_coverage(t, edges.a[eid], edges.b[eid])
-    pid = edges.polygon[eid]
-
-    # Corner patches: every vertex is the start A[e] of exactly one edge e.
-    r = np.arange(-radius, radius + 1, dtype=np.float64)
-    cx = (np.rint(edges.A[:, 0])[:, None] + np.tile(r, r.size)).ravel()  # (V·P,)
-    cy = (np.rint(edges.A[:, 1])[:, None] + np.repeat(r, r.size)).ravel()
-    pv = np.repeat(edges.polygon, r.size * r.size)
-    keep = (cx >= 0) & (cx < width) & (cy >= 0) & (cy < height)
-    cx, cy, pv = cx[keep], cy[keep], pv[keep]
-    nx, ny, off, a, b = (tab.take(pv, axis=1) for tab in edges.table)  # (M, Np)
-    T = nx * cx + ny * cy + off
-    F = (T > 0.0).astype(np.float64)
-    m, q = np.nonzero(np.abs(T) < 0.5 * (a + b))
-    if m.size:
-        F[m, q] = _halfplane_coverage(T[m, q], a[m, q], b[m, q])
-    pidx = (cy * width + cx).astype(np.intp)
-    return [(idx, cov, pid), (pidx, F.prod(axis=0), pv)]
-
-
-def _coverage_from_distance(T: Array, a: Array, b: Array) -> Array:
-    """Half-plane coverage for a (E, N) table of signed distances; a, b are per edge (E,)."""
-    F = (T > 0.0).astype(np.float64)
-    r, c = np.nonzero(np.abs(T) < (0.5 * (a + b))[:, None])
-    if r.size:
-        F[r, c] = _halfplane_coverage(T[r, c], a[r], b[r])
-    return F
-
-
-def coverage_at(poly_uv: Array, xs: Array, ys: Array) -> Array:
-    """Exact-edge area coverage of pixels (xs, ys) by one convex polygon (M, 2), float64.
-
-    The reference the fast rasteriser is tested against (it evaluates every pixel given).
-    """
-    Q = np.asarray(poly_uv, dtype=float).reshape(-1, 2)
-    xb, yb = np.broadcast_arrays(np.asarray(xs, float), np.asarray(ys, float))
-    return _Edges([Q]).coverage(xb, yb)[0].reshape(xb.shape)
-
-
-_LUT_LEVELS = 4096  # coverage steps of the uint8 colour table (≤ 0.03 grey levels apart)
-_LUTS: dict[bytes, Array] = {}
-
-
-def _colour_table(outside: Array, step: Array) -> Array:
-    """(C, K·L) uint8: rounded outside[c, k] + (j/(L−1))·step[c, k] at column k·L + j.
-
-    Cached per colour set (the scene's colours rarely change)."""
-    key = outside.tobytes() + step.tobytes()
-    lut = _LUTS.get(key)
-    if lut is None:
-        if len(_LUTS) > 32:
-            _LUTS.clear()
-        f = np.linspace(0.0, 1.0, _LUT_LEVELS)
-        vals = outside[:, :, None] + step[:, :, None] * f[None, None, :]  # (C, K, L)
-        lut = np.clip(np.rint(vals), 0, 255).astype(np.uint8).reshape(outside.shape[0], -1)
-        _LUTS[key] = lut
-    return lut
-
-
-FIX_BITS = 8  # fractional bits of the fixed-point vertices given to cv2.fillConvexPoly
-
-_TEMPLATES: dict[tuple[int, int, tuple[float, ...], str], Array] = {}
-
-
-def _uniform_image(width: int, height: int, base: tuple[float, ...], dtype: type) -> Array:
-    """A fresh height×width×C image filled with `base` (templates cached: numpy's broadcast
-    fill over a 3-wide last axis is an order of magnitude slower than a copy)."""
-    key = (width, height, tuple(float(v) for v in base), np.dtype(dtype).str)
-    tmpl = _TEMPLATES.get(key)
-    if tmpl is None:
-        if len(_TEMPLATES) > 64:
-            _TEMPLATES.clear()
-        tmpl = cv2.merge([np.full((height, width), v, dtype=dtype) for v in key[2]])
-        tmpl = tmpl.reshape(height, width, len(base))
-        _TEMPLATES[key] = tmpl
-    return tmpl.copy()
-
-
-def render_convex_layers(
-    width: int,
-    height: int,
-    origin: tuple[int, int],
-    base: tuple[float, ...],
-    polygons: list[Array],
-    fills: list[tuple[float, ...]],
-    increments: list[tuple[float, ...]] | None = None,
-    dtype: type = np.float32,
-) -> Array:
-    """Draw convex polygons on a uniform canvas with exact-area edges.
-
-    The canvas (height × width × C, C = len(base), float32 or uint8) covers pixel coordinates
-    starting at `origin`. Polygon k (pixel coordinates, either winding, vertices anywhere) is
-    drawn in order, its interior painted `fills[k]`; a pixel near any edge gets
-    base + Σ_k coverage_k · increments[k]. Two layouts are exact this way:
-
-    * nested layers (each polygon inside the previous one, e.g. board ⊃ red ⊃ white):
-      leave `increments` None (it is then fills[k] − fills[k−1]);
-    * disjoint polygons on a background (chessboard squares): increments[k] = fills[k] − base.
-
-    Interiors are filled by cv2.fillConvexPoly (fixed point, `FIX_BITS` fractional bits);
-    every pixel an edge can touch is then recomputed analytically, so the fill's rounding of
-    the boundary never shows. Work ∝ perimeter, not area. Nested layers whose boundaries stay
-    ≥ 3 px apart take a fast path that evaluates each pixel against its own polygon only.
-    """
-    C = len(base)
-    image = _uniform_image(width, height, base, dtype)
-    nested = increments is None
-    base_v = np.asarray(base, dtype=np.float64)
-    fill_v = [np.asarray(f, dtype=np.float64).reshape(C) for f in fills]
-    if increments is None:
-        inc_v = [f - p for f, p in zip(fill_v, [base_v] + fill_v[:-1], strict=True)]
-    else:
-        inc_v = [np.asarray(i, dtype=np.float64).reshape(C) for i in increments]
-    o = np.array(origin, dtype=np.float64)
-    raw: list[Array] = []
-    kept: list[Array] = []
-    kept_k: list[int] = []
-    for k, poly in enumerate(polygons):
-        P = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
-        if P.shape[0] < 3 or not np.all(np.isfinite(P)):
-            continue
-        P = P - o
-        Q = _clip_to_grid(P, width, height)
-        if Q.shape[0] < 3 or abs(_signed_area2(Q)) < 1e-9:
-            continue
-        pts = np.rint(Q * (1 << FIX_BITS)).astype(np.int32).reshape(-1, 1, 2)
-        cv2.fillConvexPoly(image, pts, tuple(float(v) for v in fills[k]), cv2.LINE_8,
-                           FIX_BITS)
-        raw.append(P)
-        kept.append(Q)
-        kept_k.append(k)
-    if not kept:
-        return image
-    edges = _Edges(kept)
-    band = edges.band_pixels(width, height)
-    if band[0].size == 0:
-        return image
-    fast = False
-    if nested and len(kept) == len(polygons):
-        radius = edges.corner_patch_radius()
-        if radius <= 6:
-            unclipped = all(r is q for r, q in zip(raw, kept, strict=True))
-            poly_width, gap = edges.block_extents()
-            if not unclipped:
-                gap = _Edges(raw).block_extents()[1]
-            separated = all(gap[k - 1, k] >= radius + 2.0 for k in range(1, len(kept)))
-            fast = separated and float(poly_width.min()) >= 2.0 * radius + 4.0
-    flat = image.reshape(-1)
-    u8 = image.dtype == np.uint8
-    if fast:
-        outside = np.array([base_v] + fill_v[:-1]).T  # (C, K)
-        step = np.array(inc_v).T
-        lut = _colour_table(outside, step) if u8 else None
-        for idx, cov, pid in _nested_fast_colours(edges, band, radius, outside, step, width,
-                                                  height):
-            pos = idx * C
-            if lut is not None:  # uint8: colour from a table, coverage in 1/4095 steps
-                j = (cov * (_LUT_LEVELS - 1) + 0.5).astype(np.intp) + pid * _LUT_LEVELS
-                for c in range(C):
-                    flat[pos + c] = lut[c].take(j)
-            else:
-                for c in range(C):
-                    flat[pos + c] = outside[c][pid] + cov * step[c][pid]
-    else:
-        idx, _, xs, ys = band
-        cov = edges.coverage(xs, ys)  # (K, N)
-        colour = base_v[:, None] + np.array([inc_v[k] for k in kept_k]).T @ cov
-        if u8:
-            colour = np.clip(colour + 0.5, 0, 255)
-        pos = idx * C
-        for c in range(C):
-            flat[pos + c] = colour[c]
-    return image
-
-
 def ideal_canvas_geometry(camera: PinholeCamera) -> tuple[int, int, tuple[int, int]]:
     """(width, height, origin) of the ideal-image canvas a camera's rendering needs.
 
@@ -562,6 +168,60 @@ class RenderedView:
     vertices_drawn_px: Array  # (8, 2)
 
 
+def _scene_polygons(camera: PinholeCamera, scene: TargetScene, R_world_body: Array,
+                    p_world_body: Array, noise: Array) -> tuple[list[Array], Array, Array]:
+    """The board and the two target quads in the camera's ideal pixels (drawing order), the
+    drawn (noisy) ideal vertices (8, 2; NaN behind the lens) and the 12 scene points in the
+    camera frame. A quad with a vertex behind the near plane is clipped and not perturbed."""
+    R_CW, t_CW = camera.world_to_camera(R_world_body, p_world_body)
+    Pc = scene.world_points @ R_CW.T + t_CW  # board corners, then the 8 vertices
+    if float(Pc[:, 2].min()) >= Z_NEAR_M:  # the usual case: everything in front
+        uv = camera.project_ideal(Pc)
+        drawn_ideal = uv[4:] + noise
+        return [uv[:4], drawn_ideal[:4], drawn_ideal[4:]], drawn_ideal, Pc
+    board_c = clip_polygon_near(Pc[:4])
+    board_uv = camera.project_ideal(board_c) if board_c.shape[0] >= 3 else np.zeros((0, 2))
+    drawn_ideal = np.full((8, 2), np.nan)
+    quads = []
+    for k in (0, 1):
+        sl = slice(4 * k, 4 * k + 4)
+        quad_c = Pc[4:][sl]
+        front = quad_c[:, 2] >= Z_NEAR_M
+        if front.all():
+            q_uv = camera.project_ideal(quad_c) + noise[sl]
+            drawn_ideal[sl] = q_uv
+        else:
+            clipped = clip_polygon_near(quad_c)
+            q_uv = (camera.project_ideal(clipped) if clipped.shape[0] >= 3
+                    else np.zeros((0, 2)))
+            if np.any(front):
+                drawn_ideal[sl][front] = camera.project_ideal(quad_c[front])
+        quads.append(q_uv)
+    return [board_uv, quads[0], quads[1]], drawn_ideal, Pc
+
+
+def _vertex_truth(camera: PinholeCamera, scene: TargetScene, Pc: Array, drawn_ideal: Array,
+                  R_world_body: Array, p_world_body: Array) -> tuple[Array, Array]:
+    """(true, drawn) pixel positions (8, 2) of the target vertices, distortion included."""
+    if camera.has_distortion:
+        true_px = camera.project(scene.world_points[4:], R_world_body, p_world_body)
+        drawn_px = np.full((8, 2), np.nan)
+        ok = np.all(np.isfinite(drawn_ideal), axis=1)
+        if np.any(ok):
+            drawn_px[ok] = camera.ideal_to_distorted(drawn_ideal[ok])
+        return true_px, drawn_px
+    # The pinhole formula is what cv2.projectPoints computes without distortion.
+    Vc = Pc[4:]
+    true_px = np.full((8, 2), np.nan)
+    front = Vc[:, 2] > 1e-9
+    true_px[front] = camera.project_ideal(Vc[front])
+    return true_px, drawn_ideal
+
+
+def _noise_or_zero(vertex_noise_px: Array | None) -> Array:
+    return np.zeros((8, 2)) if vertex_noise_px is None else np.asarray(vertex_noise_px, float)
+
+
 def render_target_view(
     camera: PinholeCamera,
     scene: TargetScene,
@@ -581,52 +241,47 @@ def render_target_view(
     """
     w, h, origin = ideal_canvas_geometry(camera)
     col = scene.colours
-    R_CW, t_CW = camera.world_to_camera(R_world_body, p_world_body)
-    Pc = scene.world_points @ R_CW.T + t_CW  # board corners, then the 8 vertices
-    noise = np.zeros((8, 2)) if vertex_noise_px is None else np.asarray(vertex_noise_px, float)
-    if float(Pc[:, 2].min()) >= Z_NEAR_M:  # the usual case: everything in front
-        uv = camera.project_ideal(Pc)
-        board_uv = uv[:4]
-        drawn_ideal = uv[4:] + noise
-        quads = [drawn_ideal[:4], drawn_ideal[4:]]
-    else:
-        board_c = clip_polygon_near(Pc[:4])
-        board_uv = camera.project_ideal(board_c) if board_c.shape[0] >= 3 else np.zeros((0, 2))
-        drawn_ideal = np.full((8, 2), np.nan)
-        quads = []
-        for k in (0, 1):
-            sl = slice(4 * k, 4 * k + 4)
-            quad_c = Pc[4:][sl]
-            front = quad_c[:, 2] >= Z_NEAR_M
-            if front.all():
-                q_uv = camera.project_ideal(quad_c) + noise[sl]
-                drawn_ideal[sl] = q_uv
-            else:
-                clipped = clip_polygon_near(quad_c)
-                q_uv = (camera.project_ideal(clipped) if clipped.shape[0] >= 3
-                        else np.zeros((0, 2)))
-                if np.any(front):
-                    drawn_ideal[sl][front] = camera.project_ideal(quad_c[front])
-            quads.append(q_uv)
-
+    polys, drawn_ideal, Pc = _scene_polygons(camera, scene, R_world_body, p_world_body,
+                                             _noise_or_zero(vertex_noise_px))
     work_float = float_output or camera.has_distortion
     ideal = render_convex_layers(
-        w, h, origin, col.background, [board_uv, quads[0], quads[1]],
-        [col.board, col.outer, col.inner], dtype=np.float32 if work_float else np.uint8,
+        w, h, origin, col.background, polys, [col.board, col.outer, col.inner],
+        dtype=np.float32 if work_float else np.uint8,
     )
     image = finish_distortion(camera, ideal, origin)
     if work_float and not float_output:
         image = np.rint(np.clip(image, 0.0, 255.0)).astype(np.uint8)
-    Vc = Pc[4:]
-    if camera.has_distortion:
-        true_px = camera.project(scene.world_points[4:], R_world_body, p_world_body)
-        drawn_px = np.full((8, 2), np.nan)
-        ok = np.all(np.isfinite(drawn_ideal), axis=1)
-        if np.any(ok):
-            drawn_px[ok] = camera.ideal_to_distorted(drawn_ideal[ok])
-    else:  # the pinhole formula is what cv2.projectPoints computes without distortion
-        true_px = np.full((8, 2), np.nan)
-        front = Vc[:, 2] > 1e-9
-        true_px[front] = camera.project_ideal(Vc[front])
-        drawn_px = drawn_ideal
+    true_px, drawn_px = _vertex_truth(camera, scene, Pc, drawn_ideal, R_world_body,
+                                      p_world_body)
     return RenderedView(image=image, vertices_true_px=true_px, vertices_drawn_px=drawn_px)
+
+
+def render_target_views(
+    cameras: tuple[PinholeCamera, ...],
+    scene: TargetScene,
+    R_world_body: Array,
+    p_world_body: Array,
+    vertex_noise_px: list[Array | None],
+) -> list[RenderedView]:
+    """`render_target_view` (8-bit) of every camera of a rig, the same images in one pass.
+
+    Cameras without lens distortion and of one image size (the paper's pair) are drawn
+    together (`raster.render_nested_stacks`, identical images); any other rig camera by
+    camera.
+    """
+    cam0 = cameras[0]
+    if len(cameras) < 2 or any(c.has_distortion or c.size != cam0.size for c in cameras):
+        return [render_target_view(c, scene, R_world_body, p_world_body, n)
+                for c, n in zip(cameras, vertex_noise_px, strict=True)]
+    col = scene.colours
+    parts = [_scene_polygons(c, scene, R_world_body, p_world_body, _noise_or_zero(n))
+             for c, n in zip(cameras, vertex_noise_px, strict=True)]
+    images = render_nested_stacks(cam0.width, cam0.height, (0, 0), col.background,
+                                  [p[0] for p in parts], [col.board, col.outer, col.inner])
+    views = []
+    for c, img, (_, drawn_ideal, Pc) in zip(cameras, images, parts, strict=True):
+        true_px, drawn_px = _vertex_truth(c, scene, Pc, drawn_ideal, R_world_body,
+                                          p_world_body)
+        views.append(RenderedView(image=img, vertices_true_px=true_px,
+                                  vertices_drawn_px=drawn_px))
+    return views

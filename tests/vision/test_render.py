@@ -92,6 +92,44 @@ def test_fast_nested_path_equals_general_path() -> None:
     np.testing.assert_allclose(fast, general, atol=1e-3)
 
 
+def test_a_pair_in_one_pass_is_each_image_rendered_alone() -> None:
+    """render_target_views (both images as one canvas) gives, bit for bit, what each
+    camera's own render gives — at the hover (one pass) and in two poses the one pass
+    declines (close and tilted; rolled and partly out of view: each image alone)."""
+    from firmware_sim.vehicle.scene import render_target_view, render_target_views
+
+    rig = StereoRig.paper_default()
+    rng = np.random.default_rng(8)
+    poses = [(LEVEL, HOVER), (euler_zyx_to_R(0.3, -0.2, 0.25), HOVER + [0.1, -0.3, 0.05]),
+             (euler_zyx_to_R(0.0, 0.0, 0.9), HOVER + [0.4, 0.0, 0.0])]
+    for R, p in poses:
+        noise = [rng.normal(0.0, 0.5, (8, 2)), rng.normal(0.0, 0.5, (8, 2))]
+        pair = render_target_views(rig.cameras, rig.scene, R, p, noise)
+        for cam, n, view in zip(rig.cameras, noise, pair, strict=True):
+            alone = render_target_view(cam, rig.scene, R, p, n)
+            assert np.array_equal(view.image, alone.image)
+            assert view.image.flags.c_contiguous and view.image.shape == (240, 320, 3)
+            np.testing.assert_array_equal(view.vertices_drawn_px, alone.vertices_drawn_px)
+
+
+def test_nested_stacks_equal_one_render_per_stack_in_float() -> None:
+    from firmware_sim.vehicle.raster import render_nested_stacks
+
+    c = np.array([150.0, 110.0])
+    fills = [(240.0, 240.0, 240.0), (30.0, 30.0, 200.0), (240.0, 240.0, 240.0)]
+    stacks = []
+    for th, dx in ((0.37, 0.0), (-0.2, 13.4)):
+        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        Q = (np.array([[-50.0, -35.0], [50.0, -35.0], [50.0, 35.0], [-50.0, 35.0]]) @ R.T) + c
+        Q = Q + [dx, 0.0]
+        stacks.append([(Q - c) * 1.8 + c, Q, (Q - c) * 0.5 + c])
+    base = (128.0, 128.0, 128.0)
+    both = render_nested_stacks(320, 240, (0, 0), base, stacks, fills, dtype=np.float32)
+    for img, polys in zip(both, stacks, strict=True):
+        alone = render_convex_layers(320, 240, (0, 0), base, polys, fills, dtype=np.float32)
+        assert np.array_equal(img, alone)
+
+
 def test_red_ring_area_and_centroid_match_the_projected_polygons(rig: StereoRig) -> None:
     R = euler_zyx_to_R(0.1, -0.05, 0.08)
     p = HOVER + np.array([0.05, 0.1, -0.04])
