@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_sim.control.small_matrix import inv3
+from firmware_sim.estimation.kalman import KalmanFilter  # filterpy's, without scipy
 from protocol.frames import wrap_pi
 from protocol.records import ImuSample
 
@@ -147,9 +148,6 @@ class AttitudeEstimator:
         self.p = params
         self.g = gravity
         self.field_yaw = field_yaw_rad
-        # Imported here: filterpy pulls in scipy.stats (≈ 1.5 s), which a process that only
-        # reads the configuration (`sitl`'s supervisor) should not pay for.
-        from filterpy.kalman import KalmanFilter
 
         kf = KalmanFilter(dim_x=6, dim_z=3)
         kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from firmware_sim.control.small_matrix import inv3
+from firmware_sim.estimation.kalman import KalmanFilter  # filterpy's, without scipy
 
 
 def _model(dt: float, jerk: float) -> tuple[np.ndarray, np.ndarray]:
@@ -42,7 +43,6 @@ class AccelerationObserver:
         if not (jerk_noise_m_s3 > 0 and measurement_noise_m > 0):
             raise ValueError("jerk and measurement noise must be > 0")
         self.jerk = jerk_noise_m_s3
-        from filterpy.kalman import KalmanFilter  # lazily, as the attitude filter does
 
         kf = KalmanFilter(dim_x=9, dim_z=3)
         kf.H = np.hstack([np.eye(3), np.zeros((3, 6))])

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_sim.control.small_matrix import inv3
+from firmware_sim.estimation.kalman import KalmanFilter  # filterpy's, without scipy
 from firmware_sim.mcu2.command_history import CommandHistory
 
 
@@ -91,7 +92,6 @@ class LatencyAwarePositionFilter:
     def __init__(self, accel_noise_m_s2: float, measurement_noise_m: float,
                  commands: CommandHistory | None = None, bias_walk_m_s2: float = 0.02,
                  initial_bias_std_m_s2: float = 0.3) -> None:
-        from filterpy.kalman import KalmanFilter  # lazily, as MCU1's attitude filter does
 
         self.q = accel_noise_m_s2
         self.bias_walk = bias_walk_m_s2
