@@ -87,6 +87,9 @@ def main() -> int:
         cold = VisionProcessor(calib, target,
                                vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX))
         cold.redetect_every = 0  # tracking off: every pair fully detected
+        # The 6-DoF option's own station (the centroid one skips the fit it does not send).
+        six = VisionProcessor(calib, target, vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX),
+                              pose="6dof")
         rng = np.random.default_rng(1234)
         errs, errs6, times, det, loc, cold_times = [], [], [], [], [], []
         truth = rig.render_pair_with_truth(R, hover, rng)
@@ -107,8 +110,9 @@ def main() -> int:
             if res.sighting is not None:
                 true_body = R_k.T @ (centre - pos)
                 errs.append(np.asarray(res.sighting.position_body_m) - true_body)
-            if res.measurement is not None:
-                errs6.append(np.asarray(res.measurement.position_m) - pos)
+            res6 = six.process(0, r.left, r.right)
+            if res6.measurement is not None:
+                errs6.append(np.asarray(res6.measurement.position_m) - pos)
         e = np.array(errs)
         rms = np.sqrt(np.mean(e**2, axis=0)) if len(e) else np.full(3, np.nan)
         rms6 = float(np.sqrt(np.mean(np.sum(np.array(errs6)**2, axis=1)))) if errs6 else np.nan

@@ -42,7 +42,8 @@ class VisionResult:
     """Outcome of one stereo pair."""
 
     exposure_us: int
-    measurement: PositionMeasurement | None  # the 6-DoF (or attitude-prior) fit
+    measurement: PositionMeasurement | None  # the 6-DoF (or attitude-prior) fit (not made
+    # for pose "centroid", which sends the centre: see VisionProcessor)
     fix: StereoFix | None
     reason: str  # "ok" or why the target was not found
     cpu_ms: float  # host time spent on detection + geometry
@@ -74,7 +75,9 @@ class VisionProcessor:
         self.calib = calib
         self.target = target
         # "centroid": a pair counts as located when it gives the target's gravity centre (a
-        # sighting); "6dof" / "attitude_prior": when it gives the fitted position.
+        # sighting), and the 6-DoF fit, which nothing then reads, is skipped (the fix's
+        # position fields are NaN, `measurement` None); "6dof" / "attitude_prior": located
+        # when it gives the fitted position.
         self.pose = pose
         self.inlier_threshold_px = resolve_inlier_threshold(inlier_threshold_px, vertex_noise_px)
         self.attitude_prior_std_rad = float(attitude_prior_std_rad)
@@ -166,7 +169,8 @@ class VisionProcessor:
             fix = locate_from_points(dl.vertices_px, dr.vertices_px, self.calib, self.target,
                                      self.inlier_threshold_px, attitude_prior=attitude_prior,
                                      attitude_prior_std_rad=self.attitude_prior_std_rad,
-                                     min_inliers=MIN_INLIERS_CENTRE if centroid else MIN_INLIERS)
+                                     min_inliers=MIN_INLIERS_CENTRE if centroid else MIN_INLIERS,
+                                     six_dof=not centroid)
             reason = "ok" if fix is not None else "not found: too few epipolar inliers"
             if fix is not None and centroid and not np.isfinite(fix.target_body_m).all():
                 fix, reason = None, "not found: no centre from the inliers"
@@ -180,8 +184,10 @@ class VisionProcessor:
             return VisionResult(exposure_us, None, None, reason, cpu_ms, detect_ms, locate_ms)
         self.located += 1
         p = fix.position_m
-        meas = None if fix.inliers < MIN_INLIERS else PositionMeasurement(
-            exposure_us, (float(p[0]), float(p[1]), float(p[2])), float(fix.yaw_rad), "stereo")
+        meas = None
+        if fix.inliers >= MIN_INLIERS and np.isfinite(p).all():
+            meas = PositionMeasurement(exposure_us, (float(p[0]), float(p[1]), float(p[2])),
+                                       float(fix.yaw_rad), "stereo")
         return VisionResult(exposure_us, meas, fix, "ok", cpu_ms, detect_ms, locate_ms,
                             self._sighting(exposure_us, fix))
 

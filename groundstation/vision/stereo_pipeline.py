@@ -222,9 +222,11 @@ def _locate(
     fixed_mask: np.ndarray | None = None,
     prior_std_rad: float = 0.0,
     min_inliers: int = MIN_INLIERS,
+    six_dof: bool = True,
 ) -> StereoFix | None:
     """The pipeline body; `fixed_mask` bypasses inlier selection (for differentiation).
-    With fewer than 3 inliers the 6-DoF fields (position, rotation) are NaN."""
+    With fewer than 3 inliers, or without `six_dof` when a complete opposite pair gives the
+    centre, the 6-DoF fields (position, rotation, points, fit residual) are NaN."""
     if rig.distorted:
         xl = _undistort(uv_left, rig.K1, rig.D1)
         xr = _undistort(uv_right, rig.K2, rig.D2)
@@ -282,7 +284,7 @@ def _locate(
     else:
         c_L, pairs = centre
         c_B = target_in_body(c_L, rig.R_BL, rig.T_BL)
-    if n_in < 3:  # the centre only: no rigid fit from two points
+    if n_in < 3 or (not six_dof and centre is not None):  # the centre only: no rigid fit
         nan3 = np.full(3, np.nan)
         return StereoFix(position_m=nan3, yaw_rad=math.nan, R_world_body=np.full((3, 3), np.nan),
                          points_m=np.full((8, 3), np.nan), inliers=n_in,
@@ -353,6 +355,7 @@ def locate_from_points(
     vertex_noise_px: float | None = None,
     attitude_prior_std_rad: float = 0.0,
     min_inliers: int = MIN_INLIERS,
+    six_dof: bool = True,
 ) -> StereoFix | None:
     """The aircraft's pose from the 8 target vertices seen in both images (sections II–III).
 
@@ -380,6 +383,8 @@ def locate_from_points(
 
         min_inliers: fewer surviving vertices is "not found" (default `MIN_INLIERS` = 6, for
             the 6-DoF fit; the gravity centre's pipeline asks `MIN_INLIERS_CENTRE`).
+        six_dof: False — only the gravity centre is wanted: the rigid fit of the target (the
+            6-DoF fields) is skipped whenever a complete opposite pair gives the centre.
 
     Returns:
         A StereoFix, or None when fewer than `min_inliers` vertices survive (not found).
@@ -388,7 +393,8 @@ def locate_from_points(
     uv_left = _check_points(uv_left, "uv_left")
     uv_right = _check_points(uv_right, "uv_right")
     return _locate(uv_left, uv_right, _rig_for(calib), target, threshold, attitude_prior,
-                   prior_std_rad=attitude_prior_std_rad, min_inliers=min_inliers)
+                   prior_std_rad=attitude_prior_std_rad, min_inliers=min_inliers,
+                   six_dof=six_dof)
 
 
 def position_std_first_order(

@@ -52,8 +52,8 @@ def test_search_boxes_follow_the_target_and_change_no_fix() -> None:
             assert got.fix is None
             continue
         located += 1
-        np.testing.assert_array_equal(got.fix.position_m, ref.fix.position_m)
-        np.testing.assert_array_equal(got.fix.points_m, ref.fix.points_m)
+        np.testing.assert_array_equal(got.fix.target_body_m, ref.fix.target_body_m)
+        assert got.sighting == ref.sighting and got.sighting is not None
         assert got.cpu_ms >= got.detect_ms > 0 and got.locate_ms > 0
     assert located >= len(path) - 2  # the jump out of view is not located
     assert tracking.frames == len(path) and tracking.located == located
