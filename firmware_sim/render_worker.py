@@ -24,6 +24,8 @@ import multiprocessing as mp
 import os
 import socket
 import time
+from collections.abc import Callable
+from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -50,6 +52,83 @@ def _accept(listener: socket.socket) -> socket.socket | None:
     return s
 
 
+def _wait_until(due_ns: int) -> int:
+    """Sleep, then spin, until the host's monotonic clock reaches `due_ns`; the lag (µs)."""
+    gap_ns = due_ns - time.monotonic_ns()
+    if gap_ns > SPIN_US * 1000:
+        time.sleep((gap_ns - SPIN_US * 1000) / 1e9)
+    while time.monotonic_ns() < due_ns:
+        pass
+    return (time.monotonic_ns() - due_ns) // 1000
+
+
+class _Delivery:
+    """Where the frames go: the station's video socket — or, with `listener` (the vehicle's
+    video port), whichever station is connected now: frames are dropped while none is,
+    and a station that connects again is served (`reconnects`)."""
+
+    def __init__(self, video: socket.socket, listener: socket.socket | None) -> None:
+        self.original = video
+        self.current: socket.socket | None = video
+        self.listener = listener
+        if listener is not None:
+            listener.setblocking(False)
+        self.sent = self.dropped = self.reconnects = 0
+
+    def send(self, frame: Callable[[], bytes]) -> None:
+        """Send one frame (`frame()` encodes it; not called when there is no station)."""
+        if self.current is None and self.listener is not None:
+            self.current = _accept(self.listener)
+            self.reconnects += self.current is not None
+        if self.current is None:
+            self.dropped += 1
+            return
+        try:
+            self.current.sendall(frame())
+        except OSError:
+            if self.listener is None:
+                raise
+            if self.current is not self.original:
+                self.current.close()
+            self.current = None  # the station went away: wait for the next one
+            self.dropped += 1
+            return
+        self.sent += 1
+
+    def close(self) -> None:
+        """End a reconnected station's stream (the vehicle process ends the original)."""
+        from protocol.video_link import encode_end
+
+        if self.current is not None and self.current is not self.original:
+            try:
+                self.current.sendall(encode_end())
+            except OSError:
+                pass
+            self.current.close()
+
+
+def _start_camera_process() -> None:
+    """The camera process's own set-up: Ctrl-C is the vehicle's to handle (it stops the
+    cameras with a None request), the process dies with its parent (no orphan holding the
+    video port) and yields the CPU to the MCU programs when the host is short of cores."""
+    import signal
+
+    from protocol.shutdown import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(os.getppid())
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+
+
+def _render_ms(render_ns: list[int]) -> dict[str, float]:
+    r = np.array(render_ns, dtype=float) / 1e6 if render_ns else np.zeros(1)
+    return {"median": float(np.median(r)), "p99": float(np.percentile(r, 99)),
+            "max": float(r.max())}
+
+
 def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...],
                  options: RenderOptions, seed: int,
                  listener: socket.socket | None = None) -> None:
@@ -58,37 +137,19 @@ def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...
     With `listener` (the vehicle's video port), a ground station that goes away does not end
     the camera: frames are dropped (`dropped`) until a new station connects, which is then
     served (`reconnects`) and sent the END record when the session is over."""
-    import signal
-
-    from protocol.shutdown import die_with_parent
-
-    # The vehicle process stops the cameras (a None request); a Ctrl-C at its terminal is
-    # its to handle, and if it dies, so does this process (no orphan holding the video port).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    die_with_parent(os.getppid())
+    _start_camera_process()
     from firmware_sim.rng import child_rng
     from firmware_sim.vehicle.camera_rig import build_rig
-    from protocol.video_link import encode_end, encode_frame
+    from protocol.video_link import encode_frame
 
-    try:  # the cameras yield the CPU to the MCU programs when the host is short of cores
-        os.nice(NICE)
-    except OSError:
-        pass
     rig = build_rig(cameras, options)
     rng = child_rng(seed, "camera")
-    seq = sent = late = dropped = reconnects = 0
-    original = video
-    current: socket.socket | None = video
-    if listener is not None:
-        listener.setblocking(False)
-    max_late_us = 0
+    delivery = _Delivery(video, listener)
+    seq = late = max_late_us = 0
     render_ns: list[int] = []
     conn.send("ready")
     try:
-        while True:
-            req = conn.recv()
-            if req is None:
-                break
+        while (req := conn.recv()) is not None:
             epoch_monotonic_us, exposure_us, R, pos, blank, arrivals = req
             c0 = time.perf_counter_ns()
             images = rig.render(np.array(R, dtype=float).reshape(3, 3),
@@ -97,51 +158,20 @@ def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...
                 images = tuple(np.zeros_like(im) for im in images)
             render_ns.append(time.perf_counter_ns() - c0)
             for t_us in arrivals:
-                due_ns = (epoch_monotonic_us + t_us) * 1000
-                gap_ns = due_ns - time.monotonic_ns()
-                if gap_ns > SPIN_US * 1000:
-                    time.sleep((gap_ns - SPIN_US * 1000) / 1e9)
-                while time.monotonic_ns() < due_ns:
-                    pass
-                lag_us = (time.monotonic_ns() - due_ns) // 1000
-                if lag_us > 1000:
-                    late += 1
+                lag_us = _wait_until((epoch_monotonic_us + t_us) * 1000)
+                late += lag_us > 1000
                 max_late_us = max(max_late_us, int(lag_us))
                 seq += 1
-                if current is None and listener is not None:
-                    current = _accept(listener)
-                    reconnects += current is not None
-                if current is None:
-                    dropped += 1
-                    continue
-                try:
-                    current.sendall(encode_frame(seq, exposure_us, t_us, images,
-                                                 rig.camera_ids))
-                except OSError:
-                    if listener is None:
-                        raise
-                    if current is not original:
-                        current.close()
-                    current = None  # the station went away: wait for the next one
-                    dropped += 1
-                    continue
-                sent += 1
+                delivery.send(partial(encode_frame, seq, exposure_us, t_us, images,
+                                      rig.camera_ids))
     except (EOFError, OSError, KeyboardInterrupt):
         pass
     finally:
-        if current is not None and current is not original:
-            try:  # a reconnected station; the vehicle process ends the original itself
-                current.sendall(encode_end())
-            except OSError:
-                pass
-            current.close()
-        r = np.array(render_ns, dtype=float) / 1e6 if render_ns else np.zeros(1)
+        delivery.close()
         try:
-            conn.send({"frames_sent": sent, "late": late, "max_late_us": max_late_us,
-                       "dropped": dropped, "reconnects": reconnects,
-                       "render_ms": {"median": float(np.median(r)),
-                                     "p99": float(np.percentile(r, 99)),
-                                     "max": float(r.max())}})
+            conn.send({"frames_sent": delivery.sent, "late": late, "max_late_us": max_late_us,
+                       "dropped": delivery.dropped, "reconnects": delivery.reconnects,
+                       "render_ms": _render_ms(render_ns)})
         except (OSError, BrokenPipeError):
             pass
 
