@@ -15,15 +15,15 @@ import pytest
 from tools import golden_hashes as gh
 
 # BEGIN GOLDEN (written by `python -m tools.golden_hashes --write`)
-PINNED_AT = "db48e9f"
+PINNED_AT = "eec4033"
 GOLDEN = {
     "inprocess": {
-        "truth.csv": "d27f82cc389150cb65b1fedf4f38fd817ca047b508949edad6b275b2d392f984",
-        "modem.tlog": "6124cb80d5bb3c98f1db14e3e6f8a1d0976cbc2233c17b1733f47b307e757872",
+        "truth.csv": "8c1d9d0cbe8dfd4ec20781a5eae3f2970cd4f11674417274de66e198c291b983",
+        "modem.tlog": "d874a83fe66939652a6b996da69a07c5fdd591ab1f0af3f49528835099a99416",
     },
     "lockstep": {
-        "truth.csv": "d27f82cc389150cb65b1fedf4f38fd817ca047b508949edad6b275b2d392f984",
-        "modem.tlog": "6124cb80d5bb3c98f1db14e3e6f8a1d0976cbc2233c17b1733f47b307e757872",
+        "truth.csv": "8c1d9d0cbe8dfd4ec20781a5eae3f2970cd4f11674417274de66e198c291b983",
+        "modem.tlog": "d874a83fe66939652a6b996da69a07c5fdd591ab1f0af3f49528835099a99416",
     },
 }
 # END GOLDEN
