@@ -6,7 +6,8 @@ Renders the default rig (`StereoRig.paper_default`, the default `[camera]` degra
 image noise σ = 2 grey levels, no pixel noise) along the hover's typical motion (the
 `bench_vision` path: a 16 mm, 4 s-period circle and ±1° of roll/pitch, 55 ms frames) and
 prints, as the median over `--runs` repetitions of the per-repetition median over
-`--frames` pairs: the whole pair (`CameraRig.render`, what a session pays per exposure) and
+`--frames` pairs (wall clock, and the thread's CPU time, which carries much less of a
+shared host's contention): the whole pair (`CameraRig.render`, what a session pays per exposure) and
 the scene's rasterisation alone (no image-level effects).
 Pinned to one core (OpenCV single-threaded), as `bench_vision`.
 """
@@ -50,18 +51,21 @@ def main() -> int:
             "pair, no image effects (rasterisation only)": RenderOptions()}
     for label, opt in rows.items():
         rig = StereoRig.paper_default(opt)
-        medians = []
+        medians, cpu = [], []
         for _ in range(args.runs):
             rng = np.random.default_rng(7)
             for R, p in poses[:10]:  # warm the caches
                 rig.render(R, p, rng)
-            t = []
+            t, c = [], []
             for R, p in poses:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 rig.render(R, p, rng)
                 t.append(time.perf_counter() - t0)
+                c.append(time.thread_time() - c0)
             medians.append(statistics.median(t) * 1e3)
-        print(f"{label:46s} median {statistics.median(medians):6.3f} ms per pair "
+            cpu.append(statistics.median(c) * 1e3)
+        print(f"{label:46s} median {statistics.median(medians):6.3f} ms per pair, "
+              f"{statistics.median(cpu):6.3f} ms of CPU "
               f"(runs: {', '.join(f'{m:.3f}' for m in medians)})")
     print(f"machine: {describe()}")
     return 0

@@ -215,16 +215,20 @@ def main() -> int:
         for name, (us, calls) in component_costs().items():
             print(f"  {name:52s} {us:8.2f} µs × {calls:6d} = {us * calls / 1000:6.1f} ms")
     if args.stereo_runs:
-        srtf = []
+        srtf, scpu = [], []
         for _ in range(args.stereo_runs):
             cfg = load_config(overrides=[f"session.duration_s={args.duration}",
                                          "session.seed=7"])
+            c0 = time.process_time()
             s3 = InProcessSession(cfg, None).run()
+            cpu = time.process_time() - c0
             assert s3["position_source"] != "ideal"
             srtf.append(s3["real_time_factor"])
+            scpu.append(s3["sim_time_s"] / cpu if cpu > 0 else float("inf"))
         print(f"inprocess STEREO hover (default config), {args.duration:.0f} s: real-time "
               f"factor median {statistics.median(srtf):.1f}x "
-              f"({args.stereo_runs} runs: {', '.join(f'{x:.1f}' for x in srtf)})")
+              f"({args.stereo_runs} runs: {', '.join(f'{x:.1f}' for x in srtf)}; on process "
+              f"CPU time: median {statistics.median(scpu):.1f}x)")
     if args.lockstep_runs:
         import tempfile
         from pathlib import Path as _P

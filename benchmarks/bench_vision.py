@@ -24,7 +24,9 @@ tilt) — and its errors are measured against that frame's true position. The gr
 tracks the target from pair to pair (groundstation.vision_processor: the previous vertices
 seed the refinement, a full detection at least every 18 pairs and after any lost track);
 `tracked` is the share of pairs found that way, and `cold_ms` the median per pair with
-tracking off (every pair fully detected), for comparison.
+tracking off (every pair fully detected), for comparison. `cpu_ms`, `cold_cpu`: the same
+medians in the thread's CPU time — on a host shared with other jobs the wall-clock figures
+carry the waits for the core, these much less.
 
 "One core": the process pins itself to one CPU (`--cpu`, default the last one) before
 OpenCV starts its thread pool, so OpenCV runs single-threaded as well.
@@ -78,7 +80,7 @@ def main() -> int:
           f"{'bound_x':>8} {'bound_y':>8} {'bound_z':>8} {'closed_y':>8} {'ratio_x':>7} "
           f"{'ratio_y':>7} {'ratio_z':>7} {'6dof_mm':>8} "
           f"{'located':>8} {'median_ms':>9} {'p99_ms':>7} {'det_us':>7} {'loc_us':>7} "
-          f"{'tracked':>7} {'cold_ms':>7}")
+          f"{'tracked':>7} {'cold_ms':>7} {'cpu_ms':>6} {'cold_cpu':>8}")
     centre = np.asarray(target.centre_m, dtype=float)
     for sigma in (0.0, 0.25, 0.5, 1.0, 2.0):
         rig = StereoRig.paper_default(options=RenderOptions(pixel_noise_px=sigma))
@@ -92,6 +94,7 @@ def main() -> int:
                               pose="6dof")
         rng = np.random.default_rng(1234)
         errs, errs6, times, det, loc, cold_times = [], [], [], [], [], []
+        cpu_times, cold_cpu = [], []
         truth = rig.render_pair_with_truth(R, hover, rng)
         for k in range(args.frames):
             phase = 2.0 * np.pi * k * 0.055 / 4.0  # 55 ms frames on a 4 s period
@@ -99,12 +102,14 @@ def main() -> int:
             R_k = euler_zyx_to_R(0.0, np.radians(1.0) * np.sin(phase),
                                  np.radians(1.0) * np.cos(phase))
             r = rig.render_pair_with_truth(R_k, pos, rng)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             res = vp.process(0, r.left, r.right)
             times.append((time.perf_counter() - t0) * 1e3)
-            t0 = time.perf_counter()
+            cpu_times.append((time.thread_time() - c0) * 1e3)
+            t0, c0 = time.perf_counter(), time.thread_time()
             cold.process(0, r.left, r.right)
             cold_times.append((time.perf_counter() - t0) * 1e3)
+            cold_cpu.append((time.thread_time() - c0) * 1e3)
             det.append(res.detect_ms * 1e3)
             loc.append(res.locate_ms * 1e3)
             if res.sighting is not None:
@@ -130,7 +135,8 @@ def main() -> int:
               f"{rms6*1e3:8.1f} {len(e)/args.frames:8.1%} {np.median(times):9.2f} "
               f"{np.percentile(times, 99):7.2f} {np.median(det):7.0f} "
               f"{np.median(loc_ok) if loc_ok else float('nan'):7.0f} "
-              f"{vp.tracked / args.frames:7.0%} {np.median(cold_times):7.2f}")
+              f"{vp.tracked / args.frames:7.0%} {np.median(cold_times):7.2f} "
+              f"{np.median(cpu_times):6.2f} {np.median(cold_cpu):8.2f}")
     print("bounds: first-order propagation of sigma through detection-free geometry "
           "(position_std_first_order, quantity='target_body'), per body axis; closed_y: "
           "Z^2/(f b)·sigma·sqrt(2/8), the depth term of docs/vision_bound.md; ratio = rms / "
