@@ -1,7 +1,7 @@
 """Every random source's own reproducible stream, from the session seed and its name.
 
 In a module of its own (not in `vehicle_sim`) so that the camera process, which needs only
-this, does not import the whole vehicle (filterpy → scipy.stats is seconds of start-up).
+this, does not import the whole vehicle (its start-up cost).
 """
 
 from __future__ import annotations
