@@ -36,6 +36,12 @@ if TYPE_CHECKING:  # the camera process imports only what it renders with (start
 
 #: Spin (µs) before a frame's arrival time after the coarse sleep.
 SPIN_US = 300
+#: How long a frame may wait for room in the station's socket before the station is taken
+#: as gone. The video socket reaches this process with the vehicle's file description, which
+#: the vehicle's timeout made non-blocking: without a timeout of its own here, a full socket
+#: buffer (a station slow to read on a loaded host) made `sendall` fail part-way through a
+#: frame instead of waiting.
+SEND_TIMEOUT_S = 10.0
 #: Niceness added to the camera process: on a host short of cores the vehicle's MCU tasks,
 #: not the render, get the CPU first (a render is due only ~15 ms after its exposure).
 NICE = 5
@@ -47,7 +53,7 @@ def _accept(listener: socket.socket) -> socket.socket | None:
         s, _ = listener.accept()
     except (BlockingIOError, InterruptedError):
         return None
-    s.setblocking(True)
+    s.settimeout(SEND_TIMEOUT_S)
     s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     return s
 
@@ -144,6 +150,7 @@ def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...
 
     rig = build_rig(cameras, options)
     rng = child_rng(seed, "camera")
+    video.settimeout(SEND_TIMEOUT_S)  # sendall waits for room (see SEND_TIMEOUT_S)
     delivery = _Delivery(video, listener)
     seq = late = max_late_us = 0
     render_ns: list[int] = []
