@@ -668,7 +668,7 @@ def _refine_group(jobs: list[_Job], layouts: list[list[tuple]], h: int, p: Detec
         est, valid = smp.measure(centre, p.min_contrast)
 
     u_s, v_s = smp.u, est
-    lens = [job.K is not None and job.D is not None and bool(np.any(job.D != 0)) for job in jobs]
+    lens = [job.K is not None and job.D is not None and bool(job.D.any()) for job in jobs]
     if any(lens):
         u_s, v_s = u_s.copy(), v_s.copy()
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-9)
