@@ -93,31 +93,11 @@ def main() -> int:
         six = VisionProcessor(calib, target, vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX),
                               pose="6dof")
         rng = np.random.default_rng(1234)
-        errs, errs6, times, det, loc, cold_times = [], [], [], [], [], []
-        cpu_times, cold_cpu = [], []
         truth = rig.render_pair_with_truth(R, hover, rng)
-        for k in range(args.frames):
-            phase = 2.0 * np.pi * k * 0.055 / 4.0  # 55 ms frames on a 4 s period
-            pos = hover + 0.016 * np.array([np.cos(phase), 0.0, np.sin(phase)])
-            R_k = euler_zyx_to_R(0.0, np.radians(1.0) * np.sin(phase),
-                                 np.radians(1.0) * np.cos(phase))
-            r = rig.render_pair_with_truth(R_k, pos, rng)
-            t0, c0 = time.perf_counter(), time.thread_time()
-            res = vp.process(0, r.left, r.right)
-            times.append((time.perf_counter() - t0) * 1e3)
-            cpu_times.append((time.thread_time() - c0) * 1e3)
-            t0, c0 = time.perf_counter(), time.thread_time()
-            cold.process(0, r.left, r.right)
-            cold_times.append((time.perf_counter() - t0) * 1e3)
-            cold_cpu.append((time.thread_time() - c0) * 1e3)
-            det.append(res.detect_ms * 1e3)
-            loc.append(res.locate_ms * 1e3)
-            if res.sighting is not None:
-                true_body = R_k.T @ (centre - pos)
-                errs.append(np.asarray(res.sighting.position_body_m) - true_body)
-            res6 = six.process(0, r.left, r.right)
-            if res6.measurement is not None:
-                errs6.append(np.asarray(res6.measurement.position_m) - pos)
+        m = _along_the_hover(rig, vp, cold, six, args.frames, hover, centre, rng)
+        errs, errs6, times, det, loc, cold_times, cpu_times, cold_cpu = (
+            m[k] for k in ("errs", "errs6", "times", "det", "loc", "cold_times", "cpu_times",
+                           "cold_cpu"))
         e = np.array(errs)
         rms = np.sqrt(np.mean(e**2, axis=0)) if len(e) else np.full(3, np.nan)
         rms6 = float(np.sqrt(np.mean(np.sum(np.array(errs6)**2, axis=1)))) if errs6 else np.nan
@@ -143,6 +123,40 @@ def main() -> int:
           "bound per axis; 6dof_mm: |rms| of the 6-DoF option's position; tau_px: the inlier "
           "test's Sampson threshold for the assumed vertex noise max(sigma, 0.6 px)")
     return 0
+
+
+def _along_the_hover(rig, vp, cold, six, frames, hover, centre, rng) -> dict:  # noqa: ANN001
+    """Per frame along the hover's motion: the tracking station's errors and times (wall and
+    thread CPU), the cold station's times, the 6-DoF station's errors."""
+    import numpy as np
+
+    from protocol.frames import euler_zyx_to_R
+
+    m: dict[str, list] = {k: [] for k in ("errs", "errs6", "times", "det", "loc", "cold_times",
+                                          "cpu_times", "cold_cpu")}
+    for k in range(frames):
+        phase = 2.0 * np.pi * k * 0.055 / 4.0  # 55 ms frames on a 4 s period
+        pos = hover + 0.016 * np.array([np.cos(phase), 0.0, np.sin(phase)])
+        R_k = euler_zyx_to_R(0.0, np.radians(1.0) * np.sin(phase),
+                             np.radians(1.0) * np.cos(phase))
+        r = rig.render_pair_with_truth(R_k, pos, rng)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        res = vp.process(0, r.left, r.right)
+        m["times"].append((time.perf_counter() - t0) * 1e3)
+        m["cpu_times"].append((time.thread_time() - c0) * 1e3)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        cold.process(0, r.left, r.right)
+        m["cold_times"].append((time.perf_counter() - t0) * 1e3)
+        m["cold_cpu"].append((time.thread_time() - c0) * 1e3)
+        m["det"].append(res.detect_ms * 1e3)
+        m["loc"].append(res.locate_ms * 1e3)
+        if res.sighting is not None:
+            true_body = R_k.T @ (centre - pos)
+            m["errs"].append(np.asarray(res.sighting.position_body_m) - true_body)
+        res6 = six.process(0, r.left, r.right)
+        if res6.measurement is not None:
+            m["errs6"].append(np.asarray(res6.measurement.position_m) - pos)
+    return m
 
 
 def centre_depth_bound(sigma_px: float, depth_m: float, f_px: float, baseline_m: float,

@@ -212,6 +212,79 @@ def _check_points(uv: np.ndarray, name: str) -> np.ndarray:
     return a
 
 
+def _epipolar_inliers(
+    uv_left: np.ndarray, uv_right: np.ndarray, rig: _Rig, threshold_px: float,
+    fixed_mask: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, CorrectionFrame | None, list[float], list[int], list[int]]:
+    """Steps 1–2: the undistorted corners (xl, xr), the correction frame of the finite pairs,
+    every vertex's Sampson distance (inf if not detected), the finite vertices (`rows`) and
+    the inliers among them (`keep`, indices into `rows`; `fixed_mask` given: those)."""
+    if rig.distorted:
+        xl = _undistort(uv_left, rig.K1, rig.D1)
+        xr = _undistort(uv_right, rig.K2, rig.D2)
+    else:
+        xl, xr = uv_left, uv_right
+    finite = np.isfinite((xl + xr).sum(axis=1))  # NaN/inf anywhere in a row → not detected
+    if bool(finite.all()):
+        rows = list(range(8))
+        frame: CorrectionFrame | None = CorrectionFrame(rig.F, xl, xr)
+        d = frame.sampson_px  # type: ignore[union-attr]
+    else:
+        rows = np.flatnonzero(finite).tolist()
+        frame = CorrectionFrame(rig.F, xl[rows], xr[rows]) if rows else None
+        d = [math.inf] * 8
+        for k, i in enumerate(rows):
+            d[i] = frame.sampson_px[k]  # type: ignore[union-attr]
+    if fixed_mask is None:
+        keep = [k for k, i in enumerate(rows) if d[i] < threshold_px]  # nan compares False
+    else:
+        fm = np.asarray(fixed_mask, dtype=bool).tolist()
+        keep = [k for k, i in enumerate(rows) if fm[i]]
+    return xl, xr, frame, d, rows, keep
+
+
+def _triangulated(frame: CorrectionFrame, keep: list[int], idx: list[int], rig: _Rig,
+                  min_inliers: int) -> tuple[list[int], np.ndarray] | None:
+    """Steps 3–4: the inliers' optimal correction (eqs. 9–17) and linear triangulation
+    (eqs. 18–19) in the left-camera frame, less any vertex behind a camera (cheirality; NaN
+    fails too); (vertex numbers, points) or None when too few are left."""
+    x1c, x2c = frame.correct(keep)
+    X_L = triangulate_consistent(rig.P1, rig.P2, x1c, x2c)
+    front = ((X_L[:, 2] > 0) & (X_L @ rig.R2 + rig.T2 > 0)).tolist()
+    if not all(front):
+        idx = [i for i, ok in zip(idx, front, strict=True) if ok]
+        if len(idx) < max(2, min_inliers):
+            return None
+        X_L = X_L[front]
+    return idx, X_L
+
+
+def _fitted_pose(
+    pts_L: np.ndarray, mask: np.ndarray, X_L: np.ndarray, rig: _Rig, target: TargetGeometry,
+    threshold_px: float, attitude_prior: np.ndarray | None, prior_std_rad: float,
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, float, np.ndarray, np.ndarray]:
+    """Step 5's option: the target's rigid fit turned into the aircraft's pose — (position,
+    R_world_body, yaw, the vertices in the scenario frame, the fit's RMS, and the 6-DoF fit's
+    camera centre and rotation C_L, R_wL) — with an attitude prior if given."""
+    C_L, R_wL, fit_rms = camera_pose_from_points(pts_L, target, mask)
+    position, R_wB, yaw = body_pose_from_camera_pose(C_L, R_wL, rig.R_BL, rig.T_BL)
+    C_fit, R_fit = C_L, R_wL
+    if attitude_prior is not None and prior_std_rad > 0:
+        # σ of the vertex noise the threshold stands for (τ = 3.29 σ, module notes).
+        sigma_px = threshold_px / NormalDist().inv_cdf(0.5 * (1.0 + INLIER_CONFIDENCE))
+        mounted = rig.R_BL is not None and rig.T_BL is not None
+        position, C_L, R_wL = pose_with_attitude_prior(
+            pts_L, target, attitude_prior, rig.R_BL if mounted else np.eye(3),
+            rig.T_BL if mounted else np.zeros(3), mask,
+            _point_information(rig, X_L, sigma_px), prior_std_rad,
+        )
+    elif attitude_prior is not None:
+        position, C_L, R_wL = position_with_known_attitude(
+            pts_L, target, attitude_prior, rig.R_BL, rig.T_BL, mask
+        )
+    return position, R_wB, yaw, pts_L @ R_wL.T + C_L, fit_rms, C_fit, R_fit
+
+
 def _locate(
     uv_left: np.ndarray,
     uv_right: np.ndarray,
@@ -227,43 +300,14 @@ def _locate(
     """The pipeline body; `fixed_mask` bypasses inlier selection (for differentiation).
     With fewer than 3 inliers, or without `six_dof` when a complete opposite pair gives the
     centre, the 6-DoF fields (position, rotation, points, fit residual) are NaN."""
-    if rig.distorted:
-        xl = _undistort(uv_left, rig.K1, rig.D1)
-        xr = _undistort(uv_right, rig.K2, rig.D2)
-    else:
-        xl, xr = uv_left, uv_right
-    finite = np.isfinite((xl + xr).sum(axis=1))  # NaN/inf anywhere in a row → not detected
-    if bool(finite.all()):
-        rows = list(range(8))
-        frame = CorrectionFrame(rig.F, xl, xr)
-        d = frame.sampson_px
-    else:
-        rows = np.flatnonzero(finite).tolist()
-        frame = CorrectionFrame(rig.F, xl[rows], xr[rows]) if rows else None
-        d = [math.inf] * 8
-        for k, i in enumerate(rows):
-            d[i] = frame.sampson_px[k]  # type: ignore[union-attr]
-    if fixed_mask is None:
-        keep = [k for k, i in enumerate(rows) if d[i] < threshold_px]  # nan compares False
-    else:
-        fm = np.asarray(fixed_mask, dtype=bool).tolist()
-        keep = [k for k, i in enumerate(rows) if fm[i]]
+    xl, xr, frame, d, rows, keep = _epipolar_inliers(uv_left, uv_right, rig, threshold_px,
+                                                     fixed_mask)
     if len(keep) < max(2, min_inliers) or frame is None:
         return None
-    idx = [rows[k] for k in keep]  # vertex numbers of the inliers
-
-    # Optimal correction (eqs. 9–17), then linear triangulation (eqs. 18–19), left-camera frame.
-    x1c, x2c = frame.correct(keep)
-    X_L = triangulate_consistent(rig.P1, rig.P2, x1c, x2c)
-
-    # Cheirality: a vertex must lie in front of both cameras (NaN fails too).
-    front = ((X_L[:, 2] > 0) & (X_L @ rig.R2 + rig.T2 > 0)).tolist()
-    if not all(front):
-        idx = [i for i, ok in zip(idx, front, strict=True) if ok]
-        if len(idx) < max(2, min_inliers):
-            return None
-        X_L = X_L[front]
-        x1c, x2c = x1c[front], x2c[front]
+    got = _triangulated(frame, keep, [rows[k] for k in keep], rig, min_inliers)
+    if got is None:
+        return None
+    idx, X_L = got  # vertex numbers of the inliers, their points
     n_in = len(idx)
     mask = np.zeros(8, dtype=bool)
     mask[idx] = True
@@ -291,41 +335,17 @@ def _locate(
                          reprojection_error_px=reproj, fundamental_residual_px=f_res,
                          inlier_mask=mask, target_camera_m=c_L, target_body_m=c_B,
                          centre_pairs=pairs)
-    C_L, R_wL, fit_rms = camera_pose_from_points(pts_L, target, mask)
+    position, R_wB, yaw, points_world, fit_rms, C_fit, R_fit = _fitted_pose(
+        pts_L, mask, X_L, rig, target, threshold_px, attitude_prior, prior_std_rad)
     if centre is None:
         # No complete opposite pair: the fitted target's own centre (its translation in L),
         # whose error is the fit's rotation error times the inliers' offset from the centre.
-        c_L = R_wL.T @ (np.asarray(target.centre_m, dtype=float) - C_L)
+        c_L = R_fit.T @ (np.asarray(target.centre_m, dtype=float) - C_fit)
         c_B = target_in_body(c_L, rig.R_BL, rig.T_BL)
-    position, R_wB, yaw = body_pose_from_camera_pose(C_L, R_wL, rig.R_BL, rig.T_BL)
-    if attitude_prior is not None and prior_std_rad > 0:
-        # σ of the vertex noise the threshold stands for (τ = 3.29 σ, module notes).
-        sigma_px = threshold_px / NormalDist().inv_cdf(0.5 * (1.0 + INLIER_CONFIDENCE))
-        mounted = rig.R_BL is not None and rig.T_BL is not None
-        position, C_L, R_wL = pose_with_attitude_prior(
-            pts_L, target, attitude_prior, rig.R_BL if mounted else np.eye(3),
-            rig.T_BL if mounted else np.zeros(3), mask,
-            _point_information(rig, X_L, sigma_px), prior_std_rad,
-        )
-    elif attitude_prior is not None:
-        position, C_L, R_wL = position_with_known_attitude(
-            pts_L, target, attitude_prior, rig.R_BL, rig.T_BL, mask
-        )
-    points_world = pts_L @ R_wL.T + C_L
-    return StereoFix(
-        position_m=position,
-        yaw_rad=yaw,
-        R_world_body=R_wB,
-        points_m=points_world,
-        inliers=n_in,
-        reprojection_error_px=reproj,
-        fundamental_residual_px=f_res,
-        inlier_mask=mask,
-        rigid_fit_rms_m=fit_rms,
-        target_camera_m=c_L,
-        target_body_m=c_B,
-        centre_pairs=pairs,
-    )
+    return StereoFix(position_m=position, yaw_rad=yaw, R_world_body=R_wB, points_m=points_world,
+                     inliers=n_in, reprojection_error_px=reproj, fundamental_residual_px=f_res,
+                     inlier_mask=mask, rigid_fit_rms_m=fit_rms, target_camera_m=c_L,
+                     target_body_m=c_B, centre_pairs=pairs)
 
 
 def _point_information(rig: _Rig, X_L: np.ndarray, sigma_px: float) -> np.ndarray:
