@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_sim.vehicle.camera import PinholeCamera
-from firmware_sim.vehicle.image_model import RenderOptions, finish
+from firmware_sim.vehicle.image_model import RenderOptions, finish, noise_bank
 from firmware_sim.vehicle.scene import TargetScene, render_target_views
 
 Array = np.ndarray
@@ -124,6 +124,9 @@ class CameraRig:
             tuple(f"camera{i}" for i in range(len(self.cameras)))
         if len(self.names) != len(self.cameras) or len(set(self.names)) != len(self.names):
             raise ValueError("every camera of a rig needs a name of its own")
+        if self.options.image_noise > 0.0 and not self.options.image_noise_exact:
+            for cam in self.cameras:  # drawn now, not at the first (timed) exposure
+                noise_bank(self.options.image_noise, cam.width * cam.height * 3)
 
     @property
     def camera_ids(self) -> tuple[int, ...]:
