@@ -3,19 +3,28 @@
 Each kind is a class that builds its parts from a `VehicleConfig` and offers the session's side
 of a vehicle (`firmware_sim.vehicle_sim.Vehicle`): the paper's octorotor (seed 000) and
 Beard's quadrotor with a downward camera following a ground robot (seed 002).
+
+The registry names each composition by module and class, imported only when that kind is
+flown: a session of one kind does not pay for another's imports (the quadrotor's extended
+Kalman filter would bring scipy into every octorotor session's start-up).
 """
 
 from __future__ import annotations
 
-from firmware_sim.octorotor import Octorotor
-from firmware_sim.quadrotor.vehicle import QuadrotorVehicle
+import importlib
 
-KINDS: dict[str, type] = {"octorotor": Octorotor, "quadrotor": QuadrotorVehicle}
+#: kind → "module:Class" of its composition; the one list of kinds (the config checks it).
+KINDS: dict[str, str] = {
+    "octorotor": "firmware_sim.octorotor:Octorotor",
+    "quadrotor": "firmware_sim.quadrotor.vehicle:QuadrotorVehicle",
+}
 
 
 def vehicle_kind(kind: str) -> type:
     """The composition of `kind` (ValueError naming the known ones)."""
     try:
-        return KINDS[kind]
+        where = KINDS[kind]
     except KeyError:
         raise ValueError(f"vehicle.kind must be one of {sorted(KINDS)}, not {kind!r}") from None
+    module, _, cls = where.partition(":")
+    return getattr(importlib.import_module(module), cls)

@@ -19,7 +19,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 # model(x) → (f(x), A(x), G Q Gᵀ (x)) for the inputs of the current period.
 Model = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -37,6 +36,10 @@ class ContinuousDiscreteEKF:
         if n_substeps < 1:
             raise ValueError("n_substeps must be ≥ 1")
         self.n_substeps = int(n_substeps)
+        # Imported here, when a filter is built: filterpy's package brings scipy, which a
+        # session that only reads the configuration (or flies another kind) should not load.
+        from filterpy.kalman import ExtendedKalmanFilter
+
         self.kf = ExtendedKalmanFilter(dim_x=n, dim_z=1)
         self.kf.x = x0.reshape(n, 1).copy()
         self.kf.P = np.array(P0, dtype=float)

@@ -18,9 +18,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from firmware_sim.kinds import KINDS
+
 G = 9.80665
 #: The vehicle compositions `[vehicle] kind` chooses from (`firmware_sim.kinds`).
-VEHICLE_KINDS = ("octorotor", "quadrotor")
+VEHICLE_KINDS = tuple(KINDS)
 #: The `session.position_source` values each kind flies with (its first is its own default
 #: in the kind's config file): the octorotor's stereo vision or the ideal sensor; the
 #: quadrotor's downward camera, processed on board.
