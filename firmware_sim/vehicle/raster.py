@@ -36,6 +36,28 @@ import numpy as np
 Array = np.ndarray
 
 
+def clip_polygon_halfspace(P: Array, axis: int, bound: float, keep_below: bool) -> Array:
+    """One Sutherland–Hodgman pass: polygon P (M, d) clipped to coordinate `axis` ≤ `bound`
+    (`keep_below`) or ≥ `bound`; (0, d) when nothing is left."""
+    v = P[:, axis]
+    inside = v <= bound if keep_below else v >= bound
+    if inside.all():
+        return P
+    if not inside.any():
+        return np.zeros((0, P.shape[1]))
+    out: list[Array] = []
+    n = P.shape[0]
+    for i in range(n):
+        a, b = P[i], P[(i + 1) % n]
+        ia, ib = inside[i], inside[(i + 1) % n]
+        if ia:
+            out.append(a)
+        if ia != ib:
+            s = (bound - a[axis]) / (b[axis] - a[axis])
+            out.append(a + s * (b - a))
+    return np.array(out) if out else np.zeros((0, P.shape[1]))
+
+
 def clip_polygon_rect(poly_uv: Array, x_min: float, y_min: float, x_max: float,
                       y_max: float) -> Array:
     """Sutherland–Hodgman clip of a 2-D polygon (M, 2) to an axis-aligned rectangle.
@@ -47,23 +69,7 @@ def clip_polygon_rect(poly_uv: Array, x_min: float, y_min: float, x_max: float,
                                     (1, y_max, True)):
         if P.shape[0] == 0:
             break
-        v = P[:, axis]
-        inside = v <= bound if keep_below else v >= bound
-        if inside.all():
-            continue
-        if not inside.any():
-            return np.zeros((0, 2))
-        out: list[Array] = []
-        n = P.shape[0]
-        for i in range(n):
-            a, b = P[i], P[(i + 1) % n]
-            ia, ib = inside[i], inside[(i + 1) % n]
-            if ia:
-                out.append(a)
-            if ia != ib:
-                s = (bound - a[axis]) / (b[axis] - a[axis])
-                out.append(a + s * (b - a))
-        P = np.array(out) if out else np.zeros((0, 2))
+        P = clip_polygon_halfspace(P, axis, bound, keep_below)
     return P
 
 

@@ -29,6 +29,7 @@ import numpy as np
 
 from firmware_sim.vehicle.camera import PinholeCamera
 from firmware_sim.vehicle.raster import (  # noqa: F401 (the rasteriser's public names, here too)
+    clip_polygon_halfspace,
     clip_polygon_rect,
     coverage_at,
     render_convex_layers,
@@ -95,22 +96,7 @@ def clip_polygon_near(points_cam: Array, z_near: float = Z_NEAR_M) -> Array:
     P = np.asarray(points_cam, dtype=float).reshape(-1, 3)
     if P.shape[0] == 0:
         return P
-    inside = P[:, 2] >= z_near
-    if inside.all():
-        return P
-    if not inside.any():
-        return np.zeros((0, 3))
-    out: list[Array] = []
-    n = P.shape[0]
-    for i in range(n):
-        a, b = P[i], P[(i + 1) % n]
-        ia, ib = inside[i], inside[(i + 1) % n]
-        if ia:
-            out.append(a)
-        if ia != ib:
-            s = (z_near - a[2]) / (b[2] - a[2])
-            out.append(a + s * (b - a))
-    return np.array(out) if out else np.zeros((0, 3))
+    return clip_polygon_halfspace(P, 2, z_near, keep_below=False)
 
 
 def ideal_canvas_geometry(camera: PinholeCamera) -> tuple[int, int, tuple[int, int]]:
