@@ -2,7 +2,7 @@
 
 Each case comes from configs/ozawa/caseN.toml (Table 2's d1, d2, γ, vision period, noise);
 a *reading* replaces the poses B and C, a *variant* the friction's first-power term (a) and
-the law's options (b)–(d). Every run is measured by tools.ozawa_outcomes and printed as one
+the law's options (b)–(d). Every run is measured by firmware_sim.ozawa_outcomes and printed as one
 row of a Markdown table (docs/seed001_ibvs.md §7 quotes it), with the machine it ran on.
 
     .venv/bin/python -m benchmarks.bench_ozawa_variants                 # everything (~1 h)
@@ -25,7 +25,7 @@ if str(ROOT) not in sys.path:
 from benchmarks.machine import describe  # noqa: E402
 from firmware_sim.control.ibvs_controller import IbvsLawOptions  # noqa: E402
 from tools.ibvs_harness import IbvsCase, Pose, load_case, run_case  # noqa: E402
-from tools.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
+from firmware_sim.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
 
 #: Table 2: (initial point, final point) of each case.
 POINTS = {1: ("B", "A"), 2: ("B", "A"), 3: ("B", "A"), 4: ("B", "A"), 5: ("A", "B"),

@@ -22,6 +22,8 @@ streams apart), so a run repeats bit for bit. Built from an `IbvsCase`
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from firmware_sim.control.ibvs_controller import SpringIbvsController
@@ -62,14 +64,17 @@ def goal_image(case: IbvsCase) -> np.ndarray:
 
 
 class OzawaQuadrotor:
-    """The parts of one seed-001 vehicle, built from `case`, stopping `sched` when the flight
-    leaves the law's or the plant's domain (`outcome` says why)."""
+    """The parts of one seed-001 vehicle, built from `case`, ending the flight when it leaves
+    the law's or the plant's domain (`outcome` says why): `on_end(reason)` is told, or, without
+    one (the harness), `sched` is stopped."""
 
     kind = "ozawa"
 
-    def __init__(self, case: IbvsCase, sched: Scheduler) -> None:
+    def __init__(self, case: IbvsCase, sched: Scheduler,
+                 on_end: Callable[[str], None] | None = None) -> None:
         self.case = case
         self.sched = sched
+        self.on_end = on_end
         self.outcome = "completed"
         rng = np.random.default_rng(case.seed)
         r_imu, r_cam = rng.spawn(2)
@@ -106,11 +111,19 @@ class OzawaQuadrotor:
         frame_task = tasks["ibvs_frame"]
         self.camera.deliver = lambda t_us, uv: self.sched.trigger(frame_task, t_us, uv)
 
+    @property
+    def ended(self) -> bool:
+        """Has the flight ended before its time (`outcome` the reason)?"""
+        return self.outcome != "completed"
+
     def stop(self, reason: str) -> None:
-        """End the flight (the first reason is kept)."""
-        if self.outcome == "completed":
+        """End the flight (the first reason is kept; `on_end` is told once)."""
+        if not self.ended:
             self.outcome = reason
-        self.sched.stop()
+            if self.on_end is not None:
+                self.on_end(reason)
+        if self.on_end is None:
+            self.sched.stop()
 
     def log(self) -> IbvsLog:
         return self.probe.log(self.outcome, len(self.case.vision.landmarks_m))

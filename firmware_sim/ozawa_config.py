@@ -1,8 +1,11 @@
 """Seed 001's case configuration: one run of Ozawa & Chaumette's simulation (§6, Table 2) as data.
 
-`configs/ozawa/caseN.toml` → `IbvsCase` (schema in configs/ozawa/README.md): the start and goal
-poses, the plant's friction, the law's gains and variants, the vision (period, noise, camera,
-landmarks), the IMU, the timing and the seed. Every key maps to one field of a frozen
+`configs/ozawa/caseN.toml` → `IbvsCase` (schema in configs/ozawa/README.md). Each file is a
+session config (`sitl run --config`): `[vehicle] kind = "ozawa"`, the run's length and seed in
+`[session]` (`duration_s`, `seed`: the session's, so `--duration`/`--seed` act on the case), and
+the case in `[ozawa]` (`VehicleConfig.ozawa`): its name, the start and goal poses, the plant's
+friction, the law's gains and variants, the vision (period, noise, camera, landmarks), the IMU
+and the timing. Every key maps to one field of a frozen
 dataclass here, built by `protocol.config.build`: an unknown key or a bad value is refused
 with an error naming the dotted key (`plant.d1`, `vision.period_us`). The vehicle that flies a
 case is `firmware_sim.ozawa.OzawaQuadrotor`.
@@ -144,8 +147,35 @@ def case_from_table(table: dict[str, Any], name: str = "case") -> IbvsCase:
     return build(IbvsCase, table)
 
 
+#: The keys of a case a session file holds in `[session]`, not in `[ozawa]`.
+SESSION_KEYS = ("duration_s", "seed")
+
+
+def check_session_table(data: dict[str, Any]) -> None:
+    """Refuse `ozawa.duration_s` / `ozawa.seed` in a session's tree: they are `[session]`'s."""
+    from protocol.config import ConfigError
+
+    for k in SESSION_KEYS:
+        if isinstance(data.get("ozawa"), dict) and k in data["ozawa"]:
+            raise ConfigError(f"ozawa.{k}", f"a session's is session.{k}")
+
+
+def case_from_session_table(table: dict[str, Any], name: str = "case") -> IbvsCase:
+    """The case of a session config's tree: `[ozawa]` with `[session]`'s duration and seed."""
+    check_session_table(table)
+    session = table.get("session", {})
+    return case_from_table({**table.get("ozawa", {}),
+                            **{k: session[k] for k in SESSION_KEYS if k in session}}, name)
+
+
+def session_case(case: IbvsCase, duration_s: float, seed: int) -> IbvsCase:
+    """The case a session flies: its `[ozawa]` section at the session's length and seed."""
+    return replace(case, duration_s=float(duration_s), seed=int(seed))
+
+
 def load_case(path: str | Path, **overrides: Any) -> IbvsCase:
-    """Read configs/ozawa/caseN.toml; keyword overrides replace top-level fields after."""
+    """Read configs/ozawa/caseN.toml (a session config, module docstring); keyword
+    overrides replace top-level fields after."""
     p = Path(path)
-    case = case_from_table(load_toml(p), p.stem)
+    case = case_from_session_table(load_toml(p), p.stem)
     return replace(case, **overrides) if overrides else case

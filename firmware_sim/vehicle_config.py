@@ -5,7 +5,8 @@
 chooses the composition, `[rotors]`, `[plant]`), the sensors and camera rig (`[imu]`,
 `[ideal_sensor]`, `[camera]`, `[[cameras]]`), the computers (`[control]`, `[mcu1]`,
 `[mcu2]`, `[failsafe]`, `[downlink]`), the wires (`[imu_link]`, `[can]`, `[video_link]`,
-`[modem]`) and what an ingress may act on (`[plausibility]`), plus the faults a test injects.
+`[modem]`) and what an ingress may act on (`[plausibility]`), plus the faults a test injects;
+the other kinds' own sections (`[quadrotor]`, seed 002; `[ozawa]`, seed 001's case).
 A session's tree (`tools.config.SessionConfig`) is this one with the ground station's sections
 added, so the vehicle takes either; nothing typed `Any` reaches the vehicle.
 
@@ -30,6 +31,7 @@ from firmware_sim.config import (
     Mcu2Params,
 )
 from firmware_sim.faults import FaultParams
+from firmware_sim.ozawa_config import IbvsCase, check_session_table
 from firmware_sim.quadrotor.config import QuadrotorConfig
 from firmware_sim.vehicle.airframe import PlantParams
 from firmware_sim.vehicle.camera_rig import MAX_CAMERAS, PAPER_STEREO, CameraSpec
@@ -152,6 +154,9 @@ class VehicleConfig:
     plausibility: PlausibilityLimits = field(default_factory=PlausibilityLimits)
     # Seed 002's quadrotor (`vehicle.kind = "quadrotor"`): airframe, sensors, target, EKF, PID.
     quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
+    # Seed 001's case (`vehicle.kind = "ozawa"`; configs/ozawa/caseN.toml): poses, friction,
+    # the law's gains and variants, vision, IMU (its length and seed: `[session]`'s).
+    ozawa: IbvsCase = field(default_factory=IbvsCase)
 
     def __post_init__(self) -> None:
         sources = KIND_POSITION_SOURCES[self.vehicle.kind]
@@ -196,6 +201,7 @@ def load_vehicle_config(path: str | Path | None = None, overrides: list[str] | N
     data = apply_overrides(data, expand_aliases(overrides or []))  # modem.latency_ms, …
     own = {f.name for f in dataclasses.fields(cls)}
     data = {k: v for k, v in data.items() if k in own or k not in GROUND_STATION_SECTIONS}
+    check_session_table(data)  # ozawa.duration_s / ozawa.seed are [session]'s
     cfg = build(cls, data)
     if not isinstance(cfg, cls):  # pragma: no cover - build always returns cls
         raise ConfigError("config", "not a vehicle configuration")

@@ -2,7 +2,7 @@
 
 For every case config: (a) the position error, (b) the orientation error, (c) the image-feature
 error (Δx_n, Δy_n, Δa_n, Δα) and (d) the landmarks' image trajectories, from a run of
-tools.ibvs_harness; and one row per case of the outcome table (tools.ozawa_outcomes) on stdout,
+tools.ibvs_harness; and one row per case of the outcome table (firmware_sim.ozawa_outcomes) on stdout,
 the README's table.
 
     .venv/bin/python -m tools.ozawa_figures                      # configs/ozawa/case*.toml
@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from protocol.config import ConfigError  # noqa: E402
 from tools.ibvs_harness import IbvsCase, IbvsLog, goal_image, load_case, run_case  # noqa: E402
-from tools.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
+from firmware_sim.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "docs" / "figures" / "seed001"

@@ -91,12 +91,38 @@ def _print_tracking(s: dict, out: str) -> None:
     print(f"next: sitl report {out} --plots")
 
 
+def _print_ozawa(s: dict, out: str) -> None:
+    """The figures of a seed-001 session (one of Table 2's cases)."""
+    from tools.session_dir import written_files
+
+    o, f, r = s["outcome"], s["flight"], s["rates_hz"]
+    print(f"session {s['mode']}  seed {s['seed']}  {s['sim_time_s']:.1f} s simulated in "
+          f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:.1f}x real time)")
+    ended = "flew to the end" if f["ended"] == "completed" \
+        else f"flight ENDED at {f['ended_at_s']:.3f} s: {f['ended']}"
+    print(f"seed 001 {s['case']['name']}: {ended}")
+    if o:
+        conv = "not converged" if o["convergence_s"] is None \
+            else f"converged at {o['convergence_s']:.2f} s"
+        print(f"{conv} (1 cm, 0.5°); residual {o['residual_mm']:.2f} mm / "
+              f"{o['residual_deg']:.3f}° and vibration σ {o['vibration_mm']:.2f} mm after "
+              f"{o['t_tail_s']:.1f} s; overshoot {o['overshoot_mm']:.0f} mm, max tilt "
+              f"{o['max_tilt_deg']:.0f}°")
+    print(f"rates: physics {r['physics']:.1f} Hz, imu {r['imu']:.3f} Hz, law "
+          f"{r['ibvs_law']:.3f} Hz, camera {r['camera']:.3f} Hz")
+    print(f"written: {out}/ " + ", ".join(written_files(Path(out))))
+    print(f"next: sitl report {out} --plots")
+
+
 def _print_summary(s: dict, out: str) -> None:
     from tools.hover_figures import hover_note
     from tools.session_dir import written_files
 
     if "tracking" in s:
         _print_tracking(s, out)
+        return
+    if "outcome" in s:
+        _print_ozawa(s, out)
         return
     h = s["hover"]
     r = s["rates_hz"]

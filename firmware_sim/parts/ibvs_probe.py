@@ -2,7 +2,7 @@
 
 `IbvsProbe` only reads (the plant's truth, the on-board program's last command, the camera's
 frames) and never drives anything; it runs last at each instant (PRIO_LOG), after the law.
-`IbvsLog` is what `tools.ibvs_harness.run_case` returns and what `tools.ozawa_outcomes`
+`IbvsLog` is what `tools.ibvs_harness.run_case` returns and what `firmware_sim.ozawa_outcomes`
 measures and `tools.ozawa_figures` draws.
 """
 
@@ -80,6 +80,10 @@ class IbvsProbe:
         self._rows.append((t_us * 1e-6, self.plant.p_WB(), WrenchQuadrotor.euler(R),
                            math.acos(max(-1.0, min(1.0, -float(y[2])))),
                            (*cmd.ds_h, *cmd.ds_v), cmd.thrust_n, cmd.torque_nm))
+
+    def latest(self) -> tuple | None:
+        """The last row recorded: (t_s, p, euler, tilt, Δs, τ1, τ2), or None before one."""
+        return self._rows[-1] if self._rows else None
 
     def log(self, outcome: str, n_landmarks: int) -> IbvsLog:
         rows = self._rows

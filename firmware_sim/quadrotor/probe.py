@@ -51,7 +51,7 @@ def true_relative_state(position_ned: tuple[float, ...], velocity_ned: tuple[flo
                      wrap_pi(psi - robot.heading_rad)])
 
 
-class _Csv:
+class CsvLog:
     """A CSV log handed to the OS every 100 ms of session time."""
 
     def __init__(self, path: Path | None, columns: list[str]) -> None:
@@ -85,8 +85,8 @@ class QuadrotorProbe:
         self.converged_after_us = int(round(converged_after_s * 1e6))
         self.setpoint_down_m = setpoint_down_m
         self._flush_others = flush_others
-        self.truth = _Csv(out_dir / "truth.csv" if out_dir else None, QUAD_TRUTH_COLUMNS)
-        self.ekf_csv = _Csv(out_dir / "ekf.csv" if out_dir else None, EKF_COLUMNS)
+        self.truth = CsvLog(out_dir / "truth.csv" if out_dir else None, QUAD_TRUTH_COLUMNS)
+        self.ekf_csv = CsvLog(out_dir / "ekf.csv" if out_dir else None, EKF_COLUMNS)
         # The on-board estimator, observed (set by the vehicle; None: not running).
         self.ekf: QuadrotorEKF | None = None
         self.rows = 0

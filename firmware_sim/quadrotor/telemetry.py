@@ -41,11 +41,13 @@ def delta_to_pwm_us(delta: float) -> int:
 
 
 class QuadrotorTelemetry:
-    """The downlink tick (module docstring)."""
+    """The downlink tick (module docstring); its reads of the vehicle are methods."""
 
-    def __init__(self, radio: Radio, computer: OnboardComputer, clock: ClockView,
+    def __init__(self, radio: Radio, computer: OnboardComputer | object, clock: ClockView,
                  motors: object) -> None:
-        """`motors`: the plant, for the commanded δ (`delta_cmd`)."""
+        """`motors`: the plant, for the commanded δ (`delta_cmd`). Another vehicle (seed 001's,
+        `firmware_sim.ozawa_vehicle`) reuses the tick with its own `attitude`,
+        `local_position`, `heartbeat`, `vision_fresh` and `height_m`."""
         self.radio = radio
         self.computer = computer
         self.clock = clock
@@ -64,30 +66,48 @@ class QuadrotorTelemetry:
         self.tick += 1
         every = self.radio.telemetry_plan.every
         send = self.radio.send
-        x = self.computer.ekf.x
-        imu = self.computer.imu
-        if imu is not None and k % every["ATTITUDE"] == 0:
-            send(t_us, MCU1_COMPID, mm.ned_attitude_to_msg(
-                t_us, (float(x[6]), float(x[7]), float(x[8])), imu.gyro_rad_s))
+        att = self.attitude()
+        if att is not None and k % every["ATTITUDE"] == 0:
+            send(t_us, MCU1_COMPID, mm.ned_attitude_to_msg(t_us, *att))
         if k % every["LOCAL_POSITION_NED"] == 0:
-            send(t_us, MCU1_COMPID, mm.ned_local_position_to_msg(
-                t_us, (float(x[0]), float(x[1]), float(x[2])),
-                (float(x[3]), float(x[4]), float(x[5]))))
+            send(t_us, MCU1_COMPID, mm.ned_local_position_to_msg(t_us, *self.local_position()))
         if k % every["SERVO_OUTPUT_RAW"] == 0:
             pwm = tuple(delta_to_pwm_us(d) for d in self.motors.delta_cmd)  # type: ignore[attr-defined]
             send(t_us, MCU1_COMPID, mm.motor_outputs_to_msg(MotorOutputs(t_us, pwm)))
         if k % every["HEARTBEAT"] == 0:
-            hb = Heartbeat("quadrotor", armed=True, state="active", flight_mode="guided")
-            send(t_us, MCU1_COMPID, mm.heartbeat_to_msg(hb))
+            send(t_us, MCU1_COMPID, mm.heartbeat_to_msg(self.heartbeat()))
         for rec in self.health(t_us, k % every["SYS_STATUS"] == 0):
             send(t_us, MCU1_COMPID, mm.record_to_msg(rec))
+
+    # -- what the streams say: the EKF's estimate (another vehicle overrides these) ----------
+    def attitude(self) -> tuple[tuple[float, float, float], object] | None:
+        """(φ, θ, ψ) and the body rates for ATTITUDE, or None before the first IMU sample."""
+        x, imu = self.computer.ekf.x, self.computer.imu
+        if imu is None:
+            return None
+        return (float(x[6]), float(x[7]), float(x[8])), imu.gyro_rad_s
+
+    def local_position(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Position and velocity (NED) for LOCAL_POSITION_NED."""
+        x = self.computer.ekf.x
+        return (float(x[0]), float(x[1]), float(x[2])), (float(x[3]), float(x[4]), float(x[5]))
+
+    def heartbeat(self) -> Heartbeat:
+        return Heartbeat("quadrotor", armed=True, state="active", flight_mode="guided")
+
+    def vision_fresh(self, t_us: int) -> bool:
+        """Did a camera measurement reach the on-board computer within `VISION_FRESH_US`?"""
+        return self.computer.vision_fresh(t_us, VISION_FRESH_US)
+
+    def height_m(self) -> float | None:
+        """The height above ground the vehicle knows (None before it knows one)."""
+        return self.computer.last_height_m
 
     def health(self, t_us: int, every_second: bool) -> list[object]:
         """SYS_STATUS and EXTENDED_SYS_STATE: at the 1 Hz tick, or when the camera's health
         or the landed state changed (as the octorotor's `firmware_sim.health`)."""
-        c = self.computer
-        health = PRESENT if c.vision_fresh(t_us, VISION_FRESH_US) else PRESENT & ~_VISION
-        h = c.last_height_m
+        health = PRESENT if self.vision_fresh(t_us) else PRESENT & ~_VISION
+        h = self.height_m()
         landed = "undefined" if h is None else "in_air" if h > AIRBORNE_M else "on_ground"
         if not every_second and (health, landed) == self._sent:
             return []

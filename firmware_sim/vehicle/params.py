@@ -20,11 +20,12 @@ from dataclasses import dataclass
 
 G = 9.80665
 #: The vehicle compositions `[vehicle] kind` chooses from (`firmware_sim.kinds`).
-VEHICLE_KINDS = ("octorotor", "quadrotor")
+VEHICLE_KINDS = ("octorotor", "quadrotor", "ozawa")
 #: The `session.position_source` values each kind flies with (its first is its own default
 #: in the kind's config file): the octorotor's stereo vision or the ideal sensor; the
-#: quadrotor's downward camera, processed on board.
-KIND_POSITION_SOURCES = {"octorotor": ("stereo", "ideal"), "quadrotor": ("down_camera",)}
+#: quadrotors' (seed 002's, seed 001's) downward camera, processed on board.
+KIND_POSITION_SOURCES = {"octorotor": ("stereo", "ideal"), "quadrotor": ("down_camera",),
+                         "ozawa": ("down_camera",)}
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from firmware_sim.vehicle.landmarks import PAPER_FOCAL_PX
 from protocol.config import ConfigError
 from tools.ibvs_harness import Pose, case_from_table, load_case, run_case
 from tools.ozawa_noise import feature_noise_m, predicted_vibration_m
-from tools.ozawa_outcomes import (
+from firmware_sim.ozawa_outcomes import (
     convergence_time,
     feature_error_straightness,
     frame_rows,

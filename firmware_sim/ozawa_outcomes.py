@@ -3,8 +3,9 @@
 Each of Table 2's seven cases comes with a sentence in §6 (converges around 15 s; under-damped
 and retarded; a residual limit cycle; a little slower; vibrations smaller than the image
 noise; almost straight image errors). These are the numbers that decide them, computed from an
-`IbvsLog` of `tools.ibvs_harness` and used alike by the tests, the figures and the variants
-benchmark (definitions in docs/seed001_ibvs.md §7):
+`IbvsLog` (of `tools.ibvs_harness` or of a session, `firmware_sim.ozawa_vehicle`) and used alike
+by the tests, the figures, the session's summary.json and the variants benchmark (definitions in
+docs/seed001_ibvs.md §7):
 
 - convergence time: the first instant after which the position error stays below 1 cm and the
   yaw error below 0.5° to the end of the run (None if it does not);
@@ -24,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tools.ibvs_harness import IbvsCase, IbvsLog
+from firmware_sim.ozawa_config import IbvsCase
+from firmware_sim.parts.ibvs_probe import IbvsLog
 
 POSITION_TOL_M = 0.01
 YAW_TOL_RAD = math.radians(0.5)
