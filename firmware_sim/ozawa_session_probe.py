@@ -56,6 +56,7 @@ class OzawaSessionProbe:
                            image_point_columns(n_landmarks))
         self._flush_radio = flush
         self.rows = 0
+        self._last_t: float | None = None
 
     def task_table(self) -> list[TaskSpec]:
         """After the flight's probe at each instant (one priority level below it)."""
@@ -66,8 +67,9 @@ class OzawaSessionProbe:
 
     def record(self, t_us: int) -> None:
         row = self.flight_probe.latest()
-        if row is None or round(row[0] * 1e6) != t_us:
+        if row is None or row[0] == self._last_t:
             return  # no command yet, or the flight has ended
+        self._last_t = row[0]  # (on a wall clock the probe's row is the latest, not now's)
         t, p, euler, tilt, ds, thrust, torque = row
         self.truth.row([t, *p, *euler, tilt, *ds, thrust, *torque])
         self.rows += 1

@@ -15,13 +15,14 @@ from pathlib import Path
 
 SESSION_FILES = (
     "summary.json", "timing.json", "timing_samples.npz", "truth.csv", "fixes.csv", "ekf.csv",
+    "image_points.csv",
     "modem.tlog", "calibration.yaml", "vehicle.log", "groundstation.log",
     "groundstation.json", "status.json", "status.tmp", "replay.csv",
     # sitl report --plots
     "release_error.png", "link_latency.png", "latency_decomposition.png",
     "flight_attitude.png", "flight_position.png", "flight_velocity.png",
     "flight_lateral_control.png", "flight_altitude.png", "flight_pwm.png",
-    "tracking.png", "ekf_states.png",
+    "tracking.png", "ekf_states.png", "ozawa_panels.png",
 )
 
 

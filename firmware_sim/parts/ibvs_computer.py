@@ -9,7 +9,8 @@ Two rows in its task table, on its own clock (`ClockView`):
   fresh ʳy and ʳω, handed to the actuators (`SpringIbvsController.command`).
 
 It stops the flight (`on_error`) when the law leaves its domain (the body not upright) or the
-landmarks have been lost for `lost_limit_us` (or before the first frame).
+landmarks have been lost for `lost_limit_us` (or are not all in the first frame); before the
+first frame the law waits.
 """
 
 from __future__ import annotations
@@ -89,6 +90,12 @@ class IbvsComputer:
         self.frames_used += 1
 
     def control(self, t_us: int) -> None:
+        if self.controller.terms is None:
+            # Before the first frame's terms the law has nothing to servo on: it waits (the
+            # start's hover thrust holds). On SimClock the frame at t = 0 comes first; on a
+            # wall clock the first law release may run before the first frame's task. A
+            # flight that never sees the landmarks ends at its first frame (`on_frame`).
+            return
         sample = self.imu.latest
         if sample is None:
             self._fail("no IMU sample yet")
