@@ -2,8 +2,9 @@
 
 For every case config: (a) the position error, (b) the orientation error, (c) the image-feature
 error (Δx_n, Δy_n, Δa_n, Δα) and (d) the landmarks' image trajectories, from a run of
-tools.ibvs_harness; and one row per case of the outcome table (firmware_sim.ozawa_outcomes) on stdout,
-the README's table.
+tools.ibvs_harness; and one row per case of the outcome table (firmware_sim.ozawa_outcomes) on
+stdout, the README's table. `session_plots` draws the same panels for a `sitl run` session's
+directory (`sitl report DIR --plots`).
 
     .venv/bin/python -m tools.ozawa_figures                      # configs/ozawa/case*.toml
     .venv/bin/python -m tools.ozawa_figures configs/ozawa/case3.toml --out /tmp/figs
@@ -23,7 +24,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from protocol.config import ConfigError  # noqa: E402
-from tools.ibvs_harness import IbvsCase, IbvsLog, goal_image, load_case, run_case  # noqa: E402
+from firmware_sim.ozawa_session_probe import session_log  # noqa: E402
+from tools.ibvs_harness import (  # noqa: E402
+    IbvsCase,
+    IbvsLog,
+    case_from_table,
+    goal_image,
+    load_case,
+    run_case,
+)
 from firmware_sim.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,6 +79,16 @@ def draw(case: IbvsCase, log: IbvsLog, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def session_plots(dir_: Path, summary: dict) -> list[Path]:
+    """`sitl report --plots` of a seed-001 session: the four panels from its truth.csv and
+    image_points.csv (at the truth rate), the case from its summary.json."""
+    case = case_from_table(summary["case"])
+    log = session_log(dir_, case.goal, summary["flight"]["ended"])
+    path = dir_ / "ozawa_panels.png"
+    draw(case, log, path)
+    return [path]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -79,10 +79,35 @@ def tracking_tables(summary: dict) -> list[Table]:
     return [t0, t1]
 
 
+def ozawa_tables(summary: dict) -> list[Table]:
+    """The first table of a seed-001 session: the case's outcome (firmware_sim.ozawa_outcomes)."""
+    o, f, case = summary["outcome"], summary["flight"], summary["case"]
+    flown = "flew to the end" if f["ended"] == "completed" \
+        else f"FLIGHT ENDED at {f['ended_at_s']:.3f} s: {f['ended']}"
+    t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
+               f"{summary['sim_time_s']:.1f} s · seed 001 {case['name']} · {flown}"
+               + _ended(summary),
+               caption=f"on the 1 ms log; tail from {o.get('t_tail_s', 0):.1f} s; converged = "
+               "|p − p*| < 1 cm and |θ3 − θ3*| < 0.5° for good")
+    for c in ("converged s", "xy 1 cm s", "overshoot mm", "residual mm", "residual °",
+              "vibration σ mm", "max tilt °", "real-time ×"):
+        t0.add_column(c, justify="right")
+    if o.get("t_end_s") is not None:
+        t0.add_row("never" if o["convergence_s"] is None else _f(o["convergence_s"], ".2f"),
+                   "never" if o["horizontal_settling_s"] is None
+                   else _f(o["horizontal_settling_s"], ".2f"),
+                   _f(o["overshoot_mm"], ".0f"), _f(o["residual_mm"], ".2f"),
+                   _f(o["residual_deg"], ".3f"), _f(o["vibration_mm"], ".2f"),
+                   _f(o["max_tilt_deg"], ".1f"), _f(summary["real_time_factor"], ".1f"))
+    return [t0]
+
+
 def tables(summary: dict, timing: dict) -> list[Table]:
     """The report as rich tables (any mode's session directory, also an interrupted one)."""
     if "tracking" in summary:
         return [*tracking_tables(summary), *timing_tables(summary, timing)]
+    if "outcome" in summary:
+        return [*ozawa_tables(summary), *timing_tables(summary, timing)]
     h = summary["hover"]
     t0 = Table(title=f"session {summary['mode']} · seed {summary['seed']} · "
                f"{summary['sim_time_s']:.1f} s · {summary['position_source']}"
@@ -339,8 +364,14 @@ def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list
         from tools.flight_plots import flight_plots
         from tools.quadrotor_plots import quadrotor_plots
 
-        flight = quadrotor_plots(dir_, summary["tracking"]["converged_after_s"]) \
-            if "tracking" in summary else flight_plots(dir_, tuple(summary["setpoint_m"]))
+        if "outcome" in summary:
+            from tools.ozawa_figures import session_plots
+
+            flight = session_plots(dir_, summary)
+        elif "tracking" in summary:
+            flight = quadrotor_plots(dir_, summary["tracking"]["converged_after_s"])
+        else:
+            flight = flight_plots(dir_, tuple(summary["setpoint_m"]))
         paths = plots(dir_) + flight
         for p in paths:
             con.print(f"wrote {p}")
