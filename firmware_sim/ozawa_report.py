@@ -27,11 +27,19 @@ RATE_TASKS = ("physics", "imu", "camera", "ibvs_law", "telemetry")
 
 
 def outcome_block(vehicle: Any) -> dict:
-    """The case's outcome, measured on the flight's own log (as the harness's)."""
-    flight = vehicle.flight
-    log = flight.log()
-    o = dataclasses.asdict(outcome(log, vehicle.case)) if len(log.t_s) else {}
-    o["converged"] = o.get("convergence_s") is not None
+    """The case's outcome, measured on the flight's own log (as the harness's), with the
+    RMS of the horizontal and vertical position errors over the same tail and the last
+    error (what a sweep's row shows in the hover's columns)."""
+    log = vehicle.flight.log()
+    if not len(log.t_s):
+        return {"converged": False}
+    o = dataclasses.asdict(outcome(log, vehicle.case))
+    o["converged"] = o["convergence_s"] is not None
+    e = log.position_error_m
+    tail = e[log.t_s >= o["t_tail_s"]]
+    o["rms_xy_tail_m"] = float(np.sqrt(np.mean(np.sum(tail[:, :2] ** 2, axis=1))))
+    o["rms_z_tail_m"] = float(np.sqrt(np.mean(tail[:, 2] ** 2)))
+    o["final_error_m"] = float(np.linalg.norm(e[-1]))
     return o
 
 

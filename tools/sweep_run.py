@@ -107,10 +107,38 @@ def tracking_figures(summary: dict, end_to_end: dict | None = None) -> dict[str,
     }
 
 
+def ozawa_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, Any]:
+    """A row of a seed-001 session (one of Table 2's cases) in the hover's columns: rms_xy_m /
+    rms_z_m over the outcome's tail (its last third), settle_time_s the convergence time
+    (1 cm, 0.5°), final_error_m |p − p*| at the end; the loop rates are the law's, the fixes
+    used its frames; a flight that left its domain is `target_lost` and its reason an event."""
+    o = summary["outcome"]
+    nan = float("nan")
+    law_hz = summary["rates_hz"]["ibvs_law"]
+    return {
+        "position_source": summary["position_source"],
+        "rms_xy_m": o.get("rms_xy_tail_m", nan), "rms_z_m": o.get("rms_z_tail_m", nan),
+        "max_tilt_deg": o.get("max_tilt_deg", nan), "settle_time_s": o.get("convergence_s"),
+        "final_error_m": o.get("final_error_m", nan),
+        "target_lost": summary["flight"]["ended"] != "completed",
+        "lateral_loop_hz": law_hz, "attitude_loop_hz": law_hz,
+        "position_fixes_used": summary["counters"]["frames_used"],
+        "modem_latency_p50_ms": _get(summary, "latency_ms", "modem", "p50"),
+        "modem_latency_p99_ms": _get(summary, "latency_ms", "modem", "p99"),
+        "modem_up_lost": _get(summary, "links", "modem_up", "lost"),
+        "e2e_latency_p50_ms": _get(end_to_end, "p50"),
+        "e2e_latency_p99_ms": _get(end_to_end, "p99"),
+        "failsafe_events": failsafe_events(summary.get("events") or []),
+        "real_time_factor": summary["real_time_factor"],
+    }
+
+
 def summary_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, Any]:
     """A row's flight figures from a session's summary (and its end-to-end latency dist)."""
     if "tracking" in summary:
         return tracking_figures(summary, end_to_end)
+    if "outcome" in summary:
+        return ozawa_figures(summary, end_to_end)
     h = summary["hover"]
     sp = summary["setpoint_m"]
     final = h["final_position_m"]
