@@ -24,8 +24,8 @@ if str(ROOT) not in sys.path:
 
 from benchmarks.machine import describe  # noqa: E402
 from firmware_sim.control.ibvs_controller import IbvsLawOptions  # noqa: E402
-from tools.ibvs_harness import IbvsCase, Pose, load_case, run_case  # noqa: E402
 from firmware_sim.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
+from tools.ibvs_harness import IbvsCase, Pose, load_case, run_case  # noqa: E402
 
 #: Table 2: (initial point, final point) of each case.
 POINTS = {1: ("B", "A"), 2: ("B", "A"), 3: ("B", "A"), 4: ("B", "A"), 5: ("A", "B"),

@@ -23,8 +23,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from protocol.config import ConfigError  # noqa: E402
+from firmware_sim.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
 from firmware_sim.ozawa_session_probe import session_log  # noqa: E402
+from protocol.config import ConfigError  # noqa: E402
 from tools.ibvs_harness import (  # noqa: E402
     IbvsCase,
     IbvsLog,
@@ -33,7 +34,6 @@ from tools.ibvs_harness import (  # noqa: E402
     load_case,
     run_case,
 )
-from firmware_sim.ozawa_outcomes import TABLE_HEADER, outcome  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "docs" / "figures" / "seed001"

@@ -16,10 +16,6 @@ import numpy as np
 import pytest
 
 from firmware_sim.control.ibvs_controller import IbvsLawOptions
-from firmware_sim.vehicle.landmarks import PAPER_FOCAL_PX
-from protocol.config import ConfigError
-from tools.ibvs_harness import Pose, case_from_table, load_case, run_case
-from tools.ozawa_noise import feature_noise_m, predicted_vibration_m
 from firmware_sim.ozawa_outcomes import (
     convergence_time,
     feature_error_straightness,
@@ -32,6 +28,10 @@ from firmware_sim.ozawa_outcomes import (
     straightness,
     vibration_m,
 )
+from firmware_sim.vehicle.landmarks import PAPER_FOCAL_PX
+from protocol.config import ConfigError
+from tools.ibvs_harness import Pose, case_from_table, load_case, run_case
+from tools.ozawa_noise import feature_noise_m, predicted_vibration_m
 
 ROOT = Path(__file__).resolve().parents[2]
 CASES = ROOT / "configs" / "ozawa"
