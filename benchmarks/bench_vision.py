@@ -24,7 +24,9 @@ tilt) — and its errors are measured against that frame's true position. The gr
 tracks the target from pair to pair (groundstation.vision_processor: the previous vertices
 seed the refinement, a full detection at least every 18 pairs and after any lost track);
 `tracked` is the share of pairs found that way, and `cold_ms` the median per pair with
-tracking off (every pair fully detected), for comparison.
+tracking off (every pair fully detected), for comparison. `cpu_ms`, `cold_cpu`: the same
+medians in the thread's CPU time — on a host shared with other jobs the wall-clock figures
+carry the waits for the core, these much less.
 
 "One core": the process pins itself to one CPU (`--cpu`, default the last one) before
 OpenCV starts its thread pool, so OpenCV runs single-threaded as well.
@@ -78,7 +80,7 @@ def main() -> int:
           f"{'bound_x':>8} {'bound_y':>8} {'bound_z':>8} {'closed_y':>8} {'ratio_x':>7} "
           f"{'ratio_y':>7} {'ratio_z':>7} {'6dof_mm':>8} "
           f"{'located':>8} {'median_ms':>9} {'p99_ms':>7} {'det_us':>7} {'loc_us':>7} "
-          f"{'tracked':>7} {'cold_ms':>7}")
+          f"{'tracked':>7} {'cold_ms':>7} {'cpu_ms':>6} {'cold_cpu':>8}")
     centre = np.asarray(target.centre_m, dtype=float)
     for sigma in (0.0, 0.25, 0.5, 1.0, 2.0):
         rig = StereoRig.paper_default(options=RenderOptions(pixel_noise_px=sigma))
@@ -87,28 +89,15 @@ def main() -> int:
         cold = VisionProcessor(calib, target,
                                vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX))
         cold.redetect_every = 0  # tracking off: every pair fully detected
+        # The 6-DoF option's own station (the centroid one skips the fit it does not send).
+        six = VisionProcessor(calib, target, vertex_noise_px=max(sigma, DEFAULT_VERTEX_NOISE_PX),
+                              pose="6dof")
         rng = np.random.default_rng(1234)
-        errs, errs6, times, det, loc, cold_times = [], [], [], [], [], []
         truth = rig.render_pair_with_truth(R, hover, rng)
-        for k in range(args.frames):
-            phase = 2.0 * np.pi * k * 0.055 / 4.0  # 55 ms frames on a 4 s period
-            pos = hover + 0.016 * np.array([np.cos(phase), 0.0, np.sin(phase)])
-            R_k = euler_zyx_to_R(0.0, np.radians(1.0) * np.sin(phase),
-                                 np.radians(1.0) * np.cos(phase))
-            r = rig.render_pair_with_truth(R_k, pos, rng)
-            t0 = time.perf_counter()
-            res = vp.process(0, r.left, r.right)
-            times.append((time.perf_counter() - t0) * 1e3)
-            t0 = time.perf_counter()
-            cold.process(0, r.left, r.right)
-            cold_times.append((time.perf_counter() - t0) * 1e3)
-            det.append(res.detect_ms * 1e3)
-            loc.append(res.locate_ms * 1e3)
-            if res.sighting is not None:
-                true_body = R_k.T @ (centre - pos)
-                errs.append(np.asarray(res.sighting.position_body_m) - true_body)
-            if res.measurement is not None:
-                errs6.append(np.asarray(res.measurement.position_m) - pos)
+        m = _along_the_hover(rig, vp, cold, six, args.frames, hover, centre, rng)
+        errs, errs6, times, det, loc, cold_times, cpu_times, cold_cpu = (
+            m[k] for k in ("errs", "errs6", "times", "det", "loc", "cold_times", "cpu_times",
+                           "cold_cpu"))
         e = np.array(errs)
         rms = np.sqrt(np.mean(e**2, axis=0)) if len(e) else np.full(3, np.nan)
         rms6 = float(np.sqrt(np.mean(np.sum(np.array(errs6)**2, axis=1)))) if errs6 else np.nan
@@ -126,13 +115,48 @@ def main() -> int:
               f"{rms6*1e3:8.1f} {len(e)/args.frames:8.1%} {np.median(times):9.2f} "
               f"{np.percentile(times, 99):7.2f} {np.median(det):7.0f} "
               f"{np.median(loc_ok) if loc_ok else float('nan'):7.0f} "
-              f"{vp.tracked / args.frames:7.0%} {np.median(cold_times):7.2f}")
+              f"{vp.tracked / args.frames:7.0%} {np.median(cold_times):7.2f} "
+              f"{np.median(cpu_times):6.2f} {np.median(cold_cpu):8.2f}")
     print("bounds: first-order propagation of sigma through detection-free geometry "
           "(position_std_first_order, quantity='target_body'), per body axis; closed_y: "
           "Z^2/(f b)·sigma·sqrt(2/8), the depth term of docs/vision_bound.md; ratio = rms / "
           "bound per axis; 6dof_mm: |rms| of the 6-DoF option's position; tau_px: the inlier "
           "test's Sampson threshold for the assumed vertex noise max(sigma, 0.6 px)")
     return 0
+
+
+def _along_the_hover(rig, vp, cold, six, frames, hover, centre, rng) -> dict:  # noqa: ANN001
+    """Per frame along the hover's motion: the tracking station's errors and times (wall and
+    thread CPU), the cold station's times, the 6-DoF station's errors."""
+    import numpy as np
+
+    from protocol.frames import euler_zyx_to_R
+
+    m: dict[str, list] = {k: [] for k in ("errs", "errs6", "times", "det", "loc", "cold_times",
+                                          "cpu_times", "cold_cpu")}
+    for k in range(frames):
+        phase = 2.0 * np.pi * k * 0.055 / 4.0  # 55 ms frames on a 4 s period
+        pos = hover + 0.016 * np.array([np.cos(phase), 0.0, np.sin(phase)])
+        R_k = euler_zyx_to_R(0.0, np.radians(1.0) * np.sin(phase),
+                             np.radians(1.0) * np.cos(phase))
+        r = rig.render_pair_with_truth(R_k, pos, rng)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        res = vp.process(0, r.left, r.right)
+        m["times"].append((time.perf_counter() - t0) * 1e3)
+        m["cpu_times"].append((time.thread_time() - c0) * 1e3)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        cold.process(0, r.left, r.right)
+        m["cold_times"].append((time.perf_counter() - t0) * 1e3)
+        m["cold_cpu"].append((time.thread_time() - c0) * 1e3)
+        m["det"].append(res.detect_ms * 1e3)
+        m["loc"].append(res.locate_ms * 1e3)
+        if res.sighting is not None:
+            true_body = R_k.T @ (centre - pos)
+            m["errs"].append(np.asarray(res.sighting.position_body_m) - true_body)
+        res6 = six.process(0, r.left, r.right)
+        if res6.measurement is not None:
+            m["errs6"].append(np.asarray(res6.measurement.position_m) - pos)
+    return m
 
 
 def centre_depth_bound(sigma_px: float, depth_m: float, f_px: float, baseline_m: float,

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from firmware_sim.csv_log import CsvLog
 from firmware_sim.ozawa_config import Pose
 from firmware_sim.parts.ibvs_probe import IbvsLog, IbvsProbe
-from firmware_sim.quadrotor.probe import CsvLog
 from firmware_sim.session_probe import LOG_FLUSH_PERIOD_US
 from protocol.scheduler import PRIO_LOG, TaskSpec
 

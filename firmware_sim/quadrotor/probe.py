@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from firmware_sim.csv_log import CsvLog
 from firmware_sim.estimation.quadrotor_ekf import QuadrotorEKF
 from firmware_sim.quadrotor.parts import GroundRobot
 from firmware_sim.session_probe import LOG_FLUSH_PERIOD_US
@@ -49,28 +50,6 @@ def true_relative_state(position_ned: tuple[float, ...], velocity_ned: tuple[flo
     vx, vy = ned_to_v1(velocity_ned[0], velocity_ned[1], psi)
     return np.array([px, py, position_ned[2], vx, vy, velocity_ned[2], phi, theta,
                      wrap_pi(psi - robot.heading_rad)])
-
-
-class CsvLog:
-    """A CSV log handed to the OS every 100 ms of session time."""
-
-    def __init__(self, path: Path | None, columns: list[str]) -> None:
-        self.f = open(path, "w", encoding="ascii", newline="") if path else None
-        if self.f:
-            self.f.write(",".join(columns) + "\n")
-
-    def row(self, values: list[float]) -> None:
-        if self.f:
-            self.f.write(",".join(repr(float(v)) for v in values) + "\n")
-
-    def flush(self) -> None:
-        if self.f:
-            self.f.flush()
-
-    def close(self) -> None:
-        if self.f:
-            self.f.close()
-            self.f = None
 
 
 class QuadrotorProbe:
