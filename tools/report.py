@@ -347,9 +347,14 @@ def report(dir_: Path, with_plots: bool, console: Console | None = None) -> list
                                                sc.session.settle_tolerance_m)):
             con.print(t)
         if with_plots:
+            from firmware_sim.ozawa_session_probe import is_ozawa_truth
             from tools.flight_plots import flight_plots
             from tools.quadrotor_plots import is_tracking_truth, quadrotor_plots
 
+            if is_ozawa_truth(dir_ / "truth.csv"):
+                con.print("no plots: a seed-001 session's panels need its case, which "
+                          "summary.json holds")
+                return []
             paths = quadrotor_plots(dir_, sc.quadrotor.converged_after_s) \
                 if is_tracking_truth(dir_ / "truth.csv") \
                 else flight_plots(dir_, sc.scenario.setpoint_m)

@@ -89,6 +89,10 @@ def test_the_inprocess_session_flies_the_harness_trajectory_bit_for_bit(tmp_path
     out = capsys.readouterr().out
     assert "seed 001 case1" in out and "ozawa_panels.png" in out
     assert (tmp_path / "ozawa_panels.png").stat().st_size > 20_000
+    # a killed session (no summary.json): what its logs hold, no crash
+    (tmp_path / "summary.json").unlink()
+    assert sitl_main(["report", str(tmp_path), "--plots"]) == 0
+    assert "INCOMPLETE" in capsys.readouterr().out
 
 
 def test_telemetry_is_a_quadrotors_and_param_set_changes_the_damping(tmp_path):
