@@ -37,25 +37,27 @@ def gain_params(flight: OzawaQuadrotor) -> ParamTable:
     ctrl = flight.controller
     g = ctrl.gains
     table = ParamTable()
+    where: dict[str, tuple[str, int | None]] = {}  # parameter → (gains field, index)
     for i, k in enumerate(g.K):
         table.add(ParamSpec(f"IBVS_K{i + 1}", 0.0, _GAIN_MAX, units="N·m/rad",
                             description=f"virtual spring K, axis {i + 1} (Table 1)"), k)
+        where[f"IBVS_K{i + 1}"] = ("K", i)
     table.add(ParamSpec("IBVS_GAMMA", 0.0, _GAIN_MAX, units="kg·m²/(rad·s)",
                         description="rotational damping γ (Table 2)"), g.gamma)
+    where["IBVS_GAMMA"] = ("gamma", None)
     for i, k in enumerate(g.K_v):
         table.add(ParamSpec(f"IBVS_KV{i + 1}", 0.0, _GAIN_MAX,
                             description=f"K_v, row {i + 1} (Table 1)"), k)
+        where[f"IBVS_KV{i + 1}"] = ("K_v", i)
 
     def changed(name: str, value: float) -> None:
-        gains = ctrl.gains
-        if name == "IBVS_GAMMA":
-            ctrl.gains = dataclasses.replace(gains, gamma=float(value))
-            return
-        field, i = ("K", int(name[6:]) - 1) if name.startswith("IBVS_K") and \
-            not name.startswith("IBVS_KV") else ("K_v", int(name[7:]) - 1)
-        v = list(getattr(gains, field))
-        v[i] = float(value)
-        ctrl.gains = dataclasses.replace(gains, **{field: tuple(v)})
+        field, i = where[name]
+        new: object = float(value)
+        if i is not None:
+            v = list(getattr(ctrl.gains, field))
+            v[i] = float(value)
+            new = tuple(v)
+        ctrl.gains = dataclasses.replace(ctrl.gains, **{field: new})
 
     table.subscribe(changed)
     return table
@@ -92,7 +94,7 @@ class OzawaTelemetry(QuadrotorTelemetry):
 
     def vision_fresh(self, t_us: int) -> bool:
         c = self.flight.computer
-        return c.frames_used > 0 and c._lost_us < VISION_FRESH_US and not self.flight.ended
+        return c.frames_used > 0 and c.lost_us < VISION_FRESH_US and not self.flight.ended
 
     def height_m(self) -> float | None:
         return float(np.asarray(self.flight.plant.p_WB())[2])

@@ -68,6 +68,11 @@ class IbvsComputer:
     def bind(self, tasks: dict[str, Task]) -> None:
         self.frame_task = tasks["ibvs_frame"]
 
+    @property
+    def lost_us(self) -> int:
+        """How long the landmarks have been missing from the frames (0 after a full one)."""
+        return self._lost_us
+
     def _fail(self, reason: str) -> None:
         if self.on_error is None:
             raise RuntimeError(reason)

@@ -181,3 +181,19 @@ def test_sweep_over_a_case_parameter(tmp_path):
     assert all(r["lateral_loop_hz"] == 1000.0 and r["position_fixes_used"] == 61
                for r in rows)
     assert (tmp_path / "runs.csv").exists() and (tmp_path / "sweep.png").exists()
+
+
+def test_every_gain_parameter_reaches_the_law():
+    from firmware_sim.ozawa import OzawaQuadrotor
+    from firmware_sim.ozawa_telemetry import gain_params
+    from protocol.clock import SimClock
+    from protocol.scheduler import Scheduler
+
+    flight = OzawaQuadrotor(load_case(CASE1), Scheduler(SimClock()))
+    table = gain_params(flight)
+    assert table.as_dict() == {"IBVS_K1": 10.0, "IBVS_K2": 10.0, "IBVS_K3": 10.0,
+                               "IBVS_GAMMA": 1.5, "IBVS_KV1": 1.0, "IBVS_KV2": 1.0}
+    for name, value in (("IBVS_K2", 7.0), ("IBVS_GAMMA", 0.5), ("IBVS_KV1", 2.0)):
+        table.set(name, value)
+    g = flight.controller.gains
+    assert g.K == (10.0, 7.0, 10.0) and g.gamma == 0.5 and g.K_v == (2.0, 1.0)
