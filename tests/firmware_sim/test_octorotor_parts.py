@@ -42,10 +42,10 @@ def _rows(v: Octorotor) -> dict[str, tuple[int | None, int, str]]:
 # -- kinds ------------------------------------------------------------------------------------
 def test_an_unknown_kind_is_refused_naming_the_known_ones() -> None:
     with pytest.raises(ValueError, match=r"vehicle\.kind must be one of \['octorotor', "
-                                         r"'quadrotor'\], not 'hexarotor'"):
+                                         r"'ozawa', 'quadrotor'\], not 'hexarotor'"):
         vehicle_kind("hexarotor")
     assert vehicle_kind("octorotor") is Octorotor
-    assert sorted(KINDS) == ["octorotor", "quadrotor"]  # seed 002's: firmware_sim/quadrotor
+    assert sorted(KINDS) == ["octorotor", "ozawa", "quadrotor"]  # seeds 002 and 001
     with pytest.raises(ValueError, match="kind must be one of"):
         VehicleParams(kind="hexarotor")
 
