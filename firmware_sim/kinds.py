@@ -1,8 +1,9 @@
 """The vehicle compositions `[vehicle] kind` chooses from.
 
 Each kind is a class that builds its parts from a `VehicleConfig` and offers the session's side
-of a vehicle (`firmware_sim.vehicle_sim.Vehicle`): the paper's octorotor (seed 000) and
-Beard's quadrotor with a downward camera following a ground robot (seed 002).
+of a vehicle (`firmware_sim.vehicle_sim.Vehicle`): the paper's octorotor (seed 000), Beard's
+quadrotor with a downward camera following a ground robot (seed 002), and Ozawa & Chaumette's
+quadrotor servoed on four landmarks by image moments (seed 001).
 
 The registry names each composition by module and class, imported only when that kind is
 flown: a session of one kind does not pay for another's imports (the quadrotor's extended
@@ -17,6 +18,7 @@ import importlib
 KINDS: dict[str, str] = {
     "octorotor": "firmware_sim.octorotor:Octorotor",
     "quadrotor": "firmware_sim.quadrotor.vehicle:QuadrotorVehicle",
+    "ozawa": "firmware_sim.ozawa_vehicle:OzawaVehicle",
 }
 
 
