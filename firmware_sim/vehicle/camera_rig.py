@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_sim.vehicle.camera import PinholeCamera
-from firmware_sim.vehicle.image_model import RenderOptions, finish
-from firmware_sim.vehicle.scene import TargetScene, render_target_view
+from firmware_sim.vehicle.image_model import RenderOptions, finish, noise_bank
+from firmware_sim.vehicle.scene import TargetScene, render_target_views
 
 Array = np.ndarray
 Vec3 = tuple[float, float, float]
@@ -124,6 +124,9 @@ class CameraRig:
             tuple(f"camera{i}" for i in range(len(self.cameras)))
         if len(self.names) != len(self.cameras) or len(set(self.names)) != len(self.names):
             raise ValueError("every camera of a rig needs a name of its own")
+        if self.options.image_noise > 0.0 and not self.options.image_noise_exact:
+            for cam in self.cameras:  # drawn now, not at the first (timed) exposure
+                noise_bank(self.options.image_noise, cam.width * cam.height * 3)
 
     @property
     def camera_ids(self) -> tuple[int, ...]:
@@ -146,8 +149,8 @@ class CameraRig:
         opt = self.options
         noise = [rng.standard_normal((TARGET_VERTICES, 2)) * opt.pixel_noise_px
                  for _ in self.cameras]
-        views = [render_target_view(cam, self.scene, R_world_body, p_world_body, n)
-                 for cam, n in zip(self.cameras, noise, strict=True)]
+        views = render_target_views(self.cameras, self.scene, R_world_body, p_world_body,
+                                    noise)
         images = tuple(finish(v.image, opt, rng) if opt.needs_post else v.image
                        for v in views)
         return RigRender(images, tuple(v.vertices_true_px for v in views),

@@ -18,15 +18,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from firmware_sim.kinds import KINDS
+
 G = 9.80665
 #: The vehicle compositions `[vehicle] kind` chooses from (`firmware_sim.kinds`).
-VEHICLE_KINDS = ("octorotor", "quadrotor", "landing")
+VEHICLE_KINDS = tuple(KINDS)
 #: The `session.position_source` values each kind flies with (its first is its own default
 #: in the kind's config file): the octorotor's stereo vision or the ideal sensor; the
-#: quadrotor's downward camera, processed on board; the landing's pad camera, whose frames the
-#: ground station's pad vision processes.
+#: quadrotors' (seed 002's, seed 001's) downward camera, processed on board; the landing's
+#: pad camera (seed 003), whose frames the ground station's pad vision processes.
 KIND_POSITION_SOURCES = {"octorotor": ("stereo", "ideal"), "quadrotor": ("down_camera",),
-                         "landing": ("pad_camera",)}
+                         "ozawa": ("down_camera",), "landing": ("pad_camera",)}
 
 
 @dataclass(frozen=True)

@@ -42,11 +42,12 @@ def _rows(v: Octorotor) -> dict[str, tuple[int | None, int, str]]:
 # -- kinds ------------------------------------------------------------------------------------
 def test_an_unknown_kind_is_refused_naming_the_known_ones() -> None:
     with pytest.raises(ValueError, match=r"vehicle\.kind must be one of \['landing', "
-                                         r"'octorotor', 'quadrotor'\], not 'hexarotor'"):
+                                         r"'octorotor', 'ozawa', 'quadrotor'\], not "
+                                         r"'hexarotor'"):
         vehicle_kind("hexarotor")
     assert vehicle_kind("octorotor") is Octorotor
-    # seed 002's: firmware_sim/quadrotor; seed 003's: firmware_sim/landing_session
-    assert sorted(KINDS) == ["landing", "octorotor", "quadrotor"]
+    # seeds 002 and 001; seed 003's landing: firmware_sim/landing_session
+    assert sorted(KINDS) == ["landing", "octorotor", "ozawa", "quadrotor"]
     with pytest.raises(ValueError, match="kind must be one of"):
         VehicleParams(kind="hexarotor")
 
