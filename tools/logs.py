@@ -73,7 +73,7 @@ def partial_report(dir_: Path, setpoint: tuple[float, float, float] | None = Non
         out["truth"] = {"rows": rows, "cut_lines": dropped,
                         "first_s": float(d["t_s"][0]) if rows else None,
                         "last_s": float(d["t_s"][-1]) if rows else None}
-        if rows and setpoint is not None and "psi_rad" in d.dtype.names:  # (a hover's truth)
+        if rows and setpoint is not None and {"x_m", "psi_rad"} <= set(d.dtype.names):  # hover
             pos = np.column_stack([d["x_m"], d["y_m"], d["z_m"]])
             euler = np.column_stack([d["psi_rad"], d["theta_rad"], d["phi_rad"]])
             out["hover"] = hover_figures(d["t_s"], pos, euler, setpoint, settle_window_s,
