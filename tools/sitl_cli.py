@@ -181,6 +181,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         stop.restore()
 
 
+def _check_kind_flags(cfg: Any, args: argparse.Namespace) -> None:
+    """Flags the configured kind cannot honour (ArgumentError: exit 2, nothing started)."""
+    if args.truth:
+        from firmware_sim.kinds import vehicle_kind
+
+        if not vehicle_kind(cfg.vehicle.kind).truth_port:
+            raise ArgumentError(f"--truth: a {cfg.vehicle.kind} has no simulator-truth port")
+    if args.signing_key and cfg.vehicle.kind == "landing":
+        raise ArgumentError("--signing-key: the landing's program reads LANDING_TARGET "
+                            "unsigned; not for vehicle.kind = \"landing\"")
+
+
 def _run(args: argparse.Namespace, stop: Any) -> int:
     from tools.config import load_config
     from tools.session_dir import clear_session_dir
@@ -194,11 +206,7 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ArgumentError(f"--out: {out} exists and is not a directory")
-    if args.truth:
-        from firmware_sim.kinds import vehicle_kind
-
-        if not vehicle_kind(cfg.vehicle.kind).truth_port:
-            raise ArgumentError(f"--truth: a {cfg.vehicle.kind} has no simulator-truth port")
+    _check_kind_flags(cfg, args)
     if args.mode != "inprocess":  # the children open these: refuse a bad one first
         from protocol.transports import probe_transport
 
@@ -212,9 +220,6 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
         raise ConfigError("session.position_source",
                           "--record-frames needs the cameras (session.position_source = "
                           "\"stereo\" or camera.video = \"on\")")
-    if args.signing_key and cfg.vehicle.kind == "landing":
-        raise ArgumentError("--signing-key: the landing's program reads LANDING_TARGET "
-                            "unsigned; not for vehicle.kind = \"landing\"")
     key = None
     if args.signing_key:
         from protocol.signing import SigningKeyError, load_key_file
