@@ -76,6 +76,35 @@ def run_landing(cfg: LandingConfig, log_rate_hz: float = 50.0, settle_s: float =
     """Fly the landing of `cfg` (module notes)."""
     clock = SimClock()
     sched = Scheduler(clock)
+    veh, vision, modem, gcs, fix_truth = _build(cfg, sched)
+    log: dict[str, list] = {"t": [], "pos": [], "vel": [], "eul": []}
+    state = {"end_us": int(round(cfg.session.duration_s * 1e6)), "diverged": False,
+             "reason": "duration reached without touchdown"}
+    _fly(veh, sched, clock, log, state, log_rate_hz, int(round(settle_s * 1e6)))
+    td = veh.plant.touchdown
+    if td is None and not state["diverged"]:
+        state["diverged"] = True  # never came down: counted as not landed
+    prog = veh.program
+    est = np.array([(r[0] * 1e-6, *r[1:7]) for r in prog.log]) if prog.log else np.zeros((0, 7))
+    ref = np.array([(r[0] * 1e-6, *r[7:10]) for r in prog.log]) if prog.log else np.zeros((0, 4))
+    used = np.array([(r[0] * 1e-6, *r[1:4]) for r in prog.fix_log]) if prog.fix_log \
+        else np.zeros((0, 4))
+    used_truth = np.array([fix_truth[r[0]] for r in prog.fix_log]) if prog.fix_log \
+        else np.zeros((0, 3))
+    fixes = np.array([(s[1] * 1e-6, s[0] * 1e-6, *s[2]) for s in gcs.sent]) \
+        if gcs.sent else np.zeros((0, 5))
+    truth = np.array([fix_truth[s[1]] for s in gcs.sent]) if gcs.sent else np.zeros((0, 3))
+    stats = _stats(cfg, veh, vision, modem, fixes, td)
+    return LandingResult(touchdown=td, diverged=bool(state["diverged"]), reason=state["reason"],
+                         t=np.array(log["t"]), position=np.array(log["pos"]),
+                         velocity=np.array(log["vel"]), euler=np.array(log["eul"]),
+                         estimate=est, reference=ref, fixes=fixes, fix_truth=truth, used=used,
+                         used_truth=used_truth, stats=stats)
+
+
+def _build(cfg: LandingConfig, sched: Scheduler) -> tuple:
+    """The vehicle, the station's pad vision, the modem and the station on `sched`, and the
+    truth at each exposure (filled as the camera exposes)."""
     holder: dict = {}
 
     def frame_sink(exposure_us: int, arrival_us: int, image: np.ndarray) -> None:
@@ -93,10 +122,12 @@ def run_landing(cfg: LandingConfig, log_rate_hz: float = 50.0, settle_s: float =
     fix_truth: dict[int, tuple[float, float, float]] = {}
     veh.camera.on_exposure = lambda t_us: fix_truth.__setitem__(t_us, tuple(veh.quad.x[0:3]))
     sched.add_table(veh.task_table())
-    log: dict[str, list] = {"t": [], "pos": [], "vel": [], "eul": []}
-    state = {"end_us": int(round(cfg.session.duration_s * 1e6)), "diverged": False,
-             "reason": "duration reached without touchdown"}
-    settle_us = int(round(settle_s * 1e6))
+    return veh, vision, modem, gcs, fix_truth
+
+
+def _fly(veh: LandingVehicle, sched: Scheduler, clock: SimClock, log: dict, state: dict,
+         log_rate_hz: float, settle_us: int) -> None:
+    """Run to touchdown + settle, divergence or the duration, logging the truth."""
 
     def record(t_us: int) -> None:
         q = veh.quad
@@ -123,22 +154,15 @@ def run_landing(cfg: LandingConfig, log_rate_hz: float = 50.0, settle_s: float =
     except ValueError as exc:  # the plant's Euler singularity: a flip
         state["diverged"] = True
         state["reason"] = f"diverged ({exc})"
-    td = veh.plant.touchdown
-    if td is None and not state["diverged"]:
-        state["diverged"] = True  # never came down: counted as not landed
+
+
+def _stats(cfg: LandingConfig, veh: LandingVehicle, vision: PadVision, modem: Link,
+           fixes: np.ndarray, td: Touchdown | None) -> dict:
+    """The run's counters, and the filter's own prediction of the horizontal error at
+    touchdown: its covariance at the last measurement carried over the blind descent
+    (F P Fᵀ + Q)."""
     prog = veh.program
-    est = np.array([(r[0] * 1e-6, *r[1:7]) for r in prog.log]) if prog.log else np.zeros((0, 7))
-    ref = np.array([(r[0] * 1e-6, *r[7:10]) for r in prog.log]) if prog.log else np.zeros((0, 4))
-    used = np.array([(r[0] * 1e-6, *r[1:4]) for r in prog.fix_log]) if prog.fix_log \
-        else np.zeros((0, 4))
-    used_truth = np.array([fix_truth[r[0]] for r in prog.fix_log]) if prog.fix_log \
-        else np.zeros((0, 3))
-    fixes = np.array([(s[1] * 1e-6, s[0] * 1e-6, *s[2]) for s in gcs.sent]) \
-        if gcs.sent else np.zeros((0, 5))
-    truth = np.array([fix_truth[s[1]] for s in gcs.sent]) if gcs.sent else np.zeros((0, 3))
     lat = modem.latencies_us()
-    # the filter's own prediction of the horizontal error at touchdown: its covariance at the
-    # last measurement carried over the blind descent (F P Fᵀ + Q)
     f = prog.filter
     sigma_td = None
     if td is not None and f.t_us is not None:
@@ -150,19 +174,14 @@ def run_landing(cfg: LandingConfig, log_rate_hz: float = 50.0, settle_s: float =
             P = F @ P @ F.T + Q
         sigma_td = float(math.sqrt(P[0, 0] + P[1, 1]))
     vs = vision.stats
-    stats = dict(frames=vs.frames, fixes=vs.fixes, velocities=vs.velocities,
-                 not_found=vs.not_found, degenerate=vs.degenerate,
-                 filter_fixes=prog.filter.fixes, filter_velocities=prog.filter.velocities,
-                 filter_gated=prog.filter.gated, bad_messages=prog.bad_messages,
-                 modem_latency_ms_median=float(np.median(lat)) * 1e-3 if len(lat) else None,
-                 last_fix_height_m=float(-fixes[-1, 4]) if len(fixes) else None,
-                 filter_last_update_s=None if f.t_us is None else f.t_us * 1e-6,
-                 filter_sigma_touchdown_m=sigma_td)
-    return LandingResult(touchdown=td, diverged=bool(state["diverged"]), reason=state["reason"],
-                         t=np.array(log["t"]), position=np.array(log["pos"]),
-                         velocity=np.array(log["vel"]), euler=np.array(log["eul"]),
-                         estimate=est, reference=ref, fixes=fixes, fix_truth=truth, used=used,
-                         used_truth=used_truth, stats=stats)
+    return dict(frames=vs.frames, fixes=vs.fixes, velocities=vs.velocities,
+                not_found=vs.not_found, degenerate=vs.degenerate,
+                filter_fixes=prog.filter.fixes, filter_velocities=prog.filter.velocities,
+                filter_gated=prog.filter.gated, bad_messages=prog.bad_messages,
+                modem_latency_ms_median=float(np.median(lat)) * 1e-3 if len(lat) else None,
+                last_fix_height_m=float(-fixes[-1, 4]) if len(fixes) else None,
+                filter_last_update_s=None if f.t_us is None else f.t_us * 1e-6,
+                filter_sigma_touchdown_m=sigma_td)
 
 
 def main(argv: list[str] | None = None) -> int:
