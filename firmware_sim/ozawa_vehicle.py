@@ -22,16 +22,17 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.events import EventLog, FailsafeEvent
+from firmware_sim.events import EventLog
 from firmware_sim.gcs_services import PARAM_TYPES
 from firmware_sim.mavlink_params import ParamServer
 from firmware_sim.mcu2.link_monitor import LinkMonitor
-from firmware_sim.mcu2.radio import Radio, Uplink
+from firmware_sim.mcu2.radio import Radio
 from firmware_sim.ozawa import OzawaQuadrotor
 from firmware_sim.ozawa_config import session_case
 from firmware_sim.ozawa_session_probe import OzawaSessionProbe
 from firmware_sim.ozawa_telemetry import OzawaTelemetry, gain_params
 from firmware_sim.parts import bind, task_table
+from firmware_sim.radio_vehicle import RadioVehicle
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol import mavlink_mapping as mm
 from protocol.link import Link, LinkConfig
@@ -51,7 +52,7 @@ def _while_flying(flight: OzawaQuadrotor, fn: Callable[..., Any],
     return run
 
 
-class OzawaVehicle:
+class OzawaVehicle(RadioVehicle):
     """Seed 001's quadrotor, its radio, telemetry, parameters and files (module docstring)."""
 
     kind = "ozawa"
@@ -138,32 +139,12 @@ class OzawaVehicle:
         self.radio.send(self.clock.now_us(), MCU1_COMPID,
                         mm.status_text_to_msg(StatusText("critical", text)))
 
-    # -- MAVLink ---------------------------------------------------------------------------
-    def _param(self, msg: Any, up: Uplink) -> None:
-        """PARAM_* for the law's gains; an accepted change is an event (summary.json)."""
-        before = self.params.as_dict()
-        for reply in self.param_server.handle(msg):
-            self.radio.send(up.now_us, MCU1_COMPID, reply)
-        changed = {n: v for n, v in self.params.as_dict().items() if before[n] != v}
-        if changed:
-            self.events.command("ibvs", "param_set", {**changed, "from": self.radio.sender})
+    # -- MAVLink (firmware_sim.radio_vehicle) ------------------------------------------------
+    param_source = "ibvs"
 
-    def _event_downlink(self, ev: FailsafeEvent) -> None:
-        if ev.cause == "command":
-            return
-        text = f"FS {ev.cause}: {ev.action}"[:50]
-        self.radio.send(ev.t_us, MCU1_COMPID, mm.status_text_to_msg(StatusText("warning", text)))
-
-    # -- the session's side ----------------------------------------------------------------
-    def radio_receive(self, send_us: int, frame: bytes, paired: bool = True) -> None:
-        self.radio.receive(send_us, frame, paired)
-
-    def flush_logs(self) -> None:
-        self.probe.flush()
-
-    def close(self) -> None:
-        self.probe.close()
-        self.radio.close()
+    def gain_table(self) -> Any:
+        """The table of the law's gains the GCS tunes."""
+        return self.params
 
     def summary_blocks(self, sched: Scheduler) -> dict:
         from firmware_sim.ozawa_report import summary_blocks

@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.events import EventLog, FailsafeEvent
+from firmware_sim.events import EventLog
 from firmware_sim.gcs_services import PARAM_TYPES
 from firmware_sim.mavlink_params import ParamServer
 from firmware_sim.mcu2.link_monitor import LinkMonitor
-from firmware_sim.mcu2.radio import Radio, Uplink
+from firmware_sim.mcu2.radio import Radio
 from firmware_sim.parts import bind, task_table
 from firmware_sim.parts.plant import physics_period_us, physics_task
 from firmware_sim.quadrotor.image_camera import ImageDownCamera, ImageNoise
@@ -33,21 +33,20 @@ from firmware_sim.quadrotor.onboard import OnboardComputer
 from firmware_sim.quadrotor.parts import AltimeterPart, DownCameraPart, GroundRobot, ImuPart
 from firmware_sim.quadrotor.probe import QuadrotorProbe, true_relative_state
 from firmware_sim.quadrotor.telemetry import QuadrotorTelemetry
+from firmware_sim.radio_vehicle import RadioVehicle
 from firmware_sim.rng import child_rng
 from firmware_sim.vehicle.imu import Imu
 from firmware_sim.vehicle.quadrotor import Quadrotor
 from firmware_sim.vehicle.quadrotor_sensors import DownCamera, TargetPatch, UltrasonicAltimeter
 from firmware_sim.vehicle_config import VehicleConfig
-from protocol import mavlink_mapping as mm
 from protocol.clock import ClockView
 from protocol.frames import euler_zyx_to_R
 from protocol.link import Link, LinkConfig
 from protocol.modem_traffic import MCU1_COMPID, VEHICLE_SYSID
 from protocol.scheduler import Scheduler, Task, TaskSpec
-from protocol.telemetry_records import StatusText
 
 
-class QuadrotorVehicle:
+class QuadrotorVehicle(RadioVehicle):
     """The quadrotor, its sensors, on-board computer and radio (module docstring)."""
 
     kind = "quadrotor"
@@ -147,32 +146,12 @@ class QuadrotorVehicle:
     def bind(self, tasks: dict[str, Task]) -> None:
         bind(self.parts, tasks)
 
-    # -- MAVLink ---------------------------------------------------------------------------
-    def _param(self, msg: Any, up: Uplink) -> None:
-        """PARAM_* for the PID gains; an accepted change is an event (summary.json)."""
-        before = self.computer.params.as_dict()
-        for reply in self.param_server.handle(msg):
-            self.radio.send(up.now_us, MCU1_COMPID, reply)
-        changed = {n: v for n, v in self.computer.params.as_dict().items() if before[n] != v}
-        if changed:
-            self.events.command("onboard", "param_set", {**changed, "from": self.radio.sender})
+    # -- MAVLink (firmware_sim.radio_vehicle) ------------------------------------------------
+    param_source = "onboard"
 
-    def _event_downlink(self, ev: FailsafeEvent) -> None:
-        if ev.cause == "command":
-            return
-        text = f"FS {ev.cause}: {ev.action}"[:50]
-        self.radio.send(ev.t_us, MCU1_COMPID, mm.status_text_to_msg(StatusText("warning", text)))
-
-    # -- the session's side ----------------------------------------------------------------
-    def radio_receive(self, send_us: int, frame: bytes, paired: bool = True) -> None:
-        self.radio.receive(send_us, frame, paired)
-
-    def flush_logs(self) -> None:
-        self.probe.flush()
-
-    def close(self) -> None:
-        self.probe.close()
-        self.radio.close()
+    def gain_table(self) -> Any:
+        """The table of the PID's gains the GCS tunes."""
+        return self.computer.params
 
     def summary_blocks(self, sched: Scheduler) -> dict:
         from firmware_sim.quadrotor.report import summary_blocks
