@@ -8,7 +8,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint bench clean
+.PHONY: run test test-all lint bench clean
 
 # First use: one line per step, and pip's own progress (a line per package it collects) —
 # about a minute on a fresh machine, never silent.
@@ -25,7 +25,12 @@ run: $(STAMP)
 	$(BIN)/sitl run --mode realtime --duration 30 --seed 7 --out runs/latest
 
 # The 15 slowest tests and pytest's warnings summary (on by default) come at the end.
+# `make test` is the suite (CI): full-length flights marked `slow` have short versions in it;
+# `make test-all` runs those too.
 test: $(STAMP)
+	$(BIN)/python -m pytest -q --durations=15 -m "not slow"
+
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q --durations=15
 
 lint: $(STAMP)

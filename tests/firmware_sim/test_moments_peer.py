@@ -6,7 +6,7 @@ in the non-headless opencv-python, which must stay out of the project's own envi
 the test builds it its own virtual environment at ``.venv-mvtb/`` (gitignored), reused while
 it holds a working install, and runs the peer there on the same inputs. When the environment
 cannot be built (no network, pip fails, time box exceeded) the test is skipped with the reason;
-``SITL_SKIP_MVTB=1`` skips it outright. Marked slow: the first build takes ~30 s and every run
+``SITL_SKIP_MVTB=1`` skips it outright. Marked peer: the first build takes ~30 s and every run
 imports the toolbox (~5 s). The always-on check is the finite-difference suite in
 test_image_moments.py.
 """
@@ -38,7 +38,7 @@ READY = VENV / ".installed"  # written only after a complete, importable install
 INSTALL_TIMEOUT_S = 600.0
 PACKAGE = "machinevision-toolbox-python"
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.peer
 
 PEER = r"""
 import json, sys

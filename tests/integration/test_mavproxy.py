@@ -36,7 +36,7 @@ INSTALL_TIMEOUT_S = 600.0
 SESSION_S = 25
 CONNECT_TIMEOUT_S = 90.0  # session start-up (two processes, calibration) + first heartbeat
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.peer
 
 
 def _bin(name: str) -> Path:

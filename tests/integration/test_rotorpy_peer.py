@@ -20,7 +20,7 @@ import pytest
 from firmware_sim.vehicle.quadrotor_params import hummingbird
 from tools.rotorpy_peer import compare, ensure_rotorpy, excitation, fly_ours, fly_rotorpy
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.peer
 
 DT_US = 5000  # command period; our plant steps at 1 kHz within it
 
