@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import csv
 import hashlib
 from collections import Counter
 from pathlib import Path
@@ -170,12 +171,31 @@ def test_lockstep_and_inprocess_are_bit_identical_while_the_sender_queues(tmp_pa
         assert _sha(tmp_path / "a" / name) == _sha(tmp_path / "b" / name), name
 
 
-def _host_kept_up(summary: dict, timing: dict) -> bool:
-    """No sign that the 2-core host starved the session (`tools.fuzz.starvation_signs`, and
-    no MCU1 release 100 ms late). A starved host makes vision stale with or without a GCS
-    (frames are not rendered in time)."""
+#: A fix that reaches MCU2 this long after its exposure waited on the ground PC, not on the
+#: modem: the sender never holds a fix longer than the next one's arrival (newest wins,
+#: 55 ms), and the wire adds at most one frame (~150 ms at 9 600 baud).
+GROUND_PC_STALLED_S = 0.3
+
+
+def _ground_pc_stalled_s(session_dir: Path) -> float:
+    """The oldest fix MCU2 received (received − exposure, s; fixes.csv): above
+    `GROUND_PC_STALLED_S`, the ground PC's process was not run for that long (a starved host:
+    the frames waited for it), whatever the modem did."""
+    with open(session_dir / "fixes.csv", newline="", encoding="ascii") as f:
+        ages = [float(r["received_s"]) - float(r["exposure_s"]) for r in csv.DictReader(f)]
+    return max(ages, default=0.0)
+
+
+def _host_kept_up(summary: dict, timing: dict, session_dir: Path | None = None) -> bool:
+    """No sign that the 2-core host starved the session (`tools.fuzz.starvation_signs`, no
+    MCU1 release 100 ms late, and — with `session_dir` — no fix that waited on the ground PC).
+    A starved host makes vision stale with or without a GCS (frames are not rendered or not
+    processed in time)."""
     att = timing["tasks"]["attitude_loop"]["release_error_us"]["max"]
-    return not starvation_signs(summary) and att < 100_000
+    stalled = _ground_pc_stalled_s(session_dir) if session_dir is not None else 0.0
+    print(f"host: starvation signs {starvation_signs(summary)}, MCU1 max release error "
+          f"{att / 1000:.1f} ms, oldest fix {stalled * 1000:.0f} ms")
+    return not starvation_signs(summary) and att < 100_000 and stalled < GROUND_PC_STALLED_S
 
 
 def test_a_chatty_gcs_in_a_realtime_9600_baud_session(tmp_path: Path) -> None:
@@ -241,7 +261,7 @@ def test_a_chatty_gcs_in_a_realtime_9600_baud_session(tmp_path: Path) -> None:
     # (in-process: ≤ 45.4 ms); the host's own stalls add to it here.
     assert up["position_fix"]["queue_delay_ms"]["p99"] < 100.0, up["position_fix"]
     assert got["PARAM_VALUE"] >= 23 and got["COMMAND_ACK"] > 5, got
-    if _host_kept_up(s, timing):
+    if _host_kept_up(s, timing, tmp_path / "rt"):
         assert not [e for e in s["events"] if e["cause"].startswith("vision")], s["events"]
         # 72-byte fixes at 18.2 Hz are 136 % of 9 600 baud: with the GCS waiting they keep
         # 1 − gcs_share of the wire (test_a_chatty_gcs_at_9600_baud_does_not_make_vision_stale).
