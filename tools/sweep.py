@@ -38,6 +38,11 @@ from protocol.cli_format import DefaultsHelpFormatter
 from tools.sweep_grid import GridAxis, grid_points, parse_grid
 from tools.sweep_run import FIGURES, RunSpec, crashed_row, run_one
 
+#: Kinds whose sessions a sweep row cannot yet describe (refused before any run starts).
+NO_SWEEP_FIGURES = {
+    "landing": "sitl sweep has no row for a landing yet (its figures are a touchdown, not a "
+               "hover); the landing's noise study is benchmarks/bench_landing.py",
+}
 
 def base_seed_and_duration(config_path: str | None, overrides: list[str]) -> tuple[int, float]:
     """`session.seed` and `session.duration_s` of the base configuration (validates it)."""
@@ -66,7 +71,9 @@ def build_specs(axes: list[GridAxis], seeds: int, duration_s: float | None,
             specs.append(RunSpec(run_id, params, seed0 + s, duration, tuple(base_overrides),
                                  config_path,
                                  str(runs_dir / run_id) if runs_dir is not None else None))
-        load_config(config_path, specs[-1].overrides())  # a bad key names itself here
+        cfg = load_config(config_path, specs[-1].overrides())  # a bad key names itself here
+        if cfg.vehicle.kind in NO_SWEEP_FIGURES:
+            raise ConfigError("vehicle.kind", NO_SWEEP_FIGURES[cfg.vehicle.kind])
     return specs
 
 

@@ -119,6 +119,17 @@ def test_bad_grid_key_exits_2_before_starting(tmp_path, capsys, grid, key) -> No
     assert not out.exists()
 
 
+def test_a_landing_sweep_is_refused_naming_why_before_starting(tmp_path, capsys) -> None:
+    """A sweep row describes a hover or a tracking/servoing run, not a touchdown: a landing
+    config is refused up front (exit 2, the key and where to go), never 2 crashed rows."""
+    out = tmp_path / "never"
+    assert main(["sweep", "--config", "configs/landing.toml", "--grid",
+                 "landing.noise.correspondence_px=0,1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "'vehicle.kind'" in err and "bench_landing.py" in err
+    assert not out.exists()
+
+
 def test_serial_client_is_optional(tmp_path) -> None:
     """`client=None` runs serially in this process (what `sitl margin` uses for one seed)."""
     rec = run_sweep(parse_grid(["ideal_sensor.noise_m=0.001"]), 1, 1.0, tmp_path,
