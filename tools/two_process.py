@@ -60,9 +60,24 @@ def rig_calibration(out: Path, config: str | None, overrides: list[str]) -> list
 
 def free_port(kind: int) -> int:
     """An ephemeral loopback port (the OS's choice; released for the child to bind)."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return free_ports([kind])[0]
+
+
+def free_ports(kinds: list[int]) -> list[int]:
+    """Distinct ephemeral loopback ports, one per socket kind: every socket stays bound until
+    all are chosen (one at a time, the OS may hand the same port out twice — the session's
+    two children then collide with "Address already in use"), then all are released for the
+    children to bind."""
+    socks = []
+    try:
+        for kind in kinds:
+            s = socket.socket(socket.AF_INET, kind)
+            socks.append(s)
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 def run_two_process(mode: str, out: Path, config: str | None, overrides: list[str],
@@ -125,14 +140,12 @@ def _commands(mode: str, out: Path, config: str | None, overrides: list[str], gc
               station_args: list[str] | None, truth: str, signing_key: str,
               ports: dict[str, int] | None) -> tuple[list[str], list[str]]:
     """The station's and the vehicle's command lines, on fresh loopback ports."""
-    p_radio = free_port(socket.SOCK_DGRAM)
-    p_ground = free_port(socket.SOCK_DGRAM)
     # The station's radio sends from a fixed port: the vehicle's radio is paired with it
     # (another sender on the radio port is another transmitter on the channel).
-    p_station_radio = free_port(socket.SOCK_DGRAM)
+    p_radio, p_ground, p_station_radio, p_video = free_ports(
+        [socket.SOCK_DGRAM, socket.SOCK_DGRAM, socket.SOCK_DGRAM, socket.SOCK_STREAM])
     if ports is not None:
         ports.update(radio=p_radio, ground=p_ground)
-    p_video = free_port(socket.SOCK_STREAM)
     calib_args = rig_calibration(out, config, overrides)
     from tools.landing_ground import pad_reference_args
 
