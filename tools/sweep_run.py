@@ -82,6 +82,19 @@ def _get(d: dict | None, *path: str) -> Any:
     return d
 
 
+def _link_figures(summary: dict, end_to_end: dict | None) -> dict[str, Any]:
+    """The columns every kind's row shares: modem and end-to-end latency, uplink loss, the
+    failsafe events."""
+    return {
+        "modem_latency_p50_ms": _get(summary, "latency_ms", "modem", "p50"),
+        "modem_latency_p99_ms": _get(summary, "latency_ms", "modem", "p99"),
+        "modem_up_lost": _get(summary, "links", "modem_up", "lost"),
+        "e2e_latency_p50_ms": _get(end_to_end, "p50"),
+        "e2e_latency_p99_ms": _get(end_to_end, "p99"),
+        "failsafe_events": failsafe_events(summary.get("events") or []),
+    }
+
+
 def tracking_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, Any]:
     """A row of a session that follows a target (seed 002's quadrotor), in the hover's
     columns: rms_xy_m / rms_z_m / final_error_m are the horizontal and vertical tracking
@@ -97,12 +110,7 @@ def tracking_figures(summary: dict, end_to_end: dict | None = None) -> dict[str,
         "target_lost": summary["counters"]["target_not_in_view"] > 0,
         "lateral_loop_hz": loop_hz, "attitude_loop_hz": loop_hz,
         "position_fixes_used": summary["ekf"]["updates"]["pixels"],
-        "modem_latency_p50_ms": _get(summary, "latency_ms", "modem", "p50"),
-        "modem_latency_p99_ms": _get(summary, "latency_ms", "modem", "p99"),
-        "modem_up_lost": _get(summary, "links", "modem_up", "lost"),
-        "e2e_latency_p50_ms": _get(end_to_end, "p50"),
-        "e2e_latency_p99_ms": _get(end_to_end, "p99"),
-        "failsafe_events": failsafe_events(summary.get("events") or []),
+        **_link_figures(summary, end_to_end),
         "real_time_factor": summary["real_time_factor"],
     }
 
@@ -123,12 +131,7 @@ def ozawa_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, An
         "target_lost": summary["flight"]["ended"] != "completed",
         "lateral_loop_hz": law_hz, "attitude_loop_hz": law_hz,
         "position_fixes_used": summary["counters"]["frames_used"],
-        "modem_latency_p50_ms": _get(summary, "latency_ms", "modem", "p50"),
-        "modem_latency_p99_ms": _get(summary, "latency_ms", "modem", "p99"),
-        "modem_up_lost": _get(summary, "links", "modem_up", "lost"),
-        "e2e_latency_p50_ms": _get(end_to_end, "p50"),
-        "e2e_latency_p99_ms": _get(end_to_end, "p99"),
-        "failsafe_events": failsafe_events(summary.get("events") or []),
+        **_link_figures(summary, end_to_end),
         "real_time_factor": summary["real_time_factor"],
     }
 
@@ -160,12 +163,7 @@ def summary_figures(summary: dict, end_to_end: dict | None = None) -> dict[str, 
         "lateral_loop_hz": summary["rates_hz"]["lateral_loop"],
         "attitude_loop_hz": summary["rates_hz"]["attitude_loop"],
         "position_fixes_used": summary["counters"]["position_fixes_used"],
-        "modem_latency_p50_ms": _get(summary, "latency_ms", "modem", "p50"),
-        "modem_latency_p99_ms": _get(summary, "latency_ms", "modem", "p99"),
-        "modem_up_lost": _get(summary, "links", "modem_up", "lost"),
-        "e2e_latency_p50_ms": _get(end_to_end, "p50"),
-        "e2e_latency_p99_ms": _get(end_to_end, "p99"),
-        "failsafe_events": failsafe_events(summary.get("events") or []),
+        **_link_figures(summary, end_to_end),
         "vision_cpu_ms": _get(vis, "processing_ms", "median"),
         "real_time_factor": summary["real_time_factor"],
     }
