@@ -18,14 +18,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_sim.control.successive_loops import (
-    ControlEstimate,
     SuccessiveLoopController,
     SuccessiveLoopGains,
     VisionAltitudeHold,
     design_gains,
-    target_feedforward_v1,
+    relative_estimate,
 )
-from firmware_sim.estimation.quadrotor_ekf import N_STATES, PSI, QuadrotorEKF, QuadrotorEkfParams
+from firmware_sim.estimation.quadrotor_ekf import N_STATES, QuadrotorEKF, QuadrotorEkfParams
 from firmware_sim.quadrotor.probe import true_relative_state
 from firmware_sim.vehicle.ground_robot import RobotState, Unicycle, straight
 from firmware_sim.vehicle.imu import Imu, ImuParams
@@ -39,7 +38,7 @@ from firmware_sim.vehicle.quadrotor_sensors import (
     UltrasonicAltimeter,
     quadrotor_imu_params,
 )
-from protocol.frames import euler_zyx_to_R, wrap_pi
+from protocol.frames import euler_zyx_to_R
 from protocol.records import ImuSample
 
 Setpoint = Callable[[float], tuple[float, float, float]]
@@ -203,18 +202,9 @@ class _Flight:
             self.rates_f[i] += self.lpf_a * (imu_s.gyro_rad_s[i] - self.rates_f[i])  # (45)
         # Controller input: the estimate (or the truth), relative velocity ṗ − ṁ in v1.
         src = self.ekf.x if config.estimator == "ekf" else x_true
-        psi_hat = wrap_pi(float(src[PSI]))
-        if config.feedforward:
-            vt_v1, at_v1 = target_feedforward_v1(rs.speed_m_s, rs.accel_m_s2,
-                                                 rs.turn_rate_rad_s, psi_hat)
-        else:
-            vt_v1, at_v1 = (0.0, 0.0), (0.0, 0.0)
-        est = ControlEstimate((float(src[0]), float(src[1]), float(src[2])),
-                              (float(src[3]) - vt_v1[0], float(src[4]) - vt_v1[1],
-                               float(src[5])),
-                              float(src[6]), float(src[7]), psi_hat,
-                              tuple(self.rates_f) if config.estimator == "ekf"
-                              else tr.body_rates_rad_s)  # type: ignore[arg-type]
+        rates = tuple(self.rates_f) if config.estimator == "ekf" else tr.body_rates_rad_s
+        est, at_v1 = relative_estimate(src, rates, rs.speed_m_s, rs.accel_m_s2,  # type: ignore[arg-type]
+                                       rs.turn_rate_rad_s, config.feedforward)
         u_z = None
         if config.altitude_source == "image":  # ε_s^d = fS/h_d, (72)
             eps_des = config.camera.f_px * config.patch.side_m / -p_des[2]

@@ -27,6 +27,7 @@ import numpy as np
 
 from firmware_sim.vehicle.quadrotor_mixing import mix
 from firmware_sim.vehicle.quadrotor_params import QuadrotorParams
+from protocol.frames import wrap_pi
 
 ZETA = 0.9
 
@@ -225,6 +226,27 @@ class ControlEstimate:
     theta: float
     psi_rel: float  # ψ̃ = ψ − ψ_t
     rates: tuple[float, float, float]  # (p, q, r), filtered gyro
+
+
+def relative_estimate(state: np.ndarray | tuple[float, ...], rates: tuple[float, float, float],
+                      speed_m_s: float, accel_m_s2: float, turn_rate_rad_s: float,
+                      feedforward: bool) -> tuple[ControlEstimate, tuple[float, float]]:
+    """The loops' input from a relative state (x, y, z, ẋ, ẏ, ż, φ, θ, ψ̃) and the robot's report.
+
+    The velocity becomes ṗ − ṁ in v1 and the robot's m̈^{v1} is returned as the feed-forward
+    (§7.6) — both zero when `feedforward` is off. The on-board EKF and the library harness
+    build their controller input here, so the two cannot drift apart.
+    """
+    psi_rel = wrap_pi(float(state[8]))
+    if feedforward:
+        vt_v1, at_v1 = target_feedforward_v1(speed_m_s, accel_m_s2, turn_rate_rad_s, psi_rel)
+    else:
+        vt_v1, at_v1 = (0.0, 0.0), (0.0, 0.0)
+    est = ControlEstimate((float(state[0]), float(state[1]), float(state[2])),
+                          (float(state[3]) - vt_v1[0], float(state[4]) - vt_v1[1],
+                           float(state[5])),
+                          float(state[6]), float(state[7]), psi_rel, rates)
+    return est, at_v1
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,21 +22,19 @@ from collections.abc import Callable
 import numpy as np
 
 from firmware_sim.control.successive_loops import (
-    ControlEstimate,
     ControlOutput,
     Pid,
     SuccessiveLoopController,
     VisionAltitudeHold,
-    target_feedforward_v1,
+    relative_estimate,
 )
-from firmware_sim.estimation.quadrotor_ekf import PSI, QuadrotorEKF
+from firmware_sim.estimation.quadrotor_ekf import QuadrotorEKF
 from firmware_sim.mavlink_params import ParamSpec, ParamTable
 from firmware_sim.quadrotor.config import QuadrotorConfig
 from firmware_sim.quadrotor.parts import GroundRobot
 from firmware_sim.vehicle.ground_robot import RobotState
 from firmware_sim.vehicle.quadrotor_sensors import AltimeterReading, VisionMeasurement
 from protocol.clock import ClockView
-from protocol.frames import wrap_pi
 from protocol.records import ImuSample
 from protocol.scheduler import PRIO_CONTROL, TaskSpec
 from protocol.stats import FoldingFloats, FoldingRows
@@ -184,17 +182,8 @@ class OnboardComputer:
             src, rates = self.true_state()
         else:
             src, rates = self.ekf.x, tuple(self.rates_f)
-        psi_hat = wrap_pi(float(src[PSI]))
-        if c.feedforward:
-            vt_v1, at_v1 = target_feedforward_v1(rs.speed_m_s, rs.accel_m_s2,
-                                                 rs.turn_rate_rad_s, psi_hat)
-        else:
-            vt_v1, at_v1 = (0.0, 0.0), (0.0, 0.0)
-        est = ControlEstimate((float(src[0]), float(src[1]), float(src[2])),
-                              (float(src[3]) - vt_v1[0], float(src[4]) - vt_v1[1],
-                               float(src[5])),
-                              float(src[6]), float(src[7]), psi_hat,
-                              rates)  # type: ignore[arg-type]
+        est, at_v1 = relative_estimate(src, rates, rs.speed_m_s, rs.accel_m_s2,  # type: ignore[arg-type]
+                                       rs.turn_rate_rad_s, c.feedforward)
         u_z = None
         if c.altitude_source == "image":  # ε_s^d = fS/h_d, (72)
             eps_des = self.qc.camera.f_px * self.qc.target.patch_side_m / -c.setpoint_m[2]
