@@ -30,6 +30,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.machine import describe, pin_to_one_cpu  # noqa: E402
+
 
 def _single_threaded() -> None:
     """One BLAS/OpenMP thread: pinned to one CPU, OpenBLAS's extra thread would only compete
@@ -37,14 +39,6 @@ def _single_threaded() -> None:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
 
-
-def _pin(cpu: int | None) -> int | None:
-    if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpus = sorted(os.sched_getaffinity(0))
-    chosen = cpus[-1] if cpu is None else cpu
-    os.sched_setaffinity(0, {chosen})
-    return chosen
 
 
 def _positive_int(s: str) -> int:
@@ -67,9 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last)")
     args = ap.parse_args(argv)
     _single_threaded()
-    cpu = _pin(args.cpu)
+    cpu = pin_to_one_cpu(args.cpu)
 
-    from benchmarks.machine import describe
     from tools.landing_bench import (
         GENERIC_T,
         GENERIC_W,

@@ -40,26 +40,18 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.machine import describe, pin_to_one_cpu  # noqa: E402
+
 HEIGHTS = (1.0, 2.0, 3.0, 4.0, 5.0)
 SIGMAS = (0.0, 1.0, 2.0, 4.0)
 DT = 1.0 / 30.0
 
-
-def _pin(cpu: int | None) -> int | None:
-    """Pin this process to one CPU (Linux) before OpenCV starts its threads."""
-    if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpus = sorted(os.sched_getaffinity(0))
-    chosen = cpus[-1] if cpu is None else cpu
-    os.sched_setaffinity(0, {chosen})
-    return chosen
 
 
 def main() -> int:
@@ -77,11 +69,10 @@ def main() -> int:
             print(f"bench_pad_vision: {name} must be > 0", file=sys.stderr)
             return 2
     D0 = args.d0
-    cpu = _pin(args.cpu)
+    cpu = pin_to_one_cpu(args.cpu)
 
     import numpy as np
 
-    from benchmarks.machine import describe
     from firmware_sim.vehicle.pad_scene import (
         DEFAULT_SENSOR_NOISE_GREY,
         PadScene,

@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.bench_vision import _pin  # noqa: E402
+from benchmarks.machine import pin_to_one_cpu  # noqa: E402
 
 
 def main() -> int:
@@ -31,7 +31,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last)")
     args = ap.parse_args()
-    cpu = _pin(args.cpu)
+    cpu = pin_to_one_cpu(args.cpu)
 
     import numpy as np
 

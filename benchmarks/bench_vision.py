@@ -35,22 +35,13 @@ OpenCV starts its thread pool, so OpenCV runs single-threaded as well.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-
-def _pin(cpu: int | None) -> int | None:
-    """Pin this process to one CPU (Linux); returns the CPU, or None if not possible."""
-    if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpus = sorted(os.sched_getaffinity(0))
-    chosen = cpus[-1] if cpu is None else cpu
-    os.sched_setaffinity(0, {chosen})
-    return chosen
+from benchmarks.machine import describe, pin_to_one_cpu  # noqa: E402
 
 
 def main() -> int:
@@ -58,11 +49,10 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last)")
     args = ap.parse_args()
-    cpu = _pin(args.cpu)
+    cpu = pin_to_one_cpu(args.cpu)
 
     import numpy as np
 
-    from benchmarks.machine import describe
     from firmware_sim.vehicle.stereo_rig import RenderOptions, StereoRig
     from groundstation.vision.stereo_pipeline import (
         DEFAULT_VERTEX_NOISE_PX,

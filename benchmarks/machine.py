@@ -22,3 +22,17 @@ def describe() -> str:
         load = f" load {os.getloadavg()[0]:.2f}"
     return (f"{cpu}, {os.cpu_count()} cores,{load} Python {platform.python_version()}, "
             f"{platform.system()} {platform.release()}")
+
+
+def pin_to_one_cpu(cpu: int | None = None) -> int | None:
+    """Pin this process to one CPU (Linux; default the last) so a figure is "on one core".
+
+    Call it before OpenCV or numpy start their thread pools, so they run single-threaded as
+    well. Returns the CPU, or None where the OS cannot pin.
+    """
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    cpus = sorted(os.sched_getaffinity(0))
+    chosen = cpus[-1] if cpu is None else cpu
+    os.sched_setaffinity(0, {chosen})
+    return chosen
