@@ -85,9 +85,6 @@ class LandingSessionVehicle:
                  downlink_sink: Callable[[int, bytes], None] | None = None,
                  truth_sink: Callable[[bytes], None] | None = None,
                  signing_key: bytes | None = None) -> None:
-        if truth_sink is not None:
-            raise ValueError("--truth: the simulator-truth port is the octorotor's; not for "
-                             "the landing")
         if signing_key is not None:
             raise ValueError("--signing-key: the landing's program reads LANDING_TARGET "
                              "unsigned (its endpoint has no signing); not for the landing")

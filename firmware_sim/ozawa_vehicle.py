@@ -66,9 +66,6 @@ class OzawaVehicle(RadioVehicle):
                  downlink_sink: Callable[[int, bytes], None] | None = None,
                  truth_sink: Callable[[bytes], None] | None = None,
                  signing_key: bytes | None = None) -> None:
-        if truth_sink is not None:
-            raise ValueError("--truth: the simulator-truth port is the octorotor's "
-                             "(HIL_STATE_QUATERNION of its paper frame); not for seed 001's")
         self.cfg = cfg
         self.case = session_case(cfg.ozawa, cfg.session.duration_s, cfg.session.seed)
         self.sched = sched

@@ -63,7 +63,11 @@ def build_vehicle(cfg: VehicleConfig, sched: Scheduler, out_dir: Path | None,
 
     `signing_key` (32 bytes, `protocol.signing`): the radio refuses uplink frames that are
     unsigned, wrongly signed or replayed (counted in its ledger)."""
-    vehicle = vehicle_kind(cfg.vehicle.kind)(cfg, sched, out_dir, frame_sink, downlink_sink,
-                                              truth_sink, signing_key)
+    kind = vehicle_kind(cfg.vehicle.kind)
+    if truth_sink is not None and not getattr(kind, "truth_port", True):
+        # The simulator-truth port (HIL_STATE_QUATERNION of the paper frame) is the octorotor's.
+        raise ValueError(f"--truth: a {cfg.vehicle.kind} has no simulator-truth port "
+                         "(HIL_STATE_QUATERNION of the octorotor's paper frame)")
+    vehicle = kind(cfg, sched, out_dir, frame_sink, downlink_sink, truth_sink, signing_key)
     vehicle.bind(sched.add_table(vehicle.task_table()))
     return vehicle

@@ -62,9 +62,6 @@ class QuadrotorVehicle(RadioVehicle):
                  downlink_sink: Callable[[int, bytes], None] | None = None,
                  truth_sink: Callable[[bytes], None] | None = None,
                  signing_key: bytes | None = None) -> None:
-        if truth_sink is not None:
-            raise ValueError("--truth: the simulator-truth port is the octorotor's "
-                             "(HIL_STATE_QUATERNION of its paper frame); not for a quadrotor")
         self.cfg = cfg
         self.qc = qc = cfg.quadrotor
         self.sched = sched

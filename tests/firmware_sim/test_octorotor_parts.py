@@ -151,3 +151,14 @@ def test_the_session_probe_only_observes(tmp_path: Path, monkeypatch) -> None:
         monkeypatch.setattr(SessionProbe, hook, lambda self, *a, **k: None)
     without = _fly(cfg, None, None, 2_000_000)
     assert without == with_probe
+
+
+@pytest.mark.parametrize("config", ["quadrotor.toml", "ozawa/case1.toml", "landing.toml"])
+def test_a_kind_without_a_truth_port_refuses_a_truth_sink_before_building(config):
+    """Only the octorotor serves HIL_STATE_QUATERNION of the paper frame: another kind asked
+    for it is refused once, in `build_vehicle`, naming the flag and the kind."""
+    root = Path(__file__).resolve().parents[2]
+    cfg = load_vehicle_config(root / "configs" / config)
+    assert vehicle_kind(cfg.vehicle.kind).truth_port is False
+    with pytest.raises(ValueError, match=rf"--truth: a {cfg.vehicle.kind} has no simulator"):
+        _build(cfg, truth_sink=lambda b: None)
