@@ -407,13 +407,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         stop.restore()
 
 
-def _serve(args: argparse.Namespace, stop: Any) -> int:
+def _station_config(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """The station's sections of `--config`/`--set`, its signing key and its calibration
+    (UsageError naming the key or flag: exit 2, nothing started)."""
     from groundstation.config import UplinkParams, VisionParams
-    from groundstation.frame_feed import camera_specs, open_local_feed
-    from groundstation.run_loop import host_clock_us, run_station
     from protocol.config import ConfigError, apply_overrides, build, load_toml
     from protocol.config_aliases import expand_aliases
-    from protocol.frame_port import FramePort
     from protocol.link import LinkConfig, default_modem
     from protocol.plausibility import PlausibilityLimits
     from protocol.signing import SigningKeyError, load_key_file
@@ -441,6 +440,15 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
             raise UsageError(str(exc)) from None
     elif args.video is None:
         raise UsageError("--cameras and --pairs need --calibration (a stereo rig)")
+    return params, limits, modem_config, uplink, key, calib
+
+
+def _station_inputs(args: argparse.Namespace) -> tuple[tuple[str, int] | None, Path | None]:
+    """The video endpoint and the output directory, every flag checked and every port probed
+    before anything starts (UsageError: exit 2)."""
+    from groundstation.frame_feed import camera_specs
+    from protocol.transports import probe_transport
+
     video = None
     if args.video is not None:
         host, _, port = args.video.rpartition(":")
@@ -465,8 +473,6 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
         raise UsageError("the modem is missing: --modem CONN (e.g. /dev/ttyUSB0,57600 or "
                          "udpout:HOST:PORT), or --downlink with --uplink")
     # Refuse a bad port before starting anything (malformed, in use, unknown host, no device).
-    from protocol.transports import probe_transport
-
     for flag, conn in (("--modem", args.modem), ("--downlink", args.downlink),
                        ("--uplink", args.uplink), ("--gcs", args.gcs)):
         if conn:
@@ -477,6 +483,16 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not out.is_dir():
         raise UsageError(f"--out: {out} exists and is not a directory")
+    return video, out
+
+
+def _serve(args: argparse.Namespace, stop: Any) -> int:
+    from groundstation.frame_feed import open_local_feed
+    from groundstation.run_loop import host_clock_us, run_station
+    from protocol.frame_port import FramePort
+
+    params, limits, modem_config, uplink, key, calib = _station_config(args)
+    video, out = _station_inputs(args)
     if args.pad_reference:
         return _serve_pad(args, video, out, stop)
     feed = None
