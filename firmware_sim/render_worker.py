@@ -33,6 +33,7 @@ import numpy as np
 if TYPE_CHECKING:  # the camera process imports only what it renders with (start-up time)
     from firmware_sim.vehicle.camera_rig import CameraSpec
     from firmware_sim.vehicle.image_model import RenderOptions
+    from protocol.realtime_policy import RealtimeParams
 
 #: Spin (µs) before a frame's arrival time after the coarse sleep.
 SPIN_US = 300
@@ -42,9 +43,6 @@ SPIN_US = 300
 #: buffer (a station slow to read on a loaded host) made `sendall` fail part-way through a
 #: frame instead of waiting.
 SEND_TIMEOUT_S = 10.0
-#: Niceness added to the camera process: on a host short of cores the vehicle's MCU tasks,
-#: not the render, get the CPU first (a render is due only ~15 ms after its exposure).
-NICE = 5
 
 
 def _accept(listener: socket.socket) -> socket.socket | None:
@@ -113,20 +111,22 @@ class _Delivery:
             self.current.close()
 
 
-def _start_camera_process() -> None:
+def _start_camera_process(realtime: RealtimeParams | None) -> None:
     """The camera process's own set-up: Ctrl-C is the vehicle's to handle (it stops the
     cameras with a None request), the process dies with its parent (no orphan holding the
-    video port) and yields the CPU to the MCU programs when the host is short of cores."""
+    video port) and yields the CPU to the MCU programs when the host is short of cores (the
+    "render" role of `[realtime]`: a normal process at `render_nice`; a render is due only
+    ~15 ms after its exposure)."""
     import signal
+    import sys
 
+    from protocol.realtime_policy import RealtimeParams, apply_realtime_policy
     from protocol.shutdown import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(os.getppid())
-    try:
-        os.nice(NICE)
-    except OSError:
-        pass
+    for w in apply_realtime_policy("render", realtime or RealtimeParams()).warnings:
+        print(f"camera: WARNING: {w}", file=sys.stderr, flush=True)
 
 
 def _render_ms(render_ns: list[int]) -> dict[str, float]:
@@ -137,13 +137,14 @@ def _render_ms(render_ns: list[int]) -> dict[str, float]:
 
 def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...],
                  options: RenderOptions | None, seed: int,
-                 listener: socket.socket | None = None, renderer: Any = None) -> None:
+                 listener: socket.socket | None = None, renderer: Any = None,
+                 realtime: RealtimeParams | None = None) -> None:
     """The camera process: render each requested exposure, send it at its arrival.
 
     With `listener` (the vehicle's video port), a ground station that goes away does not end
     the camera: frames are dropped (`dropped`) until a new station connects, which is then
     served (`reconnects`) and sent the END record when the session is over."""
-    _start_camera_process()
+    _start_camera_process(realtime)
     from firmware_sim.rng import child_rng
     from firmware_sim.vehicle.camera_rig import build_rig
     from protocol.video_link import encode_frame
@@ -191,20 +192,22 @@ class RenderProcess:
     def __init__(self, video: socket.socket, cameras: tuple[CameraSpec, ...],
                  options: RenderOptions | None, seed: int,
                  clock: Any, start_timeout_s: float = 60.0,
-                 listener: socket.socket | None = None, renderer: Any = None) -> None:
+                 listener: socket.socket | None = None, renderer: Any = None,
+                 realtime: RealtimeParams | None = None) -> None:
         """`cameras`, `options`: the rig's `CameraSpec`s and degradations (the camera
         process builds the same rig); `clock`: the vehicle's WallClock (its session epoch on
         the host's monotonic clock turns arrival times into instants the camera process can
         wait for);
         `listener`: the video port, to serve a restarted ground station; `renderer`: a
         picklable camera of the vehicle's own to render with instead of the rig (`cameras`,
-        `options` then unused)."""
+        `options` then unused); `realtime`: the session's `[realtime]` (the camera
+        process's niceness)."""
         self._clock = clock
         ctx = mp.get_context("spawn")  # a clean interpreter: no inherited threads or locks
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_worker_main, name="camera",
                                  args=(child, video, cameras, options, seed, listener,
-                                       renderer),
+                                       renderer, realtime),
                                  daemon=True)
         self._proc.start()
         child.close()

@@ -155,15 +155,19 @@ def octorotor_blocks(cfg: VehicleConfig, vehicle: Any, sched: Scheduler) -> dict
 
 
 def write_timing(out: Path, mode: str, cfg: VehicleConfig, vehicle: Any, sched: Scheduler,
-                 modem: dict | None = None) -> dict:
+                 modem: dict | None = None, process: dict | None = None,
+                 extra_samples: dict[str, np.ndarray] | None = None) -> dict:
     """Write DIR/timing.json (`firmware_sim.timing_report`) and DIR/timing_samples.npz;
-    returns the former. `modem`: the summary's ``modem`` block (the transmit queues)."""
-    timing = build_timing(mode, cfg, vehicle, sched)
+    returns the former. `modem`: the summary's ``modem`` block (the transmit queues);
+    `process`: the real-time policy the process got (`per_computer.*.process`);
+    `extra_samples`: more arrays for the npz (e.g. the GC passes)."""
+    timing = build_timing(mode, cfg, vehicle, sched, process)
     timing["modem"] = modem if modem is not None else modem_block(vehicle)
     with open(out / "timing.json", "w", encoding="utf-8") as f:
         json.dump(timing, f, indent=2)
         f.write("\n")
-    np.savez_compressed(out / "timing_samples.npz", **timing_samples(vehicle, sched))
+    np.savez_compressed(out / "timing_samples.npz", **timing_samples(vehicle, sched),
+                        **(extra_samples or {}))
     return timing
 
 

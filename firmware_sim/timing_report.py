@@ -14,6 +14,12 @@ ad-hoc timing prints). Schema (all times µs unless the key says ms; see docs/ti
         each {n, mean, p50, p99, max}
     computers.<mcu1|mcu2>: configured_offset_us, configured_drift_ppm, measured_drift_ppm
         (rate error of a task released on that computer's clock, against session time)
+    topology ("vehicle_process" | "per_computer")
+    per_computer.<computer>: process (the real-time policy the hosting process got, its
+        context switches and GC passes; None on SimClock), clock {offset_us, drift_ppm},
+        tasks.<name>{kind, releases, rate_error_ppm, release_error_us{p50, p99, max},
+        missed, overruns} measured on that computer's own clock view — one block per
+        computer, written by the process that runs it and merged by `merge_timing`
 """
 
 from __future__ import annotations
@@ -224,9 +230,11 @@ def octorotor_timing_blocks(vehicle: Any, tasks: dict[str, Any]) -> dict[str, An
 
 
 def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
-                 sched: Scheduler) -> dict[str, Any]:
+                 sched: Scheduler, process: dict[str, Any] | None = None,
+                 topology: str = "vehicle_process") -> dict[str, Any]:
     """The whole timing.json for a session (vehicle side: it owns the clock); the vehicle
-    adds its end-to-end path and its computers' clocks (`timing_blocks`)."""
+    adds its end-to-end path and its computers' clocks (`timing_blocks`). `process`: the
+    real-time policy this process got (`VehicleProcess.process_block`), for `per_computer`."""
     tasks = task_timing(sched, vehicle.triggered_period_us())
     return {
         "schema": SCHEMA,
@@ -236,4 +244,91 @@ def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
         "tasks": tasks,
         "links": link_timing(vehicle.links),
         **vehicle.timing_blocks(tasks),
+        "topology": topology,
+        "per_computer": per_computer_timing(sched, tasks, process),
     }
+
+
+def own_clock_figures(task: dict[str, Any], drift_ppm: float) -> dict[str, Any]:
+    """One task's figures on its computer's own clock: local = offset + session·(1 + d).
+
+    A task released every P of local time comes every P / (1 + d) of session time, so its
+    rate error on its own clock is (1 + e_session) / (1 + d) − 1 (≈ 0 for a drifting MCU
+    that keeps its rate); release errors scale by (1 + d) (µs of local time)."""
+    d = drift_ppm * 1e-6
+    e = task["rate_error_ppm"]
+    err = task["release_error_us"]
+    return {"kind": task["kind"], "releases": task["releases"],
+            "rate_error_ppm": None if e is None else ((1 + e * 1e-6) / (1 + d) - 1) * 1e6,
+            "release_error_us": {k: None if err[k] is None else err[k] * (1 + d)
+                                 for k in ("p50", "p99", "max")},
+            "missed": task["missed"], "overruns": task["overruns"]}
+
+
+def per_computer_timing(sched: Scheduler, tasks: dict[str, Any],
+                        process: dict[str, Any] | None) -> dict[str, Any]:
+    """timing.json's `per_computer`: one block per computer this process runs (its tasks on
+    its own clock view, the policy of the process hosting it)."""
+    out: dict[str, Any] = {}
+    for name, fig in tasks.items():
+        view = sched.tasks[name].view
+        block = out.setdefault(fig["computer"], {
+            "process": process,
+            "clock": {"offset_us": view.offset_us, "drift_ppm": view.drift_ppm},
+            "tasks": {}})
+        block["tasks"][name] = own_clock_figures(fig, block["clock"]["drift_ppm"])
+    return out
+
+
+class TimingMergeError(ValueError):
+    """Per-process timing dicts that cannot be one session's (names what disagrees)."""
+
+
+def merge_timing(parts: list[dict[str, Any]], topology: str = "per_computer") -> dict[str, Any]:
+    """One session's timing.json from the timing dicts its processes wrote (per-computer
+    topology: plant, MCU1, MCU2, … each write theirs on their own clock).
+
+    `per_computer`: every computer's block from the one process that ran it (a computer in
+    two parts is an error). `tasks`, `links`, `computers`: the union; a name two processes
+    both report (e.g. each one's `log_flush`) is kept as `name@computer` for each. `schema`,
+    `mode`, `clock` must agree; `sim_time_s` is the largest; any other block (end-to-end
+    path, modem queues) comes from the first part that has it."""
+    if not parts:
+        raise TimingMergeError("no timing to merge")
+    out: dict[str, Any] = {}
+    for key in ("schema", "mode", "clock"):
+        values = {p.get(key) for p in parts}
+        if len(values) > 1:
+            raise TimingMergeError(f"the processes disagree on '{key}': {sorted(map(str, values))}")
+        out[key] = parts[0].get(key)
+    out["sim_time_s"] = max(p.get("sim_time_s") or 0.0 for p in parts)
+    out["topology"] = topology
+    per: dict[str, Any] = {}
+    owner: dict[str, int] = {}
+    for i, p in enumerate(parts):
+        for comp, block in p.get("per_computer", {}).items():
+            if comp in per:
+                raise TimingMergeError(f"computer '{comp}' is reported by processes "
+                                       f"{owner[comp]} and {i}")
+            per[comp], owner[comp] = block, i
+    for key in ("tasks", "links"):
+        seen: dict[str, list[tuple[int, Any]]] = {}
+        for i, p in enumerate(parts):
+            for name, v in p.get(key, {}).items():
+                seen.setdefault(name, []).append((i, v))
+        merged: dict[str, Any] = {}
+        for name, entries in seen.items():
+            if len(entries) == 1:
+                merged[name] = entries[0][1]
+                continue
+            for i, v in entries:
+                where = v.get("computer") if isinstance(v, dict) and "computer" in v else \
+                    f"process{i}"
+                merged[f"{name}@{where}"] = v
+        out[key] = merged
+    out["computers"] = {k: v for p in parts for k, v in p.get("computers", {}).items()}
+    for p in parts:
+        for k, v in p.items():
+            out.setdefault(k, v)
+    out["per_computer"] = per
+    return out

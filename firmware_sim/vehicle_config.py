@@ -5,7 +5,8 @@
 chooses the composition, `[rotors]`, `[plant]`), the sensors and camera rig (`[imu]`,
 `[ideal_sensor]`, `[camera]`, `[[cameras]]`), the computers (`[control]`, `[mcu1]`,
 `[mcu2]`, `[failsafe]`, `[downlink]`), the wires (`[imu_link]`, `[can]`, `[video_link]`,
-`[modem]`) and what an ingress may act on (`[plausibility]`), plus the faults a test injects;
+`[modem]`), what an ingress may act on (`[plausibility]`) and the host's real-time
+policy (`[realtime]`), plus the faults a test injects;
 the other kinds' own sections (`[quadrotor]`, seed 002; `[ozawa]`, seed 001's case).
 A session's tree (`tools.config.SessionConfig`) is this one with the ground station's sections
 added, so the vehicle takes either; nothing typed `Any` reaches the vehicle.
@@ -49,6 +50,7 @@ from protocol.config import (
 from protocol.config_aliases import expand_aliases
 from protocol.link import LinkConfig, default_modem
 from protocol.plausibility import PlausibilityLimits
+from protocol.realtime_policy import RealtimeParams
 
 POSITION_SOURCES = ("stereo", "ideal", "down_camera", "pad_camera")
 ALTITUDE_MODES = ("vision", "manual")
@@ -161,6 +163,8 @@ class VehicleConfig:
     ozawa: IbvsCase = field(default_factory=IbvsCase)
     # Seed 003's landing (`vehicle.kind = "landing"`): start, noise, pad camera, controller.
     landing: LandingParams = field(default_factory=LandingParams)
+    # How realtime sessions' processes are scheduled on the host (protocol/realtime_policy.py).
+    realtime: RealtimeParams = field(default_factory=RealtimeParams)
 
     def __post_init__(self) -> None:
         sources = KIND_POSITION_SOURCES[self.vehicle.kind]

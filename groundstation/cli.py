@@ -416,17 +416,19 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
     from protocol.frame_port import FramePort
     from protocol.link import LinkConfig, default_modem
     from protocol.plausibility import PlausibilityLimits
+    from protocol.realtime_policy import RealtimeParams, apply_realtime_policy
     from protocol.signing import SigningKeyError, load_key_file
 
     try:
         table = load_toml(args.config) if args.config else {}
-        mine = ("vision.", "plausibility.", "modem.", "uplink.")
+        mine = ("vision.", "plausibility.", "modem.", "uplink.", "realtime.")
         table = apply_overrides(table, expand_aliases([o for o in args.overrides
                                                        if o.startswith(mine)]))
         params = build(VisionParams, table.get("vision", {}), "vision")
         limits = build(PlausibilityLimits, table.get("plausibility", {}), "plausibility")
         modem_config = build(LinkConfig, table.get("modem", {}), "modem", base=default_modem())
         uplink = build(UplinkParams, table.get("uplink", {}), "uplink")
+        realtime = build(RealtimeParams, table.get("realtime", {}), "realtime")
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -493,6 +495,9 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
         out.mkdir(parents=True, exist_ok=True)
         for stale in ("status.json", "groundstation.json"):  # a rerun starts clean
             (out / stale).unlink(missing_ok=True)
+    if not args.lockstep:  # realtime: below the MCU processes (`[realtime]`)
+        for w in apply_realtime_policy("ground_station", realtime).warnings:
+            print(f"groundstation: WARNING: {w}", file=sys.stderr, flush=True)
     modem = FramePort.open(args.modem) if args.modem else \
         FramePort.open(args.downlink, args.uplink)
     show = args.status if args.status is not None else sys.stdout.isatty()

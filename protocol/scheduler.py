@@ -222,6 +222,10 @@ class Scheduler:
         # instead of by a polling task, and waiting costs no CPU (see _run_until_wall).
         self.io_wait: Callable[[float], None] | None = None
         self._io_polled_us = 0
+        # On a wall clock: safe_point(slack_us) runs before each coarse wait with the time left
+        # to the next event (e.g. a collection of the youngest GC generation when there is
+        # room for it: protocol.realtime_policy.collect_at_safe_point).
+        self.safe_point: Callable[[int], Any] | None = None
 
     # -- building the table ----------------------------------------------------------------
     def add(self, spec: TaskSpec) -> Task:
@@ -449,6 +453,8 @@ class Scheduler:
                 gap = t_us - now
                 if gap <= spin:
                     return False
+            if self.safe_point is not None and self.safe_point(gap):
+                return False  # it took time: look at the clock and the queue again
             timeout = min(gap - spin, self.MAX_COARSE_WAIT_US) / 1e6
             if self.io_wait is not None:
                 self._io_polled_us = now
