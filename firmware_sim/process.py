@@ -157,14 +157,18 @@ class VehicleProcess:
         return out
 
     def gc_samples(self) -> dict[str, np.ndarray]:
-        """timing_samples.npz `gc_passes_us`: each GC pass (start, end session µs, generation)
-        — with `releases_us/<task>`, what delayed a late release."""
+        """timing_samples.npz `gc_passes_us`: each GC pass (start, end session µs, generation),
+        and `events_us`: each one-shot event (a wire's delivery: deadline, start, end) — with
+        `releases_us/<task>`, what delayed a late release."""
         if self.gc_monitor is None or not isinstance(self.clock, WallClock):
             return {}
         self.gc_monitor.close()
         a = np.asarray(self.gc_monitor.passes, dtype=np.int64).reshape(-1, 3)
         a[:, :2] -= self.clock.epoch_monotonic_us
-        return {"gc_passes_us": a}
+        ev = self.sched.event_records
+        events = np.stack([np.frombuffer(x, dtype=np.int64)
+                           for x in (ev.planned, ev.start, ev.end)], axis=1)
+        return {"gc_passes_us": a, "events_us": events}
 
     def _downlink(self, t_us: int, frame: bytes) -> None:
         self.port.write(frame)

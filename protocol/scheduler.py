@@ -226,6 +226,8 @@ class Scheduler:
         # to the next event (e.g. a collection of the youngest GC generation when there is
         # room for it: protocol.realtime_policy.collect_at_safe_point).
         self.safe_point: Callable[[int], Any] | None = None
+        # On a wall clock: every one-shot event's (deadline, start, end, CPU ns), like a task's.
+        self.event_records = ReleaseRecords()
 
     # -- building the table ----------------------------------------------------------------
     def add(self, spec: TaskSpec) -> Task:
@@ -478,9 +480,15 @@ class Scheduler:
             entry[0] = nxt
 
     def _execute_wall(self, t: int, prio: int, item: Any, payload: Any) -> None:
-        """One queued event on a wall clock (a release is booked by `_release`)."""
+        """One queued event on a wall clock (a release is booked by `_release`; a one-shot
+        event — a wire's delivery — in `event_records`, so that the release timelines show
+        what held a late release up)."""
         if not isinstance(item, Task):
+            clock = self.clock
+            start = clock.now_us()
+            c0 = time.perf_counter_ns()
             item(*payload)
+            self.event_records.add(t, start, clock.now_us(), time.perf_counter_ns() - c0)
             return
         nxt = self._release(item, t, self.clock.now_us(), payload)
         if nxt is not None:
