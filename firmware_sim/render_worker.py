@@ -111,12 +111,13 @@ class _Delivery:
             self.current.close()
 
 
-def _start_camera_process(realtime: RealtimeParams | None) -> None:
+def _start_camera_process(realtime: RealtimeParams | None) -> dict[str, Any]:
     """The camera process's own set-up: Ctrl-C is the vehicle's to handle (it stops the
     cameras with a None request), the process dies with its parent (no orphan holding the
     video port) and yields the CPU to the MCU programs when the host is short of cores (the
     "render" role of `[realtime]`: a normal process at `render_nice`; a render is due only
-    ~15 ms after its exposure)."""
+    ~15 ms after its exposure). Returns the policy it got (the summary's
+    `camera_process.policy`)."""
     import signal
     import sys
 
@@ -125,8 +126,15 @@ def _start_camera_process(realtime: RealtimeParams | None) -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(os.getppid())
-    for w in apply_realtime_policy("render", realtime or RealtimeParams()).warnings:
+    got = apply_realtime_policy("render", realtime or RealtimeParams())
+    for w in got.warnings:
         print(f"camera: WARNING: {w}", file=sys.stderr, flush=True)
+    policy = got.as_dict()
+    # What the kernel says (the vehicle's FIFO is not inherited: SCHED_RESET_ON_FORK).
+    policy["kernel_policy"] = "fifo" if os.sched_getscheduler(0) & ~getattr(
+        os, "SCHED_RESET_ON_FORK", 0) == os.SCHED_FIFO else "other"
+    policy["kernel_nice"] = os.nice(0)
+    return policy
 
 
 def _render_ms(render_ns: list[int]) -> dict[str, float]:
@@ -144,7 +152,7 @@ def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...
     With `listener` (the vehicle's video port), a ground station that goes away does not end
     the camera: frames are dropped (`dropped`) until a new station connects, which is then
     served (`reconnects`) and sent the END record when the session is over."""
-    _start_camera_process(realtime)
+    policy = _start_camera_process(realtime)
     from firmware_sim.rng import child_rng
     from firmware_sim.vehicle.camera_rig import build_rig
     from protocol.video_link import encode_frame
@@ -181,7 +189,7 @@ def _worker_main(conn: Any, video: socket.socket, cameras: tuple[CameraSpec, ...
         try:
             conn.send({"frames_sent": delivery.sent, "late": late, "max_late_us": max_late_us,
                        "dropped": delivery.dropped, "reconnects": delivery.reconnects,
-                       "render_ms": _render_ms(render_ns)})
+                       "render_ms": _render_ms(render_ns), "policy": policy})
         except (OSError, BrokenPipeError):
             pass
 
