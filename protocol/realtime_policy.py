@@ -57,9 +57,9 @@ class RealtimeParams:
 
     scheduler            "fifo": the timed roles ask for SCHED_FIFO; "normal": they stay
                          SCHED_OTHER (today's behaviour before the policy)
-    priority             SCHED_FIFO priority of the timed roles (1–99; MCU2 and the plant
-                         one below it in the per-computer topology: MCU1's attitude loop is
-                         the tightest deadline)
+    priority             SCHED_FIFO priority of the timed roles (2–99; MCU2 one below it
+                         in the per-computer topology: its lateral loop is the long release
+                         with the looser deadline)
     cpus                 CPUs the timed roles are pinned to ([] : not pinned)
     render_nice          niceness of the camera process (0–19)
     ground_station_nice  niceness of the ground station (0–19)
@@ -82,8 +82,8 @@ class RealtimeParams:
         if self.scheduler not in SCHEDULERS:
             raise ValueError(f"scheduler must be one of {SCHEDULERS}, not {self.scheduler!r}")
         if not 2 <= self.priority <= 99:
-            raise ValueError(f"priority must be in [2, 99] (SCHED_FIFO; MCU2 and the plant "
-                             f"take priority − 1), not {self.priority}")
+            raise ValueError(f"priority must be in [2, 99] (SCHED_FIFO; MCU2 "
+                             f"takes priority − 1), not {self.priority}")
         if any(c < 0 for c in self.cpus) or len(set(self.cpus)) != len(self.cpus):
             raise ValueError(f"cpus must be distinct CPU numbers ≥ 0, not {list(self.cpus)}")
         for name in ("render_nice", "ground_station_nice"):
@@ -127,9 +127,12 @@ class AppliedPolicy:
 
 
 def role_priority(role: str, params: RealtimeParams) -> int:
-    """SCHED_FIFO priority of a timed role: MCU1 and the one-process vehicle at `priority`,
-    the plant and MCU2 one below (their deadlines are looser than the attitude loop's)."""
-    return params.priority if role in ("vehicle", "mcu1") else params.priority - 1
+    """SCHED_FIFO priority of a timed role: MCU1, the plant (its IMU) and the one-process
+    vehicle at `priority` — their tasks are short and their deadlines the tightest (p99
+    ≤ 50 µs) — MCU2 one below: its lateral loop is the long release (~1 ms) with the looser
+    target (≤ 200 µs), and on a 2-core host the kernel then preempts it, not them, when
+    both cores are busy."""
+    return params.priority - 1 if role == "mcu2" else params.priority
 
 
 def apply_realtime_policy(role: str, params: RealtimeParams, *,

@@ -53,7 +53,7 @@ def _restore_gc():
 
 
 def test_timed_roles_ask_for_fifo_with_reset_on_fork_at_their_priority():
-    for role, prio in (("vehicle", 50), ("mcu1", 50), ("mcu2", 49), ("plant", 49)):
+    for role, prio in (("vehicle", 50), ("mcu1", 50), ("mcu2", 49), ("plant", 50)):
         rec = Recorder()
         got = apply_realtime_policy(role, RealtimeParams(gc="default"), setscheduler=rec)
         (pid, policy, param), = rec.calls
