@@ -2,11 +2,13 @@
 
     .venv/bin/python benchmarks/bench_timing.py [--topology vehicle_process|per_computer|both]
         [--duration 60] [--runs 3] [--set KEY=VALUE ...] [--repo PATH] [--baseline PATH]
-        [--keep DIR]
+        [--variant LABEL:KEY=VALUE[,KEY=VALUE...] ...] [--keep DIR]
 
 Each run is one `sitl run --mode realtime` session (seed 7, no GCS) of `--repo`'s code (this
 checkout by default; `--baseline PATH` runs that checkout's vehicle-process sessions
 interleaved with this one's, for a before/after on the same host in the same minutes).
+`--variant` adds this checkout's vehicle-process sessions with more overrides, interleaved
+too (e.g. `--variant normal:realtime.scheduler=normal` for the policy's effect alone).
 `vehicle_process` is today's topology (the plant, MCU1 and MCU2 in the vehicle process),
 `per_computer` the four-process one (`session.topology = "per_computer"`; refused with exit
 status 2 where the checkout has no such topology). Prints, per topology, the table of issue
@@ -145,6 +147,9 @@ def main() -> int:
                     help="the checkout whose code runs the sessions (default: this one)")
     ap.add_argument("--baseline", type=Path,
                     help="also run this checkout's vehicle-process sessions, interleaved")
+    ap.add_argument("--variant", action="append", default=[],
+                    help="LABEL:KEY=VALUE[,KEY=VALUE…]: also vehicle-process sessions of this "
+                         "checkout with these overrides, interleaved")
     ap.add_argument("--keep", type=Path, help="keep each session directory under DIR")
     args = ap.parse_args()
     if args.duration <= 0 or args.runs < 1:
@@ -157,29 +162,37 @@ def main() -> int:
             print(f"bench_timing: {why}", file=sys.stderr)
             return 2
     # (label, checkout, topology), interleaved run by run: all see the same host.
-    variants = [(t, args.repo, t) for t in topologies]
+    variants = [(t, args.repo, t, []) for t in topologies]
     if args.baseline is not None:
-        variants.insert(0, ("baseline vehicle_process", args.baseline, "vehicle_process"))
+        variants.insert(0, ("baseline vehicle_process", args.baseline, "vehicle_process", []))
+    for v in args.variant:
+        label, sep, sets = v.partition(":")
+        if not sep or not label or "=" not in sets:
+            print(f"bench_timing: --variant must be LABEL:KEY=VALUE[,…], not {v!r}",
+                  file=sys.stderr)
+            return 2
+        variants.append((label, args.repo, "vehicle_process", sets.split(",")))
     print(f"machine: {describe()}")
     print(f"code: {args.repo}{f' (baseline {args.baseline})' if args.baseline else ''}; sets: "
           f"{args.overrides or 'none'}; {args.runs} × {args.duration:g} s realtime each")
     results: dict[str, tuple[list, list, list]] = {v[0]: ([], [], []) for v in variants}
     for i in range(args.runs):
-        for label, repo, topo in variants:
+        for label, repo, topo, extra in variants:
             runs, loads, pols = results[label]
             load0 = os.getloadavg()[0]
             t0 = time.perf_counter()
             with tempfile.TemporaryDirectory() as d:
                 tag = label.replace(" ", "_")
                 out = (args.keep / f"{tag}_{i + 1}") if args.keep else Path(d)
-                timing = run_session(repo, topo, args.duration, args.overrides, out)
+                sets = [] if repo == args.baseline else args.overrides  # a checkout before
+                timing = run_session(repo, topo, args.duration, sets + extra, out)  # [realtime]
             runs.append(task_rows(timing))
             loads.append((load0, os.getloadavg()[0]))
             pols.append(policies(timing))
             print(f"  {label} run {i + 1}: {time.perf_counter() - t0:.0f} s wall, "
                   f"attitude p99 {runs[-1].get('attitude_loop', (0, 0))[1]:.0f} µs, load "
                   f"{loads[-1][0]:.2f}→{loads[-1][1]:.2f}", flush=True)
-    for label, _, _ in variants:
+    for label, *_ in variants:
         runs, loads, pols = results[label]
         print_table(label, runs, loads)
         print("processes (last run): " + "\n  ".join(["", *pols[-1]]))
