@@ -38,13 +38,7 @@ from firmware_sim.vehicle_sim import build_vehicle
 from protocol.clock import SimClock, WallClock, s_to_us
 from protocol.frame_port import FramePort
 from protocol.modem_sender import WakeTimer
-from protocol.realtime_policy import (
-    AppliedPolicy,
-    GcMonitor,
-    apply_realtime_policy,
-    collect_at_safe_point,
-    context_switches,
-)
+from protocol.realtime_policy import TimedProcess
 from protocol.scheduler import PRIO_LOG, Scheduler
 from protocol.shutdown import StopRequest
 from protocol.transports import open_transport
@@ -97,9 +91,9 @@ class VehicleProcess:
             # socket between deadlines (Scheduler.io_wait) instead of a polling task.
             self.sched.io_wait = self._wait_radio
         self.camera: RenderProcess | None = None
-        self.policy: AppliedPolicy | None = None  # realtime: what `apply_policy` got
-        self.gc_monitor: GcMonitor | None = None
-        self.csw0: dict[str, int] = {}
+        # Realtime: MCU1 and MCU2 share this process — the "vehicle" role of `[realtime]`
+        # (started in `_connect`; what it got goes into timing.json).
+        self.policy = TimedProcess("vehicle", cfg.realtime, log_name="vehicle")
         self.radio_peer = _host_port(radio_peer) if radio_peer else None
         # Lockstep: the station's modem sender wants the time again at this session µs.
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
@@ -128,47 +122,6 @@ class VehicleProcess:
         conn.settimeout(LOCKSTEP_TIMEOUT_S)
         self.video = conn
         return True
-
-    def apply_policy(self) -> None:
-        """Realtime: the `[realtime]` policy of the "vehicle" role (MCU1 and MCU2 share this
-        process), each refusal logged; what was applied goes into timing.json."""
-        rt = self.cfg.realtime
-        self.policy = apply_realtime_policy("vehicle", rt)
-        for w in self.policy.warnings:
-            print(f"vehicle: WARNING: {w}", file=sys.stderr, flush=True)
-        self.clock.spin_us = self.policy.spin_us  # type: ignore[union-attr]
-        if rt.gc == "manual":
-            self.sched.safe_point = collect_at_safe_point
-        self.gc_monitor = GcMonitor()
-        self.csw0 = context_switches()
-        print(f"vehicle: realtime policy {self.policy.scheduler}"
-              f"{f' priority {self.policy.priority}' if self.policy.fifo else ''}, "
-              f"cpus {self.policy.cpus or 'any'}, gc {self.policy.gc}, spin "
-              f"{self.policy.spin_us} µs", file=sys.stderr, flush=True)
-
-    def process_block(self) -> dict | None:
-        """timing.json's `per_computer.*.process` of this process (realtime), else None."""
-        if self.policy is None:
-            return None
-        out = self.policy.as_dict()
-        csw = context_switches()
-        out["context_switches"] = {k: csw[k] - self.csw0[k] for k in csw}
-        out["gc_passes"] = self.gc_monitor.summary() if self.gc_monitor else None
-        return out
-
-    def gc_samples(self) -> dict[str, np.ndarray]:
-        """timing_samples.npz `gc_passes_us`: each GC pass (start, end session µs, generation),
-        and `events_us`: each one-shot event (a wire's delivery: deadline, start, end) — with
-        `releases_us/<task>`, what delayed a late release."""
-        if self.gc_monitor is None or not isinstance(self.clock, WallClock):
-            return {}
-        self.gc_monitor.close()
-        a = np.asarray(self.gc_monitor.passes, dtype=np.int64).reshape(-1, 3)
-        a[:, :2] -= self.clock.epoch_monotonic_us
-        ev = self.sched.event_records
-        events = np.stack([np.frombuffer(x, dtype=np.int64)
-                           for x in (ev.planned, ev.start, ev.end)], axis=1)
-        return {"gc_passes_us": a, "events_us": events}
 
     def _downlink(self, t_us: int, frame: bytes) -> None:
         self.port.write(frame)
@@ -312,8 +265,9 @@ def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: st
         # Where session time 0 sits on the host's monotonic clock: lets the supervisor check
         # the offset the ground station measures by TIMESYNC against the true one.
         summary["wall_clock_epoch_monotonic_us"] = vp.clock.epoch_monotonic_us
-    write_timing(out, mode, cfg, vp.vehicle, vp.sched, process=vp.process_block(),
-                 extra_samples=vp.gc_samples())
+    write_timing(out, mode, cfg, vp.vehicle, vp.sched, process=vp.policy.process_block(),
+                 extra_samples=vp.policy.samples(vp.clock.epoch_monotonic_us)
+                 if isinstance(vp.clock, WallClock) else None)
     write_summary(out, summary)
     how = f"interrupted ({stop.reason})" if stop.requested else "done"
     print(f"vehicle: {mode} session {how}, {summary['sim_time_s']:.1f} s of "
@@ -341,7 +295,7 @@ def _connect(vp: VehicleProcess, stop: StopRequest) -> None:
         # allows, its start-up objects out of the cyclic collector's sight (no multi-ms pause
         # in front of a deadline), the spin that suits the scheduler it got
         # (protocol/realtime_policy.py; the camera process lowers itself).
-        vp.apply_policy()
+        vp.policy.start(vp.sched, vp.clock)
         vp.clock.restart()  # session time 0 = now, not when the tasks were tabled
         # In the log at once: what a post-mortem (or a test that kills the process) needs to
         # put host times on the session clock.

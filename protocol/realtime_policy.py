@@ -249,3 +249,77 @@ def context_switches() -> dict[str, int]:
 
     r = resource.getrusage(resource.RUSAGE_SELF)
     return {"voluntary": int(r.ru_nvcsw), "involuntary": int(r.ru_nivcsw)}
+
+
+class TimedProcess:
+    """A timed process's real-time policy for one session, start to report — what each
+    process of a realtime session does with `[realtime]` (the vehicle process today; the
+    plant, MCU1 and MCU2 processes of the per-computer topology):
+
+        tp = TimedProcess("mcu1", cfg.realtime, log_name="mcu1")
+        tp.start(sched, clock)          # after start-up, before the timed loop
+        ...                             # the session
+        timing["per_computer"] = per_computer_timing(sched, tasks, tp.process_block())
+        samples.update(tp.samples(clock.epoch_monotonic_us))
+
+    `start` applies the policy (each refusal printed as ``<log_name>: WARNING: …`` on
+    stderr), sets the clock's spin, hooks the GC safe point into the scheduler (`gc =
+    "manual"`) and starts counting context switches and GC passes."""
+
+    def __init__(self, role: str, params: RealtimeParams, log_name: str = "") -> None:
+        if role not in TIMED_ROLES:
+            raise ValueError(f"role must be one of {TIMED_ROLES}, not {role!r}")
+        self.role = role
+        self.params = params
+        self.log_name = log_name or role
+        self.policy: AppliedPolicy | None = None
+        self.gc_monitor: GcMonitor | None = None
+        self._csw0: dict[str, int] = {}
+        self._sched: Any = None
+
+    def start(self, sched: Any, clock: Any, **hooks: Any) -> AppliedPolicy:
+        """Apply the policy to this process and hook it into `sched` and `clock` (a
+        WallClock: its `spin_us`); `hooks`: `apply_realtime_policy`'s stand-ins (tests)."""
+        import sys
+
+        got = self.policy = apply_realtime_policy(self.role, self.params, **hooks)
+        for w in got.warnings:
+            print(f"{self.log_name}: WARNING: {w}", file=sys.stderr, flush=True)
+        clock.spin_us = got.spin_us
+        if self.params.gc == "manual":
+            sched.safe_point = collect_at_safe_point
+        self._sched = sched
+        self.gc_monitor = GcMonitor()
+        self._csw0 = context_switches()
+        print(f"{self.log_name}: realtime policy {got.scheduler}"
+              f"{f' priority {got.priority}' if got.fifo else ''}, cpus {got.cpus or 'any'}, "
+              f"gc {got.gc}, spin {got.spin_us} µs", file=sys.stderr, flush=True)
+        return got
+
+    def process_block(self) -> dict[str, Any] | None:
+        """timing.json's `per_computer.*.process`: the policy got, the context switches and
+        GC passes since `start` (None before it: e.g. a lockstep session)."""
+        if self.policy is None:
+            return None
+        out = self.policy.as_dict()
+        csw = context_switches()
+        out["context_switches"] = {k: csw[k] - self._csw0[k] for k in csw}
+        out["gc_passes"] = self.gc_monitor.summary() if self.gc_monitor else None
+        return out
+
+    def samples(self, epoch_monotonic_us: int) -> dict[str, Any]:
+        """timing_samples.npz `gc_passes_us` (each GC pass: start, end session µs,
+        generation) and `events_us` (each one-shot event — a wire's delivery — planned,
+        start, end): with `releases_us/<task>`, what held a late release up. Stops the GC
+        monitor."""
+        import numpy as np
+
+        if self.gc_monitor is None:
+            return {}
+        self.gc_monitor.close()
+        a = np.asarray(self.gc_monitor.passes, dtype=np.int64).reshape(-1, 3)
+        a[:, :2] -= epoch_monotonic_us
+        ev = self._sched.event_records
+        events = np.stack([np.frombuffer(x, dtype=np.int64)
+                           for x in (ev.planned, ev.start, ev.end)], axis=1)
+        return {"gc_passes_us": a, "events_us": events}

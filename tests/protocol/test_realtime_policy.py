@@ -17,6 +17,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from protocol.config import ConfigError
@@ -190,3 +191,39 @@ def test_sitl_run_and_the_station_exit_2_on_a_bad_realtime_value(tmp_path):
                         "--set", "realtime.gc=\"off\""],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "realtime.gc" in r.stderr
+
+
+def test_timed_process_start_to_report(capsys):
+    """What a timed process does with `[realtime]` (the vehicle process; C1's per-computer
+    processes): refusal logged, the spin set, the safe point hooked, every one-shot event and
+    GC pass reported for the release timelines."""
+    from protocol.clock import WallClock
+    from protocol.realtime_policy import TimedProcess
+    from protocol.scheduler import Scheduler
+
+    clock = WallClock(spin_us=777)
+    sched = Scheduler(clock)
+    tp = TimedProcess("mcu2", RealtimeParams(gc="manual"), log_name="mcu2")
+    assert tp.process_block() is None  # before start (e.g. lockstep)
+    got = tp.start(sched, clock, setscheduler=refuse)
+    err = capsys.readouterr().err
+    assert "mcu2: WARNING: mcu2: SCHED_FIFO priority 49 refused" in err
+    assert "mcu2: realtime policy normal" in err
+    assert clock.spin_us == 1000 == got.spin_us and sched.safe_point is collect_at_safe_point
+    ran = []
+    t0 = clock.now_us()
+    for k in range(1, 4):
+        sched.at(t0 + 2000 * k, ran.append, k)
+    sched.run_until(t0 + 8000)
+    gc.collect(0)
+    block = tp.process_block()
+    assert block["role"] == "mcu2" and block["scheduler"] == "normal"
+    assert block["context_switches"]["voluntary"] >= 1  # it slept in the kernel
+    samples = tp.samples(clock.epoch_monotonic_us)
+    assert ran == [1, 2, 3] and samples["events_us"].shape == (3, 3)
+    planned, start, end = samples["events_us"].T
+    assert (planned == t0 + 2000 * (1 + np.arange(3))).all() and (start >= planned).all()
+    assert (end >= start).all()
+    assert samples["gc_passes_us"].shape[0] >= 1 and samples["gc_passes_us"].shape[1] == 3
+    with pytest.raises(ValueError, match="role must be one of"):
+        TimedProcess("render", RealtimeParams())
