@@ -90,19 +90,21 @@ def policies(timing: dict) -> list[str]:
     seen = {}
     for comp, block in timing.get("per_computer", {}).items():
         p = block.get("process")
-        if p:
+        if isinstance(p, dict) and "scheduler" not in p:  # {"role", "policy": {…}} blocks
+            p = p.get("policy")
+        if isinstance(p, dict) and "scheduler" in p:
             key = (p["role"], p["pid"])
             seen.setdefault(key, (p, []))[1].append(comp)
     lines = []
     for (role, _), (p, comps) in seen.items():
         what = f"SCHED_FIFO {p['priority']}" if p["scheduler"] == "fifo" else "normal"
-        csw = p.get("context_switches", {})
+        csw = p.get("context_switches") or {}
         gcp = p.get("gc_passes") or {}
-        lines.append(f"{role} ({', '.join(comps)}): {what}, cpus {p['cpus'] or 'any'}, gc "
-                     f"{p['gc']}, spin {p['spin_us']} µs; involuntary context switches "
+        lines.append(f"{role} ({', '.join(comps)}): {what}, cpus {p.get('cpus') or 'any'}, gc"
+                     f" {p.get('gc')}, spin {p.get('spin_us')} µs; involuntary context switches "
                      f"{csw.get('involuntary')}, GC passes {gcp.get('passes')} (max "
                      f"{gcp.get('max_us')} µs)"
-                     + "".join(f"\n      WARNING {w}" for w in p["warnings"]))
+                     + "".join(f"\n      WARNING {w}" for w in p.get("warnings", [])))
     return lines or ["(no per_computer block: a checkout before the real-time policy)"]
 
 

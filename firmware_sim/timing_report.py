@@ -231,10 +231,13 @@ def octorotor_timing_blocks(vehicle: Any, tasks: dict[str, Any]) -> dict[str, An
 
 def build_timing(mode: str, cfg: VehicleConfig, vehicle: Any,
                  sched: Scheduler, process: dict[str, Any] | None = None,
-                 topology: str = "vehicle_process") -> dict[str, Any]:
+                 topology: str | None = None) -> dict[str, Any]:
     """The whole timing.json for a session (vehicle side: it owns the clock); the vehicle
     adds its end-to-end path and its computers' clocks (`timing_blocks`). `process`: the
-    real-time policy this process got (`VehicleProcess.process_block`), for `per_computer`."""
+    real-time policy this process got (`TimedProcess.process_block`), for `per_computer`;
+    `topology`: by default `session.topology` where the configuration has it."""
+    if topology is None:
+        topology = getattr(cfg.session, "topology", "vehicle_process")
     tasks = task_timing(sched, vehicle.triggered_period_us())
     return {
         "schema": SCHEMA,
@@ -280,6 +283,12 @@ def per_computer_timing(sched: Scheduler, tasks: dict[str, Any],
     return out
 
 
+def _process_role(part: dict[str, Any]) -> str | None:
+    """The role of the process that wrote a timing part (its `process` block), if it says."""
+    proc = part.get("process")
+    return proc.get("role") if isinstance(proc, dict) else None
+
+
 class TimingMergeError(ValueError):
     """Per-process timing dicts that cannot be one session's (names what disagrees)."""
 
@@ -322,13 +331,14 @@ def merge_timing(parts: list[dict[str, Any]], topology: str = "per_computer") ->
                 merged[name] = entries[0][1]
                 continue
             for i, v in entries:
-                where = v.get("computer") if isinstance(v, dict) and "computer" in v else \
-                    f"process{i}"
+                where = (v.get("computer") if isinstance(v, dict) else None) \
+                    or _process_role(parts[i]) or f"process{i}"
                 merged[f"{name}@{where}"] = v
         out[key] = merged
     out["computers"] = {k: v for p in parts for k, v in p.get("computers", {}).items()}
     for p in parts:
         for k, v in p.items():
-            out.setdefault(k, v)
+            if k != "process":  # one process's own block: kept in its per_computer blocks
+                out.setdefault(k, v)
     out["per_computer"] = per
     return out

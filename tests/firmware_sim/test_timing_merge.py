@@ -60,9 +60,9 @@ def process_part(role: str, computers: dict[str, dict], tasks: dict, sim_time_s:
                  mode: str = "realtime") -> dict:
     """A timing dict as one process of a per-computer session writes it."""
     proc = {"role": role, "pid": hash(role) % 10000, "scheduler": "fifo", "warnings": []}
-    return {"schema": 1, "mode": mode, "clock": "wall", "sim_time_s": sim_time_s,
+    return {"schema": 1, "process": proc, "mode": mode, "clock": "wall", "sim_time_s": sim_time_s,
             "tasks": tasks,
-            "links": {f"{role}_link": {"messages": 1}},
+            "links": {f"{role}_link": {"messages": 1}, "can": {"messages": 2}},
             "per_computer": {c: {"process": proc, "clock": {"offset_us": 0, "drift_ppm": d},
                                  "tasks": {n: {"releases": 1} for n in ts}}
                              for c, (d, ts) in computers.items()},
@@ -94,7 +94,9 @@ def test_merge_keeps_every_computer_from_the_process_that_ran_it():
     # a task name two processes both have is kept for each, named by its computer
     assert {"log_flush@simulator", "log_flush@mcu2", "attitude_loop", "physics"} <= \
         set(m["tasks"]) and "log_flush" not in m["tasks"]
-    assert set(m["links"]) == {"plant_link", "mcu1_link", "mcu2_link"}
+    assert set(m["links"]) == {"plant_link", "mcu1_link", "mcu2_link", "can@plant",
+                               "can@mcu1", "can@mcu2"}  # a link both ends report: by role
+    assert "process" not in m  # each process's own block stays in its computers' blocks
     assert m["computers"]["mcu2"]["configured_drift_ppm"] == -20.0
     # the order of the parts does not matter for the per-computer view
     assert merge_timing(copy.deepcopy(parts[::-1]))["per_computer"] == m["per_computer"]
