@@ -24,8 +24,9 @@ scheduler collects the youngest generation only when the next deadline is far
 (`collect_at_safe_point`). `GcMonitor` records every pass (for the release timelines).
 
 Where the host refuses (not root, no CAP_SYS_NICE, a container's seccomp, a CPU not in the
-process's set), the process goes on as a normal one and `apply_realtime_policy` returns a
-warning saying what was refused; the caller logs it and records it in timing.json.
+process's set) or has a single CPU for the session, it goes on as a normal one and
+`apply_realtime_policy` returns a warning saying what was refused; the caller logs it and
+records it in timing.json.
 """
 
 from __future__ import annotations
@@ -138,14 +139,18 @@ def role_priority(role: str, params: RealtimeParams) -> int:
 def apply_realtime_policy(role: str, params: RealtimeParams, *,
                           setscheduler: Callable[..., None] | None = None,
                           setaffinity: Callable[..., None] | None = None,
-                          nice: Callable[[int], int] | None = None) -> AppliedPolicy:
+                          nice: Callable[[int], int] | None = None,
+                          cpus_available: Callable[[], int] | None = None) -> AppliedPolicy:
     """Apply `params` to the calling process as `role` (one of `ROLES`); never raises for a
     refusal — the process then goes on as a normal one and the refusal is in `warnings`.
 
     Call it once per process, after start-up (its children are started: the policy resets
     on fork anyway) and before the timed loop. The GC part (`gc.freeze`, for "manual" also
     `gc.disable`) applies to timed roles only. The `setscheduler`, `setaffinity`, `nice`
-    hooks stand in for `os.sched_setscheduler`, `os.sched_setaffinity`, `os.nice` (tests).
+    hooks stand in for `os.sched_setscheduler`, `os.sched_setaffinity`, `os.nice`, and
+    `cpus_available` for the number of CPUs the process may run on before pinning (tests).
+    With one CPU the process stays normal (a warning): a FIFO process there would hold the only core
+    whenever it runs or spins, ahead of the render and the station it exchanges data with.
     """
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, not {role!r}")
@@ -164,6 +169,11 @@ def apply_realtime_policy(role: str, params: RealtimeParams, *,
                                 "it runs at the niceness it had")
         out.spin_us = params.spin_for(False)
         return out
+    if cpus_available is None:
+        def cpus_available() -> int:
+            return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+                else (os.cpu_count() or 1)
+    n_cpus = cpus_available()  # before pinning: the CPUs the session's processes share
     if params.cpus:
         try:
             if setaffinity is None:
@@ -173,7 +183,11 @@ def apply_realtime_policy(role: str, params: RealtimeParams, *,
         except OSError as e:
             out.warnings.append(f"{role}: pinning to CPUs {list(params.cpus)} refused "
                                 f"({getattr(e, 'strerror', None) or e}); not pinned")
-    if params.scheduler == "fifo":
+    if params.scheduler == "fifo" and n_cpus < 2:
+        out.warnings.append(f"{role}: SCHED_FIFO not asked for: this process may run on "
+                            f"{n_cpus} CPU only (a FIFO process would hold it ahead of the "
+                            "render and the station); running as a normal process")
+    elif params.scheduler == "fifo":
         prio = role_priority(role, params)
         try:
             if setscheduler is None:

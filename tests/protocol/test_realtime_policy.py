@@ -56,7 +56,8 @@ def _restore_gc():
 def test_timed_roles_ask_for_fifo_with_reset_on_fork_at_their_priority():
     for role, prio in (("vehicle", 50), ("mcu1", 50), ("mcu2", 49), ("plant", 50)):
         rec = Recorder()
-        got = apply_realtime_policy(role, RealtimeParams(gc="default"), setscheduler=rec)
+        got = apply_realtime_policy(role, RealtimeParams(gc="default"), setscheduler=rec,
+                                    cpus_available=lambda: 2)
         (pid, policy, param), = rec.calls
         assert pid == 0 and param.sched_priority == prio
         assert policy == os.SCHED_FIFO | os.SCHED_RESET_ON_FORK  # children start normal
@@ -65,20 +66,35 @@ def test_timed_roles_ask_for_fifo_with_reset_on_fork_at_their_priority():
 
 
 def test_a_refused_sched_setscheduler_is_a_warning_and_a_normal_process():
-    got = apply_realtime_policy("mcu1", RealtimeParams(gc="default"), setscheduler=refuse)
+    got = apply_realtime_policy("mcu1", RealtimeParams(gc="default"), setscheduler=refuse,
+                                cpus_available=lambda: 2)
     assert got.scheduler == "normal" and got.priority == 0
     assert len(got.warnings) == 1 and "SCHED_FIFO priority 50 refused" in got.warnings[0]
     assert "Operation not permitted" in got.warnings[0]
     assert got.spin_us == 1000  # a normal process keeps the long spin
 
 
+def test_one_cpu_stays_normal_with_a_warning():
+    rec = Recorder()
+    got = apply_realtime_policy("vehicle", RealtimeParams(gc="default"), setscheduler=rec,
+                                cpus_available=lambda: 1)
+    assert rec.calls == [] and got.scheduler == "normal" and got.spin_us == 1000
+    assert len(got.warnings) == 1 and "may run on 1 CPU only" in got.warnings[0]
+    # a one-CPU host, pinned or not: not FIFO (pinned to one of two CPUs it is: above)
+    got = apply_realtime_policy("vehicle", RealtimeParams(cpus=(0,), gc="default"),
+                                setscheduler=rec, setaffinity=Recorder(),
+                                cpus_available=lambda: 1)
+    assert got.cpus == [0] and got.scheduler == "normal" and rec.calls == []
+
+
 def test_pinning_and_its_refusal():
     rec = Recorder()
     got = apply_realtime_policy("vehicle", RealtimeParams(cpus=(1,), gc="default"),
-                                setscheduler=Recorder(), setaffinity=rec)
+                                setscheduler=Recorder(), setaffinity=rec,
+                                cpus_available=lambda: 2)
     assert rec.calls == [(0, {1})] and got.cpus == [1] and not got.warnings
     got = apply_realtime_policy("vehicle", RealtimeParams(cpus=(7,), gc="default"),
-                                setscheduler=Recorder(),
+                                setscheduler=Recorder(), cpus_available=lambda: 2,
                                 setaffinity=lambda *a: (_ for _ in ()).throw(
                                     OSError(errno.EINVAL, "Invalid argument")))
     assert got.cpus == [] and got.scheduler == "fifo"
@@ -205,7 +221,7 @@ def test_timed_process_start_to_report(capsys):
     sched = Scheduler(clock)
     tp = TimedProcess("mcu2", RealtimeParams(gc="manual"), log_name="mcu2")
     assert tp.process_block() is None  # before start (e.g. lockstep)
-    got = tp.start(sched, clock, setscheduler=refuse)
+    got = tp.start(sched, clock, setscheduler=refuse, cpus_available=lambda: 2)
     err = capsys.readouterr().err
     assert "mcu2: WARNING: mcu2: SCHED_FIFO priority 49 refused" in err
     assert "mcu2: realtime policy normal" in err
