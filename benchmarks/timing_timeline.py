@@ -37,6 +37,8 @@ def load(d: Path) -> tuple[dict[str, np.ndarray], np.ndarray]:
     rel = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("releases_us/")}
     if "events_us" in z.files:  # one-shot events: the wires' deliveries
         rel["deliveries"] = z["events_us"]
+    if "long_waits_us" in z.files:  # coarse waits whose input handling came back late
+        rel["input_handling"] = z["long_waits_us"]
     gcp = z["gc_passes_us"] if "gc_passes_us" in z.files else np.zeros((0, 3), np.int64)
     return rel, gcp
 
@@ -93,7 +95,7 @@ def plot(dirs: list[Path], labels: list[str], path: Path, threshold_us: int) -> 
     import matplotlib.pyplot as plt
 
     order = ("physics", "imu", "attitude_loop", "camera", "lateral_loop", "telemetry",
-             "deliveries")
+             "deliveries", "input_handling")
     color = {n: f"C{i}" for i, n in enumerate(order)}
     fig, axes = plt.subplots(2, len(dirs), figsize=(6.5 * len(dirs), 7.5), squeeze=False)
     for col, (d, label) in enumerate(zip(dirs, labels, strict=True)):
@@ -122,7 +124,7 @@ def plot(dirs: list[Path], labels: list[str], path: Path, threshold_us: int) -> 
             for planned, start, end in r[m]:
                 ax.barh(y, max(end - start, 15), left=start - p0, height=0.6,
                         color=color[task])
-                if task not in ("physics", "deliveries"):
+                if task not in ("physics", "deliveries", "input_handling"):
                     ax.plot([(planned - p0)], [y], "k|", ms=12)
         if len(gcp):
             m = (gcp[:, 1] >= w0) & (gcp[:, 0] <= w1)

@@ -323,9 +323,10 @@ class TimedProcess:
 
     def samples(self, epoch_monotonic_us: int) -> dict[str, Any]:
         """timing_samples.npz `gc_passes_us` (each GC pass: start, end session µs,
-        generation) and `events_us` (each one-shot event — a wire's delivery — planned,
-        start, end): with `releases_us/<task>`, what held a late release up. Stops the GC
-        monitor."""
+        generation), `events_us` (each one-shot event — a wire's delivery — planned, start,
+        end) and `long_waits_us` (each coarse wait whose input handling came back more than
+        `Scheduler.LONG_WAIT_US` late: planned end, start, return): with
+        `releases_us/<task>`, what held a late release up. Stops the GC monitor."""
         import numpy as np
 
         if self.gc_monitor is None:
@@ -333,7 +334,9 @@ class TimedProcess:
         self.gc_monitor.close()
         a = np.asarray(self.gc_monitor.passes, dtype=np.int64).reshape(-1, 3)
         a[:, :2] -= epoch_monotonic_us
-        ev = self._sched.event_records
-        events = np.stack([np.frombuffer(x, dtype=np.int64)
-                           for x in (ev.planned, ev.start, ev.end)], axis=1)
-        return {"gc_passes_us": a, "events_us": events}
+        def rows(rec: Any) -> Any:
+            return np.stack([np.frombuffer(x, dtype=np.int64)
+                             for x in (rec.planned, rec.start, rec.end)], axis=1)
+
+        return {"gc_passes_us": a, "events_us": rows(self._sched.event_records),
+                "long_waits_us": rows(self._sched.long_waits)}

@@ -228,6 +228,9 @@ class Scheduler:
         self.safe_point: Callable[[int], Any] | None = None
         # On a wall clock: every one-shot event's (deadline, start, end, CPU ns), like a task's.
         self.event_records = ReleaseRecords()
+        # On a wall clock: each coarse wait in io_wait that came back more than LONG_WAIT_US
+        # after its timeout (its planned end, start, return; see _wait_wall).
+        self.long_waits = ReleaseRecords()
 
     # -- building the table ----------------------------------------------------------------
     def add(self, spec: TaskSpec) -> Task:
@@ -434,6 +437,9 @@ class Scheduler:
     #: Longest single coarse wait (µs): on-demand tasks catch up to the present between
     #: waits, so the backlog left to run just before a deadline stays a step or two.
     MAX_COARSE_WAIT_US = 2000
+    #: A coarse wait in `io_wait` that returns this much (µs) after its timeout is recorded
+    #: in `long_waits` (the release timelines' "input handling").
+    LONG_WAIT_US = 100
 
     def _wait_wall(self, t_us: int, lazy: list[list[Any]], prio: int) -> bool:
         """Wait towards session time `t_us` (an event of priority `prio`): True once it is
@@ -461,6 +467,11 @@ class Scheduler:
             if self.io_wait is not None:
                 self._io_polled_us = now
                 self.io_wait(timeout)
+                back = clock.now_us()
+                if back - now > timeout * 1e6 + self.LONG_WAIT_US:
+                    # Came back later than asked: input handling that ran long, or a
+                    # handler that blocked — what a late release then waited for.
+                    self.long_waits.add(now + int(timeout * 1e6), now, back, 0)
             else:
                 time.sleep(timeout)
             return False
