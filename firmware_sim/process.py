@@ -23,7 +23,6 @@ the channel, which have their own airtime and buffer (`VehicleSim.radio_receive`
 
 from __future__ import annotations
 
-import gc
 import select
 import socket
 import sys
@@ -39,6 +38,7 @@ from firmware_sim.vehicle_sim import build_vehicle
 from protocol.clock import SimClock, WallClock, s_to_us
 from protocol.frame_port import FramePort
 from protocol.modem_sender import WakeTimer
+from protocol.realtime_policy import TimedProcess
 from protocol.scheduler import PRIO_LOG, Scheduler
 from protocol.shutdown import StopRequest
 from protocol.transports import open_transport
@@ -91,6 +91,9 @@ class VehicleProcess:
             # socket between deadlines (Scheduler.io_wait) instead of a polling task.
             self.sched.io_wait = self._wait_radio
         self.camera: RenderProcess | None = None
+        # Realtime: MCU1 and MCU2 share this process — the "vehicle" role of `[realtime]`
+        # (started in `_connect`; what it got goes into timing.json).
+        self.policy = TimedProcess("vehicle", cfg.realtime, log_name="vehicle")
         self.radio_peer = _host_port(radio_peer) if radio_peer else None
         # Lockstep: the station's modem sender wants the time again at this session µs.
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
@@ -166,7 +169,7 @@ class VehicleProcess:
                                     None if renderer else self.vehicle.rig.options,
                                     self.cfg.session.seed, self.clock,
                                     listener=self.listener,  # a restarted station reconnects
-                                    renderer=renderer)
+                                    renderer=renderer, realtime=self.cfg.realtime)
         self.vehicle.exposure_sink = self.camera
 
     def _frame(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
@@ -262,7 +265,9 @@ def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: st
         # Where session time 0 sits on the host's monotonic clock: lets the supervisor check
         # the offset the ground station measures by TIMESYNC against the true one.
         summary["wall_clock_epoch_monotonic_us"] = vp.clock.epoch_monotonic_us
-    write_timing(out, mode, cfg, vp.vehicle, vp.sched)
+    write_timing(out, mode, cfg, vp.vehicle, vp.sched, process=vp.policy.process_block(),
+                 extra_samples=vp.policy.samples(vp.clock.epoch_monotonic_us)
+                 if isinstance(vp.clock, WallClock) else None)
     write_summary(out, summary)
     how = f"interrupted ({stop.reason})" if stop.requested else "done"
     print(f"vehicle: {mode} session {how}, {summary['sim_time_s']:.1f} s of "
@@ -286,11 +291,11 @@ def _connect(vp: VehicleProcess, stop: StopRequest) -> None:
         # lockstep (`SYNC_PERIOD_US`) and the END.
         vp.accept_ground_station(stop=stop)
     if isinstance(vp.clock, WallClock):
-        # Everything built so far lives for the whole session: out of the cyclic garbage
-        # collector's sight, so that its passes stay short (no multi-ms pause in front of a
-        # deadline).
-        gc.collect()
-        gc.freeze()
+        # The vehicle process runs MCU1's and MCU2's programs: SCHED_FIFO where the host
+        # allows, its start-up objects out of the cyclic collector's sight (no multi-ms pause
+        # in front of a deadline), the spin that suits the scheduler it got
+        # (protocol/realtime_policy.py; the camera process lowers itself).
+        vp.policy.start(vp.sched, vp.clock)
         vp.clock.restart()  # session time 0 = now, not when the tasks were tabled
         # In the log at once: what a post-mortem (or a test that kills the process) needs to
         # put host times on the session clock.

@@ -222,6 +222,15 @@ class Scheduler:
         # instead of by a polling task, and waiting costs no CPU (see _run_until_wall).
         self.io_wait: Callable[[float], None] | None = None
         self._io_polled_us = 0
+        # On a wall clock: safe_point(slack_us) runs before each coarse wait with the time left
+        # to the next event (e.g. a collection of the youngest GC generation when there is
+        # room for it: protocol.realtime_policy.collect_at_safe_point).
+        self.safe_point: Callable[[int], Any] | None = None
+        # On a wall clock: every one-shot event's (deadline, start, end, CPU ns), like a task's.
+        self.event_records = ReleaseRecords()
+        # On a wall clock: each coarse wait in io_wait that came back more than LONG_WAIT_US
+        # after its timeout (its planned end, start, return; see _wait_wall).
+        self.long_waits = ReleaseRecords()
 
     # -- building the table ----------------------------------------------------------------
     def add(self, spec: TaskSpec) -> Task:
@@ -428,6 +437,9 @@ class Scheduler:
     #: Longest single coarse wait (µs): on-demand tasks catch up to the present between
     #: waits, so the backlog left to run just before a deadline stays a step or two.
     MAX_COARSE_WAIT_US = 2000
+    #: A coarse wait in `io_wait` that returns this much (µs) after its timeout is recorded
+    #: in `long_waits` (the release timelines' "input handling").
+    LONG_WAIT_US = 100
 
     def _wait_wall(self, t_us: int, lazy: list[list[Any]], prio: int) -> bool:
         """Wait towards session time `t_us` (an event of priority `prio`): True once it is
@@ -449,10 +461,17 @@ class Scheduler:
                 gap = t_us - now
                 if gap <= spin:
                     return False
+            if self.safe_point is not None and self.safe_point(gap):
+                return False  # it took time: look at the clock and the queue again
             timeout = min(gap - spin, self.MAX_COARSE_WAIT_US) / 1e6
             if self.io_wait is not None:
                 self._io_polled_us = now
                 self.io_wait(timeout)
+                back = clock.now_us()
+                if back - now > timeout * 1e6 + self.LONG_WAIT_US:
+                    # Came back later than asked: input handling that ran long, or a
+                    # handler that blocked — what a late release then waited for.
+                    self.long_waits.add(now + int(timeout * 1e6), now, back, 0)
             else:
                 time.sleep(timeout)
             return False
@@ -472,9 +491,15 @@ class Scheduler:
             entry[0] = nxt
 
     def _execute_wall(self, t: int, prio: int, item: Any, payload: Any) -> None:
-        """One queued event on a wall clock (a release is booked by `_release`)."""
+        """One queued event on a wall clock (a release is booked by `_release`; a one-shot
+        event — a wire's delivery — in `event_records`, so that the release timelines show
+        what held a late release up)."""
         if not isinstance(item, Task):
+            clock = self.clock
+            start = clock.now_us()
+            c0 = time.perf_counter_ns()
             item(*payload)
+            self.event_records.add(t, start, clock.now_us(), time.perf_counter_ns() - c0)
             return
         nxt = self._release(item, t, self.clock.now_us(), payload)
         if nxt is not None:
