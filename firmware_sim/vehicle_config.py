@@ -54,6 +54,9 @@ POSITION_SOURCES = ("stereo", "ideal", "down_camera", "pad_camera")
 ALTITUDE_MODES = ("vision", "manual")
 
 
+TOPOLOGIES = ("vehicle_process", "per_computer")
+
+
 @dataclass(frozen=True)
 class SessionParams:
     """What to run: length, seed, integration and logging rates, where positions come from."""
@@ -69,8 +72,14 @@ class SessionParams:
     position_source: str = "stereo"
     settle_window_s: float = 10.0
     settle_tolerance_m: float = 0.05
+    # "vehicle_process": the vehicle's computers share one process (every mode);
+    # "per_computer": the plant, MCU1, MCU2 and the ground station as four processes on real
+    # wires (lockstep; issue 18, tools/per_computer.py).
+    topology: str = "vehicle_process"
 
     def __post_init__(self) -> None:
+        if self.topology not in TOPOLOGIES:
+            raise ValueError(f"topology must be one of {TOPOLOGIES}, not {self.topology!r}")
         if self.duration_s <= 0:
             raise ValueError("duration_s must be > 0")
         if self.seed < 0:

@@ -1,0 +1,262 @@
+"""MCU1's and MCU2's processes: each program on its own clock view, on real wires.
+
+- MCU1: the IMU line is a serial port (the plant's pty slave path, or any pyserial URL / a
+  real device); CAN through python-can (`protocol.transports.can_bus`); its pulse widths to
+  the plant as `PwmOutput` records; its status to MCU2's radio (`mcu1_status`).
+- MCU2: CAN; its pulse widths; the modem on UDP to the ground station, as the two-process
+  vehicle's radio (`firmware_sim.process`): in lockstep its radio reads exactly the uplink
+  datagrams the station's DONE announced (passed on by the plant), each into the modem model
+  at the start its sender gave.
+
+The CAN bus is one medium: both links share a `Channel` (its busy time). Each MCU keeps the
+whole bus model — its own link and a replica of the other's — and advances the replica with
+the other node's announced transmissions before its own events; the lockstep keys give both
+the same order as in-process, and the replica's delivery times are checked against the
+sender's.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+
+from firmware_sim.computers.mcu1_status import Mcu1Mirror, Mcu1Snapshot
+from firmware_sim.computers.node import (
+    WIRE_TIMEOUT_S,
+    AnnouncingLink,
+    ComputerNode,
+    LockstepWireError,
+    WireScheduler,
+    read_exactly,
+    wire_figures,
+)
+from firmware_sim.vehicle_config import VehicleConfig
+from protocol.frame_port import FramePort
+from protocol.pwm_record import PwmOutput
+from protocol.scheduler import PRIO_DELIVERY
+from protocol.transports.can_bus import open_can, send_frame
+from protocol.transports.record_socket import RecordSocket
+from protocol.wire import CanWire
+
+
+class McuNode(ComputerNode):
+    """What both MCUs do: CAN (own link, replica of the other's), PWM records."""
+
+    node = 0
+    tx_wire = "can12"
+    rx_wire = "can21"
+    pwm_wire = "pwm1"
+
+    def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str,
+                 pwm: str, **octo_kw: Any) -> None:
+        super().__init__(cfg, out, control, **octo_kw)
+        self.can_tx, self.can_rx = open_can(can_conn, self.node)
+        mine, other = self.can_wires()
+        mine.link = AnnouncingLink(mine.link, self.outbox_list(self.tx_wire))  # type: ignore
+        mine.scheduler = WireScheduler(self.sched, self._can_out)  # type: ignore[assignment]
+        self.replica = other
+        self.pwm_out = RecordSocket(pwm, listen=False)
+        self.program().set_pwm = self._set_pwm
+        self.can_latency_us: list[int] = []  # as received: delivery − send, per frame
+
+    def can_wires(self) -> tuple[CanWire, CanWire]:
+        raise NotImplementedError
+
+    def program(self) -> Any:
+        raise NotImplementedError
+
+    def on_can(self, t_us: int, msg: can.Message) -> None:
+        raise NotImplementedError
+
+    def outbox_list(self, wire: str) -> list:
+        """The announcements of `wire` (the same list across grants: taken and replaced)."""
+        return _Outbox(self, wire)  # type: ignore[return-value]
+
+    def _can_out(self, t_us: int, frame: can.Message) -> None:
+        send_frame(self.can_tx, frame)
+
+    def _set_pwm(self, motor: int, pulse_us: int) -> None:
+        t, prio, _ = self.runner.current
+        self.octo.plant.set_pwm(motor, pulse_us)  # the local view (MCU2's telemetry reads it)
+        self.pwm_out.send(PwmOutput(t, prio, motor, pulse_us).encode())
+        self.announce(self.pwm_wire, [t, prio], (t, prio, 2))
+
+    def absorb(self, inbox: dict[str, list]) -> None:
+        for t_send, nbytes, times in inbox.get(self.rx_wire, ()):
+            mine = self.replica.link.send(t_send, nbytes)
+            if mine != times:
+                raise LockstepWireError(f"CAN replica: a frame sent at {t_send} µs is "
+                                        f"delivered at {mine} here, {times} at its sender")
+            for t in times:
+                msg = self.can_rx.recv(timeout=WIRE_TIMEOUT_S)
+                if msg is None:
+                    raise LockstepWireError(f"CAN: an announced frame (sent {t_send} µs) "
+                                            "did not arrive")
+                self.can_latency_us.append(t - t_send)
+                self.sched.at(t, self._can_in, msg, priority=PRIO_DELIVERY)
+
+    def _can_in(self, msg: can.Message) -> None:
+        self.on_can(self.clock.now_us(), msg)
+
+    def wind_down(self) -> None:
+        super().wind_down()
+        self.pwm_out.close()
+        for bus in {id(self.can_tx): self.can_tx, id(self.can_rx): self.can_rx}.values():
+            bus.shutdown()
+
+    def report(self) -> dict[str, Any]:
+        mine, _ = self.can_wires()
+        return {"wires": {self.tx_wire: wire_figures(mine.link.link)},  # type: ignore
+                "received": {self.rx_wire: {"frames": len(self.can_latency_us),
+                                            "latency_us": self.can_latency_us}}}
+
+
+class _Outbox:
+    """A list-like that appends to the node's current announcements of one wire."""
+
+    def __init__(self, node: ComputerNode, wire: str) -> None:
+        self.node = node
+        self.wire = wire
+
+    def append(self, item: Any) -> None:
+        t = item[2][0] if item[2] else None
+        self.node.announce(self.wire, item, (t, -1, -1) if t is not None else None)
+
+
+class Mcu1Node(McuNode):
+    role = "mcu1"
+
+    def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str, pwm: str,
+                 imu: str, status: str) -> None:
+        super().__init__(cfg, out, control, can_conn, pwm)
+        import serial
+
+        self.imu_port = serial.serial_for_url(imu, timeout=0.5)
+        self.status_out = RecordSocket(status, listen=False)
+        self.imu_latency_us: list[int] = []
+        self._events_sent = 0
+
+    def can_wires(self) -> tuple[CanWire, CanWire]:
+        return self.octo.can_1to2, self.octo.can_2to1
+
+    def program(self) -> Any:
+        return self.octo.mcu1
+
+    def own_parts(self) -> list[object]:
+        return [self.octo.mcu1_computer]
+
+    def on_can(self, t_us: int, msg: can.Message) -> None:
+        self.octo.mcu1_computer.on_can(t_us, msg)
+
+    def absorb(self, inbox: dict[str, list]) -> None:
+        for t_send, t, n in inbox.get("imu", ()):
+            data = read_exactly(self.imu_port.read, n, "IMU line")
+            self.imu_latency_us.append(t - t_send)
+            self.sched.at(t, self._imu_in, data, priority=PRIO_DELIVERY)
+        super().absorb(inbox)
+
+    def _imu_in(self, data: bytes) -> None:
+        self.octo.mcu1_computer.on_imu_bytes(self.clock.now_us(), data)
+
+    def after_grant(self, ran: bool) -> None:
+        """MCU1's status to MCU2's radio, whenever MCU1 ran."""
+        if not ran:
+            return
+        ev = self.octo.events.events
+        snap = Mcu1Snapshot.of(self.octo.mcu1, self.octo.plant.pwm, ev[self._events_sent:])
+        self._events_sent = len(ev)
+        self.status_out.send(snap.encode())
+        self.announce("status", 1, None)
+
+    def wind_down(self) -> None:
+        super().wind_down()
+        self.imu_port.close()
+        self.status_out.close()
+
+    def report(self) -> dict[str, Any]:
+        rep = super().report()
+        rep["received"]["imu"] = {"frames": len(self.imu_latency_us),
+                                  "latency_us": self.imu_latency_us}
+        return rep
+
+
+class Mcu2Node(McuNode):
+    role = "mcu2"
+    node = 1
+    tx_wire = "can21"
+    rx_wire = "can12"
+    pwm_wire = "pwm2"
+
+    def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str, pwm: str,
+                 status: str, radio: str, ground: str, radio_peer: str = "",
+                 signing_key: bytes | None = None) -> None:
+        super().__init__(cfg, out, control, can_conn, pwm, downlink_sink=self._downlink,
+                         signing_key=signing_key)
+        self.status_in = RecordSocket(status, listen=True)
+        self.mirror = Mcu1Mirror(self.octo.mcu1)
+        self.octo.telemetry.attitude = self.mirror.attitude_estimate
+        self.octo.health.mcu1 = self.mirror.status
+        self.port = FramePort.open(radio, ground)
+        if not self.port.is_datagram:
+            raise ValueError("--radio: lockstep needs a datagram (UDP) modem: it counts the "
+                             "station's datagrams per frame")
+        self.rx = self.port.rx
+        peer = radio_peer.rpartition(":")
+        self.radio_peer = (peer[0], int(peer[2])) if radio_peer else None
+
+    def can_wires(self) -> tuple[CanWire, CanWire]:
+        return self.octo.can_2to1, self.octo.can_1to2
+
+    def program(self) -> Any:
+        return self.octo.mcu2
+
+    def own_parts(self) -> list[object]:
+        return [self.octo.mcu2_computer]
+
+    def on_can(self, t_us: int, msg: can.Message) -> None:
+        self.octo.mcu2_computer.on_can(t_us, msg)
+
+    def _downlink(self, t_us: int, frame: bytes) -> None:
+        self.port.write(frame)
+
+    def _paired(self) -> bool:
+        if self.radio_peer is None:
+            return True
+        sender = getattr(self.rx, "last_sender", None)
+        return sender is not None and tuple(sender[:2]) == self.radio_peer
+
+    def absorb(self, inbox: dict[str, list]) -> None:
+        for _ in inbox.get("status", ()):
+            snap = Mcu1Snapshot.decode(self.status_in.recv(WIRE_TIMEOUT_S))
+            self.mirror.update(snap)
+            pwm = self.octo.plant.pwm
+            pwm[:4] = list(snap.pwm_us)
+            for ev in snap.events:  # MCU1's failsafe events: STATUSTEXT down this modem
+                self.octo.events.events.append(ev)
+                self.octo._event_downlink(ev)  # noqa: SLF001
+        super().absorb(inbox)
+        starts = inbox.get("uplink", ())
+        got = 0
+        deadline = time.monotonic() + WIRE_TIMEOUT_S
+        while got < len(starts):
+            d = self.rx.read_datagram()  # type: ignore[attr-defined]
+            if d is None:
+                if time.monotonic() > deadline:
+                    raise LockstepWireError(f"uplink: {got} of {len(starts)} announced "
+                                            "datagrams arrived")
+                select.select([self.rx], [], [], 0.5)
+                continue
+            if not self._paired():
+                self.octo.radio_receive(self.clock.now_us(), d, paired=False)
+                continue
+            self.octo.radio_receive(starts[got], d)
+            got += 1
+
+    def wind_down(self) -> None:
+        super().wind_down()
+        self.status_in.close()
+        self.port.close()
