@@ -27,6 +27,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -130,13 +131,18 @@ class PerComputerSession:
         return {n: p.pid for n, p in self.procs.items()}
 
     def _dead(self) -> str | None:
-        """Why the session must end: the first child that exited before its time."""
-        for n, p in self.procs.items():
-            code = p.poll()
-            if code is not None and (code != 0 or n != "groundstation"):
-                return (f"the {n} process exited with status {code} "
-                        f"(see {self.out / (n + '.log')})")
-        return None
+        """Why the session must end: the child that exited before its time — one ended by a
+        signal first (the others may have failed *because* it went: a plant whose station
+        vanished, say)."""
+        codes = {n: p.poll() for n, p in self.procs.items()}
+        early = [n for n, c in codes.items() if c is not None and c != 0]
+        early.sort(key=lambda n: codes[n] >= 0)  # type: ignore[operator]
+        if not early:
+            return None
+        n = early[0]
+        how = f"was killed by signal {-codes[n]}" if codes[n] < 0 \
+            else f"exited with status {codes[n]}"  # type: ignore[operator]
+        return f"the {n} process {how} (see {self.out / (n + '.log')})"
 
     def _accept_hello(self, deadline: float) -> None:
         """One child's control connection and its hello."""
@@ -214,6 +220,7 @@ class PerComputerSession:
                     msgs = self.readers[role].messages()
                 except (EOFError, OSError):
                     self._wait_exit(role)
+                    time.sleep(0.2)  # whoever it was that went, let its exit be seen
                     raise SessionFailed(self._dead() or f"the {role} process closed its "
                                         "control connection") from None
                 for m in msgs:
@@ -289,8 +296,12 @@ class PerComputerSession:
 
 
 def run_per_computer(out: Path, config: str | None, overrides: list[str], gcs: str = "",
-                     signing_key: str = "", timeout_s: float = 3600.0) -> dict[str, Any]:
-    """Run one per-computer lockstep session; the summary; SessionFailed naming the child."""
+                     signing_key: str = "", timeout_s: float = 3600.0,
+                     on_started: Callable[[dict[str, int]], None] | None = None
+                     ) -> dict[str, Any]:
+    """Run one per-computer lockstep session; the summary; SessionFailed naming the child.
+
+    `on_started(pids)`: called once every computer has said hello (name → pid)."""
     out.mkdir(parents=True, exist_ok=True)
     clear_session_dir(out)
     for role in ROLES:
@@ -298,6 +309,8 @@ def run_per_computer(out: Path, config: str | None, overrides: list[str], gcs: s
     s = PerComputerSession(out, config, overrides, gcs, signing_key, timeout_s)
     try:
         s.start()
+        if on_started is not None:
+            on_started(s.pids())
         s.step_all()
         s.finish()
     finally:

@@ -35,6 +35,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=["inprocess", "lockstep", "realtime"], default="inprocess",
                      help="one process on SimClock; vehicle + ground station on the vehicle's "
                           "SimClock; both on the wall clock")
+    run.add_argument("--topology", choices=["vehicle_process", "per_computer"],
+                     help="the vehicle's computers in one process, or the plant, MCU1, MCU2 "
+                          "and the ground station as four processes on real wires (lockstep; "
+                          "default: session.topology, \"vehicle_process\")")
     run.add_argument("--duration", type=float,
                      help="seconds of flight (default: session.duration_s; 30 in "
                           "configs/paper.toml)")
@@ -193,11 +197,38 @@ def _check_kind_flags(cfg: Any, args: argparse.Namespace) -> None:
                             "unsigned; not for vehicle.kind = \"landing\"")
 
 
+def _run_per_computer(args: argparse.Namespace, cfg: Any, overrides: list[str]) -> int:
+    """`session.topology = "per_computer"`: four processes in lockstep (tools/per_computer.py)."""
+    from tools.per_computer import check_per_computer, run_per_computer
+    from tools.two_process import SessionFailed
+
+    try:
+        check_per_computer(cfg, args.mode)
+    except ValueError as e:
+        raise ConfigError("session.topology", str(e)) from None
+    if args.truth or args.record_frames:
+        raise ArgumentError("--truth/--record-frames: not in a per_computer session yet")
+    try:
+        s = run_per_computer(Path(args.out), args.config, overrides, gcs=args.gcs,
+                             signing_key=args.signing_key or "")
+    except SessionFailed as e:
+        print(f"sitl: session failed: {e}", file=sys.stderr)
+        return 1
+    h = s.get("hover") or {}
+    print(f"session lockstep per_computer  seed {s['seed']}  {s['sim_time_s']:.1f} s "
+          f"simulated, {s['sync']['grants']} grants; hover rms_xy "
+          f"{(h.get('rms_xy_m') or 0) * 1000:.1f} mm; {args.out}/ (truth.csv, modem.tlog, "
+          "<computer>.log)")
+    return 0
+
+
 def _run(args: argparse.Namespace, stop: Any) -> int:
     from tools.config import load_config
     from tools.session_dir import clear_session_dir
 
     overrides = list(args.overrides)
+    if args.topology is not None:
+        overrides.append(f"session.topology={args.topology}")
     if args.duration is not None:
         overrides.append(f"session.duration_s={args.duration}")
     if args.seed is not None:
@@ -232,6 +263,8 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
     else:
         print("sitl: warning: MAVLink signing is OFF (--signing-key FILE to turn it on)",
               file=sys.stderr)
+    if cfg.session.topology == "per_computer":
+        return _run_per_computer(args, cfg, overrides)
     if args.mode == "inprocess":
         from tools.session import InProcessSession  # the whole vehicle: not for a supervisor
 

@@ -17,7 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.computers.node import WIRE_TIMEOUT_S, ComputerNode, WireScheduler, wire_figures
+from firmware_sim.computers.node import (
+    WIRE_TIMEOUT_S,
+    ComputerNode,
+    LockstepWireError,
+    WireScheduler,
+    wire_figures,
+)
 from firmware_sim.process import LockstepError
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol.modem_sender import WakeTimer
@@ -35,6 +41,7 @@ class PlantNode(ComputerNode):
         super().__init__(cfg, out, control, frame_sink=self._frame)
         # IMU → MCU1: the frames leave on a pty (MCU1 opens the slave path as its port).
         self.pty = create_pty()
+        self.imu_lookahead_us = self.octo.links["imu_serial"].config.serialisation_us(26)
         self.octo.imu.wire.scheduler = WireScheduler(self.sched, self._imu_bytes)
         self.pwm_in = [RecordSocket(c, listen=True) for c in pwm]
         self.listener = video_listener
@@ -49,7 +56,7 @@ class PlantNode(ComputerNode):
 
     def hello_info(self) -> dict[str, Any]:
         return {"imu_serial": self.pty.slave_path,
-                "imu_lookahead_us": self.octo.links["imu_serial"].config.serialisation_us(26)}
+                "imu_lookahead_us": self.imu_lookahead_us}
 
     def accept_station(self, timeout_s: float = 60.0) -> None:
         assert self.listener is not None
@@ -63,6 +70,11 @@ class PlantNode(ComputerNode):
     def _imu_bytes(self, t_us: int, data: bytes) -> None:
         """One IMU frame on the line, to be delivered at `t_us` (the link model's time,
         as `SerialWire.write` books it in-process)."""
+        now = self.clock.now_us()
+        if t_us - now < self.imu_lookahead_us:  # the horizon MCU1 was granted assumed this
+            raise LockstepWireError(f"IMU line: a frame sent at {now} µs delivered at {t_us} "
+                                    f"µs, sooner than its serialisation "
+                                    f"({self.imu_lookahead_us} µs, the lockstep lookahead)")
         self.pty.write(data)
         self.announce("imu", [self.clock.now_us(), t_us, len(data)], (t_us, -1, -1))
 

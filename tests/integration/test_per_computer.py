@@ -1,0 +1,126 @@
+"""Issue 18: the plant, MCU1, MCU2 and the ground station as four processes on real wires.
+
+- lockstep per computer is the in-process flight bit for bit (truth.csv, modem.tlog);
+- killing any one of the four ends the session naming it, and leaves no process behind;
+- a wire's serialisation and latency are the vehicle-process topology's (KS test).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import threading
+from pathlib import Path
+
+import pytest
+
+from tools.config import load_config
+from tools.per_computer import run_per_computer
+from tools.session import InProcessSession
+from tools.two_process import SessionFailed
+
+FILES = ("truth.csv", "modem.tlog", "fixes.csv")
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _inprocess(out: Path, overrides: list[str]) -> InProcessSession:
+    s = InProcessSession(load_config(overrides=overrides), out)
+    s.run()
+    return s
+
+
+def test_per_computer_lockstep_is_the_inprocess_flight(tmp_path: Path) -> None:
+    """3 s of the default stereo hover: the same truth.csv, modem.tlog and fixes.csv."""
+    ov = ["session.duration_s=3", "session.seed=7"]
+    _inprocess(tmp_path / "ip", ov)
+    summary = run_per_computer(tmp_path / "pc", None, ov, gcs="")
+    for name in FILES:
+        assert _sha(tmp_path / "pc" / name) == _sha(tmp_path / "ip" / name), name
+    assert summary["topology"] == "per_computer"
+    assert summary["sim_time_s"] == pytest.approx(3.0)
+    assert summary["groundstation"]["frames"] >= 50  # the station saw the flight
+    for role in ("plant", "mcu1", "mcu2"):
+        assert summary["computers"][role]["ended"] == "completed"
+        assert (tmp_path / "pc" / f"{role}.log").exists()
+
+
+@pytest.mark.slow
+def test_per_computer_lockstep_matches_the_pinned_hashes(tmp_path: Path) -> None:
+    """The golden hover (10 s, seed 7) per computer hashes as pinned for in-process."""
+    from tests.integration.test_golden_hashes import PINNED
+    from tools import golden_hashes as gh
+
+    run_per_computer(tmp_path, None, gh.overrides(), gcs="")
+    for name in gh.FILES:
+        assert gh.sha256(tmp_path / name) == PINNED["inprocess"][name], name
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("victim", ["plant", "mcu1", "mcu2", "groundstation"])
+def test_killing_one_process_ends_the_session_naming_it(tmp_path: Path, victim: str) -> None:
+    pids: dict[str, int] = {}
+
+    def started(p: dict[str, int]) -> None:
+        pids.update(p)
+        # Mid-flight: a second into the lockstep run, from another thread.
+        threading.Timer(1.0, os.kill, (p[victim], signal.SIGKILL)).start()
+
+    with pytest.raises(SessionFailed) as exc:
+        run_per_computer(tmp_path, None, ["session.duration_s=120"], gcs="",
+                         on_started=started)
+    assert f"the {victim} process was killed by signal 9" in str(exc.value)
+    assert set(pids) == {"plant", "mcu1", "mcu2", "groundstation"}
+    left = [n for n, pid in pids.items() if not _gone(pid)]
+    assert not left, f"still running after the session ended: {left}"
+
+
+def _jittery(seed: int, std_us: float = 150.0) -> list[str]:
+    """Jitter on the IMU line and the CAN bus, so their latency has a distribution."""
+    return ["session.duration_s=3", f"session.seed={seed}",
+            'imu_link.jitter="normal"', "imu_link.jitter_mean_us=300",
+            f"imu_link.jitter_std_us={std_us}",
+            'can.jitter="normal"', "can.jitter_mean_us=80", f"can.jitter_std_us={std_us / 3}"]
+
+
+def test_wire_latency_and_serialisation_match_the_vehicle_process(tmp_path: Path) -> None:
+    """What each wire delivered per computer: every announced frame arrived (bytes and
+    count the sender's link sent), at the sender's modelled time; its latencies are drawn
+    from the vehicle-process topology's distribution (two-sample KS against another seed
+    in-process, p > 0.001) — equal sample for sample at the same seed — and the KS test
+    does tell a 6× wider jitter apart (p < 0.001)."""
+    from scipy.stats import ks_2samp
+
+    run_per_computer(tmp_path / "pc", None, _jittery(7), gcs="")
+    wires = json.loads((tmp_path / "pc" / "wires.json").read_text())
+    pc = {"imu": wires["plant"]["sent"]["imu_serial"],
+          "can12": wires["mcu1"]["sent"]["can12"], "can21": wires["mcu2"]["sent"]["can21"]}
+    got = {"imu": wires["mcu1"]["received"]["imu"], "can12": wires["mcu2"]["received"]["can12"],
+           "can21": wires["mcu1"]["received"]["can21"]}
+    names = {"imu": "imu_serial", "can12": "can_mcu1_to_mcu2", "can21": "can_mcu2_to_mcu1"}
+    same = _inprocess(tmp_path / "ip7", _jittery(7)).vehicle.links
+    other = _inprocess(tmp_path / "ip8", _jittery(8)).vehicle.links
+    wide = _inprocess(tmp_path / "ipw", _jittery(8, std_us=900.0)).vehicle.links
+    for w, name in names.items():
+        sent, recv = pc[w], got[w]
+        assert recv["frames"] == sent["delivered"] > 100, w
+        assert sorted(recv["latency_us"]) == sorted(sent["latency_us"]), w
+        assert sent["bytes"] == same[name].stats.bytes, w
+        assert sent["latency_us"] == [int(x) for x in same[name].latencies_us()], w
+        p_same = ks_2samp(sent["latency_us"], other[name].latencies_us()).pvalue
+        p_wide = ks_2samp(sent["latency_us"], wide[name].latencies_us()).pvalue
+        print(f"{w}: n={len(sent['latency_us'])} KS p vs another seed {p_same:.3g}, "
+              f"vs 6x the jitter {p_wide:.3g}")
+        assert p_same > 1e-3, w
+        assert p_wide < 1e-3, w
