@@ -199,7 +199,10 @@ class PerComputerSession:
         by_sock = {c: r for r, c in self.conns.items()}
         while True:
             for role, h, inbox in coord.grantable():
-                self.conns[role].sendall(encode({"h": h, "in": inbox}))
+                try:
+                    self.conns[role].sendall(encode({"h": h, "in": inbox}))
+                except OSError:
+                    self._lost(role)
             if coord.finished():
                 return
             running = [self.conns[r] for r, m in coord.members.items() if m.running]
@@ -219,18 +222,19 @@ class PerComputerSession:
                 try:
                     msgs = self.readers[role].messages()
                 except (EOFError, OSError):
-                    self._wait_exit(role)
-                    time.sleep(0.2)  # whoever it was that went, let its exit be seen
-                    raise SessionFailed(self._dead() or f"the {role} process closed its "
-                                        "control connection") from None
+                    self._lost(role)
                 for m in msgs:
                     coord.report(role, m["done"], m["out"], m["bounds"])
 
-    def _wait_exit(self, role: str, timeout_s: float = 5.0) -> None:
+    def _lost(self, role: str, timeout_s: float = 5.0) -> None:
+        """`role`'s control connection broke: SessionFailed naming who went."""
         try:
             self.procs[role].wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             pass
+        time.sleep(0.2)  # whoever it was that went first, let its exit be seen
+        raise SessionFailed(self._dead() or f"the {role} process closed its control "
+                            "connection") from None
 
     def finish(self) -> None:
         for role in ROLES:
