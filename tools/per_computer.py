@@ -52,9 +52,9 @@ def check_per_computer(cfg: Any, mode: str) -> None:
     if cfg.vehicle.kind != "octorotor":
         raise ValueError(f"session.topology = \"per_computer\" is built for the octorotor "
                          f"(vehicle.kind = \"octorotor\"), not {cfg.vehicle.kind!r}")
-    if mode != "lockstep":
-        raise ValueError("--mode: session.topology = \"per_computer\" runs in lockstep "
-                         "(realtime per computer is not built yet)")
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError("--mode: session.topology = \"per_computer\" runs in lockstep or "
+                         "realtime (its processes are the session)")
     if cfg.session.position_source != "stereo":
         raise ValueError("session.position_source: per_computer sessions need the stereo "
                          "ground station")
@@ -63,7 +63,7 @@ def check_per_computer(cfg: Any, mode: str) -> None:
 
 
 def _commands(out: Path, config: str | None, overrides: list[str], gcs: str,
-              control: str, signing_key: str) -> dict[str, list[str]]:
+              control: str, signing_key: str, mode: str) -> dict[str, list[str]]:
     p_radio, p_ground, p_station_radio, p_video, p_can = free_ports(
         [socket.SOCK_DGRAM, socket.SOCK_DGRAM, socket.SOCK_DGRAM, socket.SOCK_STREAM,
          socket.SOCK_DGRAM])
@@ -74,7 +74,7 @@ def _commands(out: Path, config: str | None, overrides: list[str], gcs: str,
     pwm1, pwm2, status = (f"unix:@{tag}-{w}" for w in ("pwm1", "pwm2", "status"))
     can = f"udp_multicast:ff11::5349:544c,{p_can}"
     comp = [py, "-m", "firmware_sim.computers"]
-    base = ["--control", control, "--out", str(out), *common]
+    base = ["--control", control, "--out", str(out), "--mode", mode, *common]
     key = ["--signing-key", signing_key] if signing_key else []
     return {
         "plant": [*comp, "plant", *base, "--pwm", pwm1, "--pwm", pwm2,
@@ -91,8 +91,8 @@ def _commands(out: Path, config: str | None, overrides: list[str], gcs: str,
                           "--downlink", f"udpin:127.0.0.1:{p_ground}",
                           "--uplink", f"udpout:127.0.0.1:{p_radio}?bind=127.0.0.1:"
                                       f"{p_station_radio}",
-                          "--out", str(out), "--gcs", gcs, "--no-status", "--lockstep",
-                          *common, *key],
+                          "--out", str(out), "--gcs", gcs, "--no-status",
+                          *(["--lockstep"] if mode == "lockstep" else []), *common, *key],
     }
 
 
@@ -100,18 +100,20 @@ class PerComputerSession:
     """The four children, the control connections and the coordinator."""
 
     def __init__(self, out: Path, config: str | None, overrides: list[str], gcs: str = "",
-                 signing_key: str = "", timeout_s: float = 3600.0) -> None:
+                 signing_key: str = "", timeout_s: float = 3600.0,
+                 mode: str = "lockstep") -> None:
         from tools.config import load_config
 
         self.cfg = load_config(config, overrides)
-        check_per_computer(self.cfg, "lockstep")
+        check_per_computer(self.cfg, mode)
+        self.mode = mode
         self.out = out
         self.timeout_s = timeout_s
         self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         name = f"octo-sitl-ctl-{os.getpid()}-{id(self)}"
         self.server.bind(b"\0" + name.encode())
         self.server.listen(8)
-        self.cmds = _commands(out, config, overrides, gcs, "@" + name, signing_key)
+        self.cmds = _commands(out, config, overrides, gcs, "@" + name, signing_key, mode)
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Any] = {}
         self.conns: dict[str, socket.socket] = {}
@@ -226,6 +228,24 @@ class PerComputerSession:
                 for m in msgs:
                     coord.report(role, m["done"], m["out"], m["bounds"])
 
+    def run_realtime(self, lead_s: float = 2.0) -> None:
+        """Realtime: session time 0 at one host instant for all (`lead_s` from now: each
+        process takes its real-time policy and the plant starts its camera process), then
+        watch them until each has flown to the end (a failure names the child)."""
+        epoch = time.monotonic_ns() + int(lead_s * 1e9)
+        for role in ROLES:
+            self.conns[role].sendall(encode({"start": epoch}))
+        deadline = time.monotonic() + lead_s + self.cfg.session.duration_s + self.timeout_s
+        while True:
+            why = self._dead()
+            if why:
+                raise SessionFailed(why)
+            if all(self.procs[n].poll() == 0 for n in ROLES):
+                return
+            if time.monotonic() > deadline:
+                raise SessionFailed(f"session exceeded {self.timeout_s:.0f} s")
+            time.sleep(0.05)
+
     def _lost(self, role: str, timeout_s: float = 5.0) -> None:
         """`role`'s control connection broke: SessionFailed naming who went."""
         try:
@@ -238,7 +258,8 @@ class PerComputerSession:
 
     def finish(self) -> None:
         for role in ROLES:
-            self.conns[role].sendall(encode({"end": "completed"}))
+            if self.mode == "lockstep":
+                self.conns[role].sendall(encode({"end": "completed"}))
         for name in (*ROLES, "groundstation"):
             try:
                 code = self.procs[name].wait(timeout=60)
@@ -279,7 +300,7 @@ class PerComputerSession:
         cfg = self.cfg
         plant = reps["plant"]
         summary: dict[str, Any] = {
-            "mode": "lockstep", "topology": "per_computer", "seed": cfg.session.seed,
+            "mode": self.mode, "topology": "per_computer", "seed": cfg.session.seed,
             "sim_time_s": plant["sim_time_us"] / 1e6, "duration_s": cfg.session.duration_s,
             "hover": plant.get("hover"), "frames_sent": plant.get("frames_sent"),
             "sync": {"grants": self.coord.grants if self.coord else 0,
@@ -293,16 +314,38 @@ class PerComputerSession:
         wires = {r: {"sent": rep.get("wires", {}), "received": rep.get("received", {})}
                  for r, rep in reps.items()}
         (self.out / "wires.json").write_text(json.dumps(wires) + "\n")
+        self._merge_timing()
         with open(self.out / "summary.json", "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
             f.write("\n")
         return summary
 
 
+    def _merge_timing(self) -> None:
+        """timing.json: each process's timing_<role>.json merged (the real-time policy's
+        `merge_timing` where this checkout has it; else one block per process)."""
+        parts = [self.out / f"timing_{r}.json" for r in ROLES]
+        timings = [json.loads(p.read_text()) for p in parts if p.exists()]
+        if not timings:
+            return
+        try:
+            from firmware_sim.timing_report import merge_timing  # type: ignore[attr-defined]
+
+            timing = merge_timing(timings)
+        except ImportError:
+            timing = {"schema": timings[0].get("schema"), "mode": self.mode,
+                      "topology": "per_computer",
+                      "sim_time_s": max(t.get("sim_time_s") or 0.0 for t in timings),
+                      "per_process": {t["process"]["role"]: t for t in timings}}
+        (self.out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
+        for p in parts:
+            p.unlink(missing_ok=True)
+
+
 def run_per_computer(out: Path, config: str | None, overrides: list[str], gcs: str = "",
                      signing_key: str = "", timeout_s: float = 3600.0,
-                     on_started: Callable[[dict[str, int]], None] | None = None
-                     ) -> dict[str, Any]:
+                     on_started: Callable[[dict[str, int]], None] | None = None,
+                     mode: str = "lockstep") -> dict[str, Any]:
     """Run one per-computer lockstep session; the summary; SessionFailed naming the child.
 
     `on_started(pids)`: called once every computer has said hello (name → pid)."""
@@ -310,12 +353,15 @@ def run_per_computer(out: Path, config: str | None, overrides: list[str], gcs: s
     clear_session_dir(out)
     for role in ROLES:
         shutil.rmtree(out / role, ignore_errors=True)
-    s = PerComputerSession(out, config, overrides, gcs, signing_key, timeout_s)
+    s = PerComputerSession(out, config, overrides, gcs, signing_key, timeout_s, mode)
     try:
         s.start()
         if on_started is not None:
             on_started(s.pids())
-        s.step_all()
+        if mode == "lockstep":
+            s.step_all()
+        else:
+            s.run_realtime()
         s.finish()
     finally:
         s.close()

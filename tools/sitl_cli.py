@@ -210,12 +210,12 @@ def _run_per_computer(args: argparse.Namespace, cfg: Any, overrides: list[str]) 
         raise ArgumentError("--truth/--record-frames: not in a per_computer session yet")
     try:
         s = run_per_computer(Path(args.out), args.config, overrides, gcs=args.gcs,
-                             signing_key=args.signing_key or "")
+                             signing_key=args.signing_key or "", mode=args.mode)
     except SessionFailed as e:
         print(f"sitl: session failed: {e}", file=sys.stderr)
         return 1
     h = s.get("hover") or {}
-    print(f"session lockstep per_computer  seed {s['seed']}  {s['sim_time_s']:.1f} s "
+    print(f"session {args.mode} per_computer  seed {s['seed']}  {s['sim_time_s']:.1f} s "
           f"simulated, {s['sync']['grants']} grants; hover rms_xy "
           f"{(h.get('rms_xy_m') or 0) * 1000:.1f} mm; {args.out}/ (truth.csv, modem.tlog, "
           "<computer>.log)")

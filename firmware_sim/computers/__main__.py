@@ -6,7 +6,8 @@
           --radio udpin:… --ground udpout:… [--radio-peer HOST:PORT] [--signing-key FILE]
 
 Each takes `--config FILE` and `--set SECTION.KEY=VALUE` as `firmware-sim` does, and runs in
-lockstep under the coordinator on `--control` (a Unix stream socket; "@" = abstract name).
+lockstep under the coordinator on `--control` (a Unix stream socket; "@" = abstract name),
+or with `--mode realtime` on the wall clock from the instant the supervisor gives there.
 `--imu` is a pyserial URL or device (the plant's pty slave path by default; a real serial
 port puts a real IMU on MCU1); `--can` a CAN connection string
 (`protocol.transports.can_bus`: `udp_multicast:GROUP,PORT`, `socketcan:vcan0`).
@@ -39,6 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--radio-peer", default="")
     ap.add_argument("--video-port", type=int, default=0)
     ap.add_argument("--signing-key", default="")
+    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     return ap
 
 
@@ -68,18 +70,19 @@ def main(argv: list[str] | None = None) -> int:
 
         listener = socket.create_server(("127.0.0.1", args.video_port)) \
             if args.video_port else None
-        node = PlantNode(cfg, out, args.control, args.pwm, listener)
+        node = PlantNode(cfg, out, args.control, args.pwm, listener, args.mode)
         if listener is not None:
             node.accept_station()
     elif args.role == "mcu1":
         from firmware_sim.computers.mcu import Mcu1Node
 
-        node = Mcu1Node(cfg, out, args.control, args.can, args.pwm[0], args.imu, args.status)
+        node = Mcu1Node(cfg, out, args.control, args.can, args.pwm[0], args.imu, args.status,
+                        args.mode)
     else:
         from firmware_sim.computers.mcu import Mcu2Node
 
         node = Mcu2Node(cfg, out, args.control, args.can, args.pwm[0], args.status,
-                        args.radio, args.ground, args.radio_peer, key)
+                        args.radio, args.ground, args.radio_peer, key, args.mode)
     try:
         node.run()
     except EOFError:

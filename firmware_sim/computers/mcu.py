@@ -18,6 +18,7 @@ sender's.
 from __future__ import annotations
 
 import select
+import socket
 import time
 from pathlib import Path
 from typing import Any
@@ -52,12 +53,15 @@ class McuNode(ComputerNode):
     pwm_wire = "pwm1"
 
     def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str,
-                 pwm: str, **octo_kw: Any) -> None:
-        super().__init__(cfg, out, control, **octo_kw)
+                 pwm: str, mode: str = "lockstep", **octo_kw: Any) -> None:
+        super().__init__(cfg, out, control, mode, **octo_kw)
         self.can_tx, self.can_rx = open_can(can_conn, self.node)
         mine, other = self.can_wires()
-        mine.link = AnnouncingLink(mine.link, self.outbox_list(self.tx_wire))  # type: ignore
-        mine.scheduler = WireScheduler(self.sched, self._can_out)  # type: ignore[assignment]
+        self.link = mine.link
+        if not self.realtime:  # lockstep: the other node's replica follows each send
+            mine.link = AnnouncingLink(mine.link, self.outbox_list(self.tx_wire))  # type: ignore
+        mine.scheduler = WireScheduler(self.sched, self._can_out,  # type: ignore[assignment]
+                                       self.realtime)
         self.replica = other
         self.pwm_out = RecordSocket(pwm, listen=False)
         self.program().set_pwm = self._set_pwm
@@ -82,8 +86,11 @@ class McuNode(ComputerNode):
     def _set_pwm(self, motor: int, pulse_us: int) -> None:
         t, prio, _ = self.runner.current
         self.octo.plant.set_pwm(motor, pulse_us)  # the local view (MCU2's telemetry reads it)
+        if self.realtime:
+            t, prio = self.clock.now_us(), PRIO_DELIVERY
         self.pwm_out.send(PwmOutput(t, prio, motor, pulse_us).encode())
-        self.announce(self.pwm_wire, [t, prio], (t, prio, 2))
+        if not self.realtime:
+            self.announce(self.pwm_wire, [t, prio], (t, prio, 2))
 
     def absorb(self, inbox: dict[str, list]) -> None:
         for t_send, nbytes, times in inbox.get(self.rx_wire, ()):
@@ -102,6 +109,15 @@ class McuNode(ComputerNode):
     def _can_in(self, msg: can.Message) -> None:
         self.on_can(self.clock.now_us(), msg)
 
+    def _can_now(self) -> None:
+        """Realtime: the frames that came, taken now."""
+        while (msg := self.can_rx.recv(timeout=0)) is not None:
+            self.can_latency_us.append(0)  # (not measured on the wall clock)
+            self.on_can(self.clock.now_us(), msg)
+
+    def inputs(self) -> list[tuple[Any, Any]]:
+        return [(self.can_rx, self._can_now)]
+
     def wind_down(self) -> None:
         super().wind_down()
         self.pwm_out.close()
@@ -110,7 +126,7 @@ class McuNode(ComputerNode):
 
     def report(self) -> dict[str, Any]:
         mine, _ = self.can_wires()
-        return {"wires": {self.tx_wire: wire_figures(mine.link.link)},  # type: ignore
+        return {"wires": {self.tx_wire: wire_figures(self.link)},
                 "received": {self.rx_wire: {"frames": len(self.can_latency_us),
                                             "latency_us": self.can_latency_us}}}
 
@@ -131,14 +147,23 @@ class Mcu1Node(McuNode):
     role = "mcu1"
 
     def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str, pwm: str,
-                 imu: str, status: str) -> None:
-        super().__init__(cfg, out, control, can_conn, pwm)
+                 imu: str, status: str, mode: str = "lockstep") -> None:
+        super().__init__(cfg, out, control, can_conn, pwm, mode)
         import serial
 
-        self.imu_port = serial.serial_for_url(imu, timeout=0.5)
+        self.imu_port = serial.serial_for_url(imu, timeout=0 if self.realtime else 0.5)
         self.status_out = RecordSocket(status, listen=False)
         self.imu_latency_us: list[int] = []
         self._events_sent = 0
+        if self.realtime:  # MCU1's status to MCU2's radio after every loop
+            loop = self.tasks["attitude_loop"]
+            inner = loop.fn
+
+            def loop_then_status(t_us: int) -> None:
+                inner(t_us)
+                self.after_grant(True)
+
+            loop.fn = loop_then_status
 
     def can_wires(self) -> tuple[CanWire, CanWire]:
         return self.octo.can_1to2, self.octo.can_2to1
@@ -162,6 +187,15 @@ class Mcu1Node(McuNode):
     def _imu_in(self, data: bytes) -> None:
         self.octo.mcu1_computer.on_imu_bytes(self.clock.now_us(), data)
 
+    def _imu_now(self) -> None:
+        data = self.imu_port.read(4096)
+        if data:
+            self.imu_latency_us.append(0)
+            self.octo.mcu1_computer.on_imu_bytes(self.clock.now_us(), data)
+
+    def inputs(self) -> list[tuple[Any, Any]]:
+        return [(self.imu_port, self._imu_now), *super().inputs()]
+
     def after_grant(self, ran: bool) -> None:
         """MCU1's status to MCU2's radio, whenever MCU1 ran."""
         if not ran:
@@ -170,7 +204,8 @@ class Mcu1Node(McuNode):
         snap = Mcu1Snapshot.of(self.octo.mcu1, self.octo.plant.pwm, ev[self._events_sent:])
         self._events_sent = len(ev)
         self.status_out.send(snap.encode())
-        self.announce("status", 1, None)
+        if not self.realtime:
+            self.announce("status", 1, None)
 
     def wind_down(self) -> None:
         super().wind_down()
@@ -193,9 +228,9 @@ class Mcu2Node(McuNode):
 
     def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str, pwm: str,
                  status: str, radio: str, ground: str, radio_peer: str = "",
-                 signing_key: bytes | None = None) -> None:
-        super().__init__(cfg, out, control, can_conn, pwm, downlink_sink=self._downlink,
-                         signing_key=signing_key)
+                 signing_key: bytes | None = None, mode: str = "lockstep") -> None:
+        super().__init__(cfg, out, control, can_conn, pwm, mode,
+                         downlink_sink=self._downlink, signing_key=signing_key)
         self.status_in = RecordSocket(status, listen=True)
         self.mirror = Mcu1Mirror(self.octo.mcu1)
         self.octo.telemetry.attitude = self.mirror.attitude_estimate
@@ -229,15 +264,36 @@ class Mcu2Node(McuNode):
         sender = getattr(self.rx, "last_sender", None)
         return sender is not None and tuple(sender[:2]) == self.radio_peer
 
+    def _status(self, data: bytes) -> None:
+        snap = Mcu1Snapshot.decode(data)
+        self.mirror.update(snap)
+        pwm = self.octo.plant.pwm
+        pwm[:4] = list(snap.pwm_us)
+        for ev in snap.events:  # MCU1's failsafe events: STATUSTEXT down this modem
+            self.octo.events.events.append(ev)
+            self.octo._event_downlink(ev)  # noqa: SLF001
+
+    def _status_now(self) -> None:
+        while True:
+            try:
+                data = self.status_in.sock.recv(1 << 16, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return
+            self._status(data)
+
+    def _radio_now(self) -> None:
+        """Realtime: uplink datagrams into the modem model as they come (as the
+        vehicle process's radio, `firmware_sim.process`)."""
+        while (d := self.rx.read_datagram()) is not None:  # type: ignore[attr-defined]
+            self.octo.radio_receive(self.clock.now_us(), d, self._paired())
+
+    def inputs(self) -> list[tuple[Any, Any]]:
+        return [(self.status_in, self._status_now), (self.rx, self._radio_now),
+                *super().inputs()]
+
     def absorb(self, inbox: dict[str, list]) -> None:
         for _ in inbox.get("status", ()):
-            snap = Mcu1Snapshot.decode(self.status_in.recv(WIRE_TIMEOUT_S))
-            self.mirror.update(snap)
-            pwm = self.octo.plant.pwm
-            pwm[:4] = list(snap.pwm_us)
-            for ev in snap.events:  # MCU1's failsafe events: STATUSTEXT down this modem
-                self.octo.events.events.append(ev)
-                self.octo._event_downlink(ev)  # noqa: SLF001
+            self._status(self.status_in.recv(WIRE_TIMEOUT_S))
         super().absorb(inbox)
         starts = inbox.get("uplink", ())
         got = 0

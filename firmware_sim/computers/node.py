@@ -13,7 +13,9 @@ in-process session's events of its computer, in their order.
 
 from __future__ import annotations
 
+import gc
 import json
+import select
 import socket
 import sys
 import time
@@ -23,10 +25,10 @@ from typing import Any
 from firmware_sim.octorotor import Octorotor
 from firmware_sim.parts import bind
 from firmware_sim.vehicle_config import VehicleConfig
-from protocol.clock import SimClock, s_to_us
+from protocol.clock import SimClock, WallClock, s_to_us
 from protocol.link import Link
 from protocol.lockstep_sync import Key, LineReader, Runner, encode
-from protocol.scheduler import Scheduler
+from protocol.scheduler import PRIO_DELIVERY, Scheduler
 
 #: Which process runs a task-table row (`TaskSpec.computer`); the rest is the plant's.
 OWNER = {"mcu1": "mcu1", "mcu2": "mcu2"}
@@ -63,15 +65,31 @@ class AnnouncingLink:
 class WireScheduler:
     """Stands in for the scheduler a wire (`protocol.wire`) books its deliveries on: each
     booking is the message leaving on the real transport instead (`transmit(t, payload)`,
-    t the delivery time the link model gave)."""
+    t the delivery time the link model gave). Lockstep: it leaves now, announced with its
+    delivery time; realtime: it is held here until that time and leaves then (the receiver
+    takes it on arrival — the real transport adds its own few tens of µs)."""
 
-    def __init__(self, sched: Scheduler, transmit: Any) -> None:
+    def __init__(self, sched: Scheduler, transmit: Any, realtime: bool = False) -> None:
         self.sched = sched
         self.clock = sched.clock
         self.transmit = transmit
+        self.realtime = realtime
 
     def at(self, t_us: int, fn: Any, *args: Any, priority: int = 0) -> None:
-        self.transmit(t_us, *args)
+        if self.realtime:
+            self.sched.at(t_us, self.transmit, t_us, *args, priority=PRIO_DELIVERY)
+        else:
+            self.transmit(t_us, *args)
+
+
+class SharedEpochClock(WallClock):
+    """A `WallClock` whose session time 0 is an instant the supervisor chose (host monotonic
+    ns), the same for every process of the session; each computer's tasks still run on their
+    own `ClockView` of it (offset, drift)."""
+
+    def start_at(self, epoch_ns: int) -> None:
+        self._t0_ns = int(epoch_ns)
+        self._started = True
 
 
 class ComputerNode:
@@ -79,12 +97,16 @@ class ComputerNode:
 
     role = "plant"
 
-    def __init__(self, cfg: VehicleConfig, out: Path, control: str, **octo_kw: Any) -> None:
+    def __init__(self, cfg: VehicleConfig, out: Path, control: str, mode: str = "lockstep",
+                 **octo_kw: Any) -> None:
         self.cfg = cfg
         self.out = out
+        self.mode = mode
+        self.realtime = mode == "realtime"
         self.dir = out / self.role
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.clock = SimClock()
+        self.clock: SimClock | SharedEpochClock = SharedEpochClock(autostart=False) \
+            if self.realtime else SimClock()
         self.sched = Scheduler(self.clock)
         self.octo = Octorotor(cfg, self.sched, self.dir, **octo_kw)
         rows = [s for s in self.octo.task_table() if owner(s.computer) == self.role]
@@ -103,6 +125,35 @@ class ComputerNode:
     def own_parts(self) -> list[object]:
         raise NotImplementedError
 
+    def _run_realtime(self) -> None:
+        from firmware_sim.computers.realtime import apply_realtime_policy
+
+        self.policy = apply_realtime_policy(self.role, self.cfg)
+        msg = self.reader.one()  # {"start": epoch_ns}: session time 0 for every process
+        self.realtime_start()
+        inputs = self.inputs()
+        self.sched.io_wait = lambda timeout_s: _wait_inputs(inputs, timeout_s)
+        gc.collect()
+        gc.freeze()
+        self.clock.start_at(int(msg["start"]))  # type: ignore[union-attr]
+        self.sched.run_until(self.t_end_us)
+
+    def _write_timing(self) -> None:
+        """timing_<role>.json: this process's tasks on its clock (the supervisor merges)."""
+        from firmware_sim.timing_report import build_timing
+
+        timing = build_timing(self.mode, self.cfg, self.octo, self.sched)
+        timing["process"] = {"role": self.role, "policy": getattr(self, "policy", None)}
+        try:  # the per-computer block of the real-time policy's timing (helper C2's)
+            from firmware_sim.timing_report import per_computer_timing  # type: ignore
+
+            timing["per_computer"] = per_computer_timing(self.sched, timing["tasks"],
+                                                         timing["process"])
+        except ImportError:
+            pass
+        (self.out / f"timing_{self.role}.json").write_text(json.dumps(timing, indent=2)
+                                                           + "\n")
+
     # -- what a role adds --------------------------------------------------------------------
     def absorb(self, inbox: dict[str, list]) -> None:
         """Read the announced messages from their wires and enter them."""
@@ -112,6 +163,14 @@ class ComputerNode:
 
     def hello_info(self) -> dict[str, Any]:
         return {}
+
+    def inputs(self) -> list[tuple[Any, Any]]:
+        """Realtime: (readable, handler) of every input wire; the handler takes what is
+        there now (`Scheduler.io_wait` waits on them between deadlines)."""
+        return []
+
+    def realtime_start(self) -> None:
+        """Realtime: just before session time 0 (e.g. the plant's camera process)."""
 
     def wind_down(self) -> None:
         self.octo.close()
@@ -131,13 +190,18 @@ class ComputerNode:
         self.ctl.sendall(encode(msg))
 
     def run(self) -> dict[str, Any]:
-        """Take grants until the coordinator ends the session; write `<role>.json`."""
+        """Lockstep: take grants until the coordinator ends the session; realtime: run on
+        the shared wall clock from the epoch the supervisor gives. Write `<role>.json` (and
+        `timing_<role>.json`)."""
         self.send({"hello": self.role, "next": self.runner.next_key(), **self.hello_info()})
         wall0 = time.perf_counter()
         cpu0 = time.process_time()
         ended = "completed"
         try:
-            while True:
+            while self.realtime:
+                self._run_realtime()
+                break
+            while not self.realtime:
                 msg = self.reader.one()
                 if "end" in msg:
                     ended = msg["end"]
@@ -155,16 +219,28 @@ class ComputerNode:
             self.wall_s = time.perf_counter() - wall0
             cpu_s = time.process_time() - cpu0
             self.wind_down()
-        rep = {"role": self.role, "ended": ended, "sim_time_us": self.clock.now_us(),
+        rep = {"role": self.role, "ended": ended,
+               "sim_time_us": min(self.clock.now_us(), self.t_end_us),
                "grants": self.grants, "wall_s": self.wall_s, "cpu_s": cpu_s,
                "tasks": {n: {"releases": len(t.records) if t.records is not None else None,
                              "missed": t.missed, "overruns": t.overruns}
                          for n, t in self.tasks.items()},
                **self.report()}
         (self.out / f"{self.role}.json").write_text(json.dumps(rep, indent=2) + "\n")
-        print(f"{self.role}: lockstep session {ended} at {self.clock.now_us() / 1e6:.3f} s "
+        self._write_timing()
+        print(f"{self.role}: {self.mode} session {ended} at {self.clock.now_us() / 1e6:.3f} s "
               f"after {self.grants} grants", file=sys.stderr, flush=True)
         return rep
+
+
+def _wait_inputs(inputs: list[tuple[Any, Any]], timeout_s: float) -> None:
+    if not inputs:
+        time.sleep(timeout_s)
+        return
+    ready, _, _ = select.select([f for f, _ in inputs], [], [], timeout_s)
+    for f, handle in inputs:
+        if f in ready:
+            handle()
 
 
 def wire_figures(link: Link) -> dict[str, Any]:

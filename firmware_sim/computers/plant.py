@@ -28,6 +28,7 @@ from firmware_sim.process import LockstepError
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol.modem_sender import WakeTimer
 from protocol.pwm_record import PwmOutput
+from protocol.scheduler import PRIO_DELIVERY
 from protocol.transports.pty import create_pty
 from protocol.transports.record_socket import RecordSocket
 from protocol.video_link import Done, encode_end, encode_frame, encode_tick, read_record
@@ -37,18 +38,20 @@ class PlantNode(ComputerNode):
     role = "plant"
 
     def __init__(self, cfg: VehicleConfig, out: Path, control: str, pwm: list[str],
-                 video_listener: socket.socket | None) -> None:
-        super().__init__(cfg, out, control, frame_sink=self._frame)
+                 video_listener: socket.socket | None, mode: str = "lockstep") -> None:
+        super().__init__(cfg, out, control, mode, frame_sink=self._frame)
         # IMU → MCU1: the frames leave on a pty (MCU1 opens the slave path as its port).
         self.pty = create_pty()
         self.imu_lookahead_us = self.octo.links["imu_serial"].config.serialisation_us(26)
-        self.octo.imu.wire.scheduler = WireScheduler(self.sched, self._imu_bytes)
+        self.octo.imu.wire.scheduler = WireScheduler(self.sched, self._imu_bytes,
+                                                     self.realtime)
         self.pwm_in = [RecordSocket(c, listen=True) for c in pwm]
         self.listener = video_listener
         self.video: socket.socket | None = None
         self.seq = 0
         self.frames_sent = 0
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
+        self.camera: Any = None
 
     def own_parts(self) -> list[object]:
         o = self.octo
@@ -70,6 +73,9 @@ class PlantNode(ComputerNode):
     def _imu_bytes(self, t_us: int, data: bytes) -> None:
         """One IMU frame on the line, to be delivered at `t_us` (the link model's time,
         as `SerialWire.write` books it in-process)."""
+        if self.realtime:  # held until its delivery time by the wire's stand-in scheduler
+            self.pty.write(data)
+            return
         now = self.clock.now_us()
         if t_us - now < self.imu_lookahead_us:  # the horizon MCU1 was granted assumed this
             raise LockstepWireError(f"IMU line: a frame sent at {now} µs delivered at {t_us} "
@@ -116,7 +122,38 @@ class PlantNode(ComputerNode):
                 self.sched.at(rec.t_us, self.octo.plant.set_pwm, rec.motor, rec.pulse_us,
                               priority=rec.priority)
 
+    # -- realtime --------------------------------------------------------------------------
+    def realtime_start(self) -> None:
+        """The cameras render in a process of their own (`firmware_sim.render_worker`), which
+        writes each frame on the video stream at its modelled arrival."""
+        from firmware_sim.render_worker import RenderProcess
+
+        if self.video is None:
+            self.octo.exposure_sink = lambda *a: None
+            return
+        self.camera = RenderProcess(self.video, self.cfg.cameras, self.octo.rig.options,
+                                    self.cfg.session.seed, self.clock, listener=self.listener)
+        self.octo.exposure_sink = self.camera
+
+    def inputs(self) -> list[tuple[Any, Any]]:
+        return [(s, lambda s=s: self._pwm_now(s)) for s in self.pwm_in]
+
+    def _pwm_now(self, sock: RecordSocket) -> None:
+        """Realtime: the pulse widths that came, applied now (after the plant's catch-up)."""
+        while True:
+            try:
+                data = sock.sock.recv(64, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return
+            sock.received += 1
+            rec = PwmOutput.decode(data)
+            self.sched.at(self.clock.now_us(), self.octo.plant.set_pwm, rec.motor,
+                          rec.pulse_us, priority=PRIO_DELIVERY)
+
     def wind_down(self) -> None:
+        if self.camera is not None:
+            stats = self.camera.close()
+            self.frames_sent = int(stats.get("frames_sent", 0))
         if self.video is not None:
             try:
                 self.video.sendall(encode_end())
