@@ -124,3 +124,23 @@ def test_wire_latency_and_serialisation_match_the_vehicle_process(tmp_path: Path
               f"vs 6x the jitter {p_wide:.3g}")
         assert p_same > 1e-3, w
         assert p_wide < 1e-3, w
+
+
+def test_per_computer_realtime_flies_on_the_wall_clock(tmp_path: Path) -> None:
+    """The same four processes on one wall-clock epoch: every computer releases its tasks
+    at their rates on its own clock, the station locates the frames, the hover holds
+    (bounds for a loaded 2-core host: this is not the timing benchmark)."""
+    s = run_per_computer(tmp_path, None, ["session.duration_s=3"], gcs="", mode="realtime")
+    assert s["mode"] == "realtime" and s["topology"] == "per_computer"
+    gs = s["groundstation"]
+    assert gs["frames"] >= 45 and gs["located"] >= 0.9 * gs["frames"]
+    tasks = {r: s["computers"][r]["tasks"] for r in ("plant", "mcu1", "mcu2")}
+    assert abs(tasks["mcu1"]["attitude_loop"]["releases"] - 150) <= 2
+    assert abs(tasks["plant"]["imu"]["releases"] - 151) <= 2
+    assert abs(tasks["mcu2"]["telemetry"]["releases"] - 30) <= 2
+    assert tasks["mcu2"]["lateral_loop"]["releases"] >= 0.9 * gs["located"]
+    final = s["hover"]["final_position_m"]
+    assert all(abs(a - b) < 0.15 for a, b in zip(final, (0.0, 1.40, 0.60), strict=True))
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["mode"] == "realtime" and timing["topology"] == "per_computer"
+    assert (tmp_path / "modem.tlog").stat().st_size > 0
