@@ -7,6 +7,7 @@ station (`groundstation run --lockstep`, as `tools/two_process.py` does), wires 
     MCU1 ◀──CAN: python-can udp_multicast (ff11:: interface-local, hop limit 0)──▶ MCU2
     MCU1, MCU2 ──PWM records: Unix datagram sockets──▶ plant
     MCU1 ──status records: Unix datagram socket──▶ MCU2's radio
+    MCU2's radio ──the GCS's calls on MCU1 (arm, land, parameters): Unix datagram──▶ MCU1
     MCU2 ◀──modem: UDP (MAVLink 2)──▶ ground station ◀──video: TCP── plant
 
 — and is the lockstep coordinator between the three simulated computers
@@ -38,7 +39,7 @@ from tools.two_process import SessionFailed, free_ports, rig_calibration
 
 ROLES = ("plant", "mcu1", "mcu2")
 #: Wire name → the role that reads it.
-ROUTES = {"imu": "mcu1", "can21": "mcu1", "pwm1": "plant", "pwm2": "plant",
+ROUTES = {"imu": "mcu1", "can21": "mcu1", "cmd": "mcu1", "pwm1": "plant", "pwm2": "plant",
           "can12": "mcu2", "status": "mcu2", "uplink": "mcu2"}
 START_TIMEOUT_S = 90.0
 STEP_TIMEOUT_S = 120.0
@@ -71,7 +72,7 @@ def _commands(out: Path, config: str | None, overrides: list[str], gcs: str,
         [a for o in overrides for a in ("--set", o)]
     py = sys.executable
     tag = f"octo-sitl-{os.getpid()}-{p_can}"
-    pwm1, pwm2, status = (f"unix:@{tag}-{w}" for w in ("pwm1", "pwm2", "status"))
+    pwm1, pwm2, status, cmd = (f"unix:@{tag}-{w}" for w in ("pwm1", "pwm2", "status", "cmd"))
     can = f"udp_multicast:ff11::5349:544c,{p_can}"
     comp = [py, "-m", "firmware_sim.computers"]
     base = ["--control", control, "--out", str(out), "--mode", mode, *common]
@@ -80,11 +81,13 @@ def _commands(out: Path, config: str | None, overrides: list[str], gcs: str,
         "plant": [*comp, "plant", *base, "--pwm", pwm1, "--pwm", pwm2,
                   "--video-port", str(p_video)],
         "mcu2": [*comp, "mcu2", *base, "--can", can, "--pwm", pwm2, "--status", status,
+                 "--cmd", cmd,
                  "--radio", f"udpin:127.0.0.1:{p_radio}",
                  "--radio-peer", f"127.0.0.1:{p_station_radio}",
                  "--ground", f"udpout:127.0.0.1:{p_ground}", *key],
         # MCU1's IMU port is the plant's pty, known once the plant has said hello.
-        "mcu1": [*comp, "mcu1", *base, "--can", can, "--pwm", pwm1, "--status", status],
+        "mcu1": [*comp, "mcu1", *base, "--can", can, "--pwm", pwm1, "--status", status,
+                 "--cmd", cmd],
         "groundstation": [py, "-m", "groundstation.cli", "run",
                           *rig_calibration(out, config, overrides),
                           "--video", f"127.0.0.1:{p_video}",

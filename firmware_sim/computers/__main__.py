@@ -2,7 +2,8 @@
 
     plant --control @NAME --out DIR --pwm unix:@A --pwm unix:@B --video-port P
     mcu1  --control @NAME --out DIR --can CAN --pwm unix:@A --imu SERIAL --status unix:@S
-    mcu2  --control @NAME --out DIR --can CAN --pwm unix:@B --status unix:@S
+          --cmd unix:@C
+    mcu2  --control @NAME --out DIR --can CAN --pwm unix:@B --status unix:@S --cmd unix:@C
           --radio udpin:… --ground udpout:… [--radio-peer HOST:PORT] [--signing-key FILE]
 
 Each takes `--config FILE` and `--set SECTION.KEY=VALUE` as `firmware-sim` does, and runs in
@@ -35,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--can", default="", help="CAN connection string")
     ap.add_argument("--imu", default="", help="MCU1's IMU serial port (pyserial URL)")
     ap.add_argument("--status", default="", help="MCU1 → MCU2 status record socket")
+    ap.add_argument("--cmd", default="", help="MCU2 → MCU1 GCS command record socket")
     ap.add_argument("--radio", default="")
     ap.add_argument("--ground", default="")
     ap.add_argument("--radio-peer", default="")
@@ -77,12 +79,12 @@ def main(argv: list[str] | None = None) -> int:
         from firmware_sim.computers.mcu import Mcu1Node
 
         node = Mcu1Node(cfg, out, args.control, args.can, args.pwm[0], args.imu, args.status,
-                        args.mode)
+                        args.mode, args.cmd)
     else:
         from firmware_sim.computers.mcu import Mcu2Node
 
         node = Mcu2Node(cfg, out, args.control, args.can, args.pwm[0], args.status,
-                        args.radio, args.ground, args.radio_peer, key, args.mode)
+                        args.radio, args.ground, args.radio_peer, key, args.mode, args.cmd)
     try:
         node.run()
     except EOFError:

@@ -3,7 +3,8 @@
 - MCU1: the IMU line is a serial port (the plant's pty slave path, or any pyserial URL / a
   real device); CAN through python-can (`protocol.transports.can_bus`); its pulse widths to
   the plant as `PwmOutput` records; its status to MCU2's radio (`mcu1_status`).
-- MCU2: CAN; its pulse widths; the modem on UDP to the ground station, as the two-process
+- MCU2: CAN; its pulse widths; the GCS's calls on MCU1 (arm, land, parameters) as records to
+  MCU1's process (`mcu1_commands`); the modem on UDP to the ground station, as the two-process
   vehicle's radio (`firmware_sim.process`): in lockstep its radio reads exactly the uplink
   datagrams the station's DONE announced (passed on by the plant), each into the modem model
   at the start its sender gave.
@@ -25,6 +26,12 @@ from typing import Any
 
 import can
 
+from firmware_sim.computers.mcu1_commands import (
+    Mcu1Commands,
+    apply_command,
+    decode_command,
+    encode_command,
+)
 from firmware_sim.computers.mcu1_status import Mcu1Mirror, Mcu1Snapshot
 from firmware_sim.computers.node import (
     WIRE_TIMEOUT_S,
@@ -147,9 +154,11 @@ class Mcu1Node(McuNode):
     role = "mcu1"
 
     def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str, pwm: str,
-                 imu: str, status: str, mode: str = "lockstep") -> None:
+                 imu: str, status: str, mode: str = "lockstep", cmd: str = "") -> None:
         super().__init__(cfg, out, control, can_conn, pwm, mode)
         import serial
+
+        self.cmd_in = RecordSocket(cmd, listen=True) if cmd else None
 
         self.imu_port = serial.serial_for_url(imu, timeout=0 if self.realtime else 0.5)
         self.status_out = RecordSocket(status, listen=False)
@@ -178,6 +187,10 @@ class Mcu1Node(McuNode):
         self.octo.mcu1_computer.on_can(t_us, msg)
 
     def absorb(self, inbox: dict[str, list]) -> None:
+        for _ in inbox.get("cmd", ()):  # the GCS's calls on MCU1, at MCU2's event key
+            assert self.cmd_in is not None
+            t, prio, op, args = decode_command(self.cmd_in.recv(WIRE_TIMEOUT_S))
+            self.sched.at(t, apply_command, self.octo, op, args, priority=prio)
         for t_send, t, n in inbox.get("imu", ()):
             data = read_exactly(self.imu_port.read, n, "IMU line")
             self.imu_latency_us.append(t - t_send)
@@ -194,7 +207,18 @@ class Mcu1Node(McuNode):
             self.octo.mcu1_computer.on_imu_bytes(self.clock.now_us(), data)
 
     def inputs(self) -> list[tuple[Any, Any]]:
-        return [(self.imu_port, self._imu_now), *super().inputs()]
+        extra = [(self.cmd_in, self._cmd_now)] if self.cmd_in is not None else []
+        return [(self.imu_port, self._imu_now), *extra, *super().inputs()]
+
+    def _cmd_now(self) -> None:
+        assert self.cmd_in is not None
+        while True:
+            try:
+                data = self.cmd_in.sock.recv(1 << 16, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return
+            _, _, op, args = decode_command(data)
+            apply_command(self.octo, op, args)
 
     def after_grant(self, ran: bool) -> None:
         """MCU1's status to MCU2's radio, whenever MCU1 ran."""
@@ -211,6 +235,8 @@ class Mcu1Node(McuNode):
         super().wind_down()
         self.imu_port.close()
         self.status_out.close()
+        if self.cmd_in is not None:
+            self.cmd_in.close()
 
     def report(self) -> dict[str, Any]:
         rep = super().report()
@@ -228,13 +254,19 @@ class Mcu2Node(McuNode):
 
     def __init__(self, cfg: VehicleConfig, out: Path, control: str, can_conn: str, pwm: str,
                  status: str, radio: str, ground: str, radio_peer: str = "",
-                 signing_key: bytes | None = None, mode: str = "lockstep") -> None:
+                 signing_key: bytes | None = None, mode: str = "lockstep",
+                 cmd: str = "") -> None:
         super().__init__(cfg, out, control, can_conn, pwm, mode,
                          downlink_sink=self._downlink, signing_key=signing_key)
         self.status_in = RecordSocket(status, listen=True)
         self.mirror = Mcu1Mirror(self.octo.mcu1)
         self.octo.telemetry.attitude = self.mirror.attitude_estimate
         self.octo.health.mcu1 = self.mirror.status
+        # The GCS's calls on MCU1 (arm, land, its parameters) travel to MCU1's process.
+        self.cmd_out = RecordSocket(cmd, listen=False) if cmd else None
+        services = self.octo.services
+        services.mcu1 = Mcu1Commands(self._command, self.mirror)
+        services.params1.subscribe(lambda name, value: self._command("param", name, value))
         self.port = FramePort.open(radio, ground)
         if not self.port.is_datagram:
             raise ValueError("--radio: lockstep needs a datagram (UDP) modem: it counts the "
@@ -257,6 +289,16 @@ class Mcu2Node(McuNode):
 
     def _downlink(self, t_us: int, frame: bytes) -> None:
         self.port.write(frame)
+
+    def _command(self, op: str, *args: Any) -> None:
+        if self.cmd_out is None:
+            raise LockstepWireError("a GCS command for MCU1, but no --cmd wire to MCU1")
+        t, prio, _ = self.runner.current
+        if self.realtime:
+            t, prio = self.clock.now_us(), PRIO_DELIVERY
+        self.cmd_out.send(encode_command(t, prio, op, *args))
+        if not self.realtime:
+            self.announce("cmd", 1, (t, prio, 0))
 
     def _paired(self) -> bool:
         if self.radio_peer is None:
@@ -316,3 +358,5 @@ class Mcu2Node(McuNode):
         super().wind_down()
         self.status_in.close()
         self.port.close()
+        if self.cmd_out is not None:
+            self.cmd_out.close()

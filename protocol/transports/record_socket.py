@@ -28,17 +28,21 @@ class RecordSocket:
         self.conn = conn
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        addr = _address(conn)
+        self.addr = _address(conn)
         if listen:
-            if isinstance(addr, str) and os.path.exists(addr):
-                os.unlink(addr)
-            self.sock.bind(addr)
-        else:
-            self.sock.connect(addr)
+            if isinstance(self.addr, str) and os.path.exists(self.addr):
+                os.unlink(self.addr)
+            self.sock.bind(self.addr)
+        self.connected = listen
         self.sent = 0
         self.received = 0
 
     def send(self, record: bytes) -> None:
+        """Send one record (the sender connects on its first: its receiver may start
+        after it)."""
+        if not self.connected:
+            self.sock.connect(self.addr)
+            self.connected = True
         self.sock.send(record)
         self.sent += 1
 

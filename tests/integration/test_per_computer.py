@@ -52,12 +52,12 @@ def test_per_computer_lockstep_is_the_inprocess_flight(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_per_computer_lockstep_matches_the_pinned_hashes(tmp_path: Path) -> None:
     """The golden hover (10 s, seed 7) per computer hashes as pinned for in-process."""
-    from tests.integration.test_golden_hashes import PINNED
+    from tests.integration.test_golden_hashes import GOLDEN
     from tools import golden_hashes as gh
 
     run_per_computer(tmp_path, None, gh.overrides(), gcs="")
     for name in gh.FILES:
-        assert gh.sha256(tmp_path / name) == PINNED["inprocess"][name], name
+        assert gh.sha256(tmp_path / name) == GOLDEN["inprocess"][name], name
 
 
 def _gone(pid: int) -> bool:
