@@ -144,3 +144,55 @@ def test_per_computer_realtime_flies_on_the_wall_clock(tmp_path: Path) -> None:
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert timing["mode"] == "realtime" and timing["topology"] == "per_computer"
     assert (tmp_path / "modem.tlog").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_a_gcs_land_command_reaches_mcu1s_process(tmp_path: Path) -> None:
+    """MAV_CMD_NAV_LAND to MCU1 through the station's GCS port, MCU2's radio and the
+    command wire to MCU1's process (realtime): acknowledged, and the aircraft lands and
+    disarms — MCU1's own program did it."""
+    import socket as _socket
+    import time
+
+    import numpy as np
+    from pymavlink import mavutil
+
+    with _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=250,
+                                     source_component=190)
+    result: dict = {}
+
+    def run() -> None:
+        try:
+            result["summary"] = run_per_computer(tmp_path, None, ["session.duration_s=10"],
+                                                 gcs=f"udpout:127.0.0.1:{port}",
+                                                 mode="realtime")
+        except Exception as e:  # noqa: BLE001 - surfaced below
+            result["error"] = e
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    try:
+        deadline = time.monotonic() + 60
+        hb = None
+        while hb is None and time.monotonic() < deadline and "error" not in result:
+            hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert hb is not None, result.get("error")
+        time.sleep(1.0)
+        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_NAV_LAND, 0,
+                                  0, 0, 0, 0, 0, 0, 0)
+        ack = None
+        while ack is None and time.monotonic() < deadline:
+            m = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if m is not None and m.command == mavutil.mavlink.MAV_CMD_NAV_LAND:
+                ack = m
+        assert ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        th.join(timeout=90)
+    finally:
+        gcs.close()
+    assert "error" not in result, result.get("error")
+    d = np.genfromtxt(tmp_path / "truth.csv", delimiter=",", names=True)
+    assert d["z_m"][-1] < 0.05  # on the ground
+    assert np.all(d["pwm1_us"][-20:] == 1000)  # MCU1 disarmed: its motors at minimum
