@@ -268,7 +268,7 @@ class Mcu2Node(McuNode):
         services.mcu1 = Mcu1Commands(self._command, self.mirror)
         services.params1.subscribe(lambda name, value: self._command("param", name, value))
         self.port = FramePort.open(radio, ground)
-        if not self.port.is_datagram:
+        if not self.port.is_datagram and not self.realtime:
             raise ValueError("--radio: lockstep needs a datagram (UDP) modem: it counts the "
                              "station's datagrams per frame")
         self.rx = self.port.rx
@@ -326,6 +326,10 @@ class Mcu2Node(McuNode):
     def _radio_now(self) -> None:
         """Realtime: uplink datagrams into the modem model as they come (as the
         vehicle process's radio, `firmware_sim.process`)."""
+        if not self.port.is_datagram:  # a serial radio: one transmitter, the paired one
+            for d in self.port.read_frames():
+                self.octo.radio_receive(self.clock.now_us(), d)
+            return
         while (d := self.rx.read_datagram()) is not None:  # type: ignore[attr-defined]
             self.octo.radio_receive(self.clock.now_us(), d, self._paired())
 
