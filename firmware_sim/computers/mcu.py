@@ -66,7 +66,8 @@ class McuNode(ComputerNode):
         mine, other = self.can_wires()
         self.link = mine.link
         if not self.realtime:  # lockstep: the other node's replica follows each send
-            mine.link = AnnouncingLink(mine.link, self.outbox_list(self.tx_wire))  # type: ignore
+            mine.link = AnnouncingLink(mine.link, self.outbox_list(self.tx_wire),  # type: ignore
+                                       lambda: self.runner.current)
         mine.scheduler = WireScheduler(self.sched, self._can_out,  # type: ignore[assignment]
                                        self.realtime)
         self.replica = other
@@ -99,19 +100,29 @@ class McuNode(ComputerNode):
         if not self.realtime:
             self.announce(self.pwm_wire, [t, prio], (t, prio, 2))
 
+    def arrivals(self, inbox: dict[str, list]) -> list[tuple[list, Any, Any]]:
+        """(sender's event key, taker, item) of every announced delivery: `absorb` takes
+        them in the senders' key order — the order in-process booked them in, which orders
+        deliveries due at one µs (each wire's own items stay in their order)."""
+        return [(item[3], self._take_can, item) for item in inbox.get(self.rx_wire, ())]
+
     def absorb(self, inbox: dict[str, list]) -> None:
-        for t_send, nbytes, times in inbox.get(self.rx_wire, ()):
-            mine = self.replica.link.send(t_send, nbytes)
-            if mine != times:
-                raise LockstepWireError(f"CAN replica: a frame sent at {t_send} µs is "
-                                        f"delivered at {mine} here, {times} at its sender")
-            for t in times:
-                msg = self.can_rx.recv(timeout=WIRE_TIMEOUT_S)
-                if msg is None:
-                    raise LockstepWireError(f"CAN: an announced frame (sent {t_send} µs) "
-                                            "did not arrive")
-                self.can_latency_us.append(t - t_send)
-                self.sched.at(t, self._can_in, msg, priority=PRIO_DELIVERY)
+        for _, take, item in sorted(self.arrivals(inbox), key=lambda a: a[0]):
+            take(item)
+
+    def _take_can(self, item: list) -> None:
+        t_send, nbytes, times, _ = item
+        mine = self.replica.link.send(t_send, nbytes)
+        if mine != times:
+            raise LockstepWireError(f"CAN replica: a frame sent at {t_send} µs is "
+                                    f"delivered at {mine} here, {times} at its sender")
+        for t in times:
+            msg = self.can_rx.recv(timeout=WIRE_TIMEOUT_S)
+            if msg is None:
+                raise LockstepWireError(f"CAN: an announced frame (sent {t_send} µs) "
+                                        "did not arrive")
+            self.can_latency_us.append(t - t_send)
+            self.sched.at(t, self._can_in, msg, priority=PRIO_DELIVERY)
 
     def _can_in(self, msg: can.Message) -> None:
         self.on_can(self.clock.now_us(), msg)
@@ -186,16 +197,22 @@ class Mcu1Node(McuNode):
     def on_can(self, t_us: int, msg: can.Message) -> None:
         self.octo.mcu1_computer.on_can(t_us, msg)
 
-    def absorb(self, inbox: dict[str, list]) -> None:
-        for _ in inbox.get("cmd", ()):  # the GCS's calls on MCU1, at MCU2's event key
-            assert self.cmd_in is not None
-            t, prio, op, args = decode_command(self.cmd_in.recv(WIRE_TIMEOUT_S))
-            self.sched.at(t, apply_command, self.octo, op, args, priority=prio)
-        for t_send, t, n in inbox.get("imu", ()):
-            data = read_exactly(self.imu_port.read, n, "IMU line")
-            self.imu_latency_us.append(t - t_send)
-            self.sched.at(t, self._imu_in, data, priority=PRIO_DELIVERY)
-        super().absorb(inbox)
+    def arrivals(self, inbox: dict[str, list]) -> list[tuple[list, Any, Any]]:
+        return [*((item[3], self._take_imu, item) for item in inbox.get("imu", ())),
+                *((item, self._take_cmd, item) for item in inbox.get("cmd", ())),
+                *super().arrivals(inbox)]
+
+    def _take_imu(self, item: list) -> None:
+        t_send, t, n, _ = item
+        data = read_exactly(self.imu_port.read, n, "IMU line")
+        self.imu_latency_us.append(t - t_send)
+        self.sched.at(t, self._imu_in, data, priority=PRIO_DELIVERY)
+
+    def _take_cmd(self, item: list) -> None:
+        """The GCS's call on MCU1, at MCU2's event key."""
+        assert self.cmd_in is not None
+        t, prio, op, args = decode_command(self.cmd_in.recv(WIRE_TIMEOUT_S))
+        self.sched.at(t, apply_command, self.octo, op, args, priority=prio)
 
     def _imu_in(self, data: bytes) -> None:
         self.octo.mcu1_computer.on_imu_bytes(self.clock.now_us(), data)
@@ -298,7 +315,7 @@ class Mcu2Node(McuNode):
             t, prio = self.clock.now_us(), PRIO_DELIVERY
         self.cmd_out.send(encode_command(t, prio, op, *args))
         if not self.realtime:
-            self.announce("cmd", 1, (t, prio, 0))
+            self.announce("cmd", [t, prio, 1], (t, prio, 0))
 
     def _paired(self) -> bool:
         if self.radio_peer is None:
@@ -338,25 +355,30 @@ class Mcu2Node(McuNode):
                 *super().inputs()]
 
     def absorb(self, inbox: dict[str, list]) -> None:
-        for _ in inbox.get("status", ()):
+        for _ in inbox.get("status", ()):  # MCU1's state, before any of MCU2's events
             self._status(self.status_in.recv(WIRE_TIMEOUT_S))
         super().absorb(inbox)
-        starts = inbox.get("uplink", ())
-        got = 0
+
+    def arrivals(self, inbox: dict[str, list]) -> list[tuple[list, Any, Any]]:
+        return [*((item[1], self._take_uplink, item) for item in inbox.get("uplink", ())),
+                *super().arrivals(inbox)]
+
+    def _take_uplink(self, item: list) -> None:
+        """One datagram the station's DONE announced, into the modem model at its start."""
         deadline = time.monotonic() + WIRE_TIMEOUT_S
-        while got < len(starts):
+        while True:
             d = self.rx.read_datagram()  # type: ignore[attr-defined]
             if d is None:
                 if time.monotonic() > deadline:
-                    raise LockstepWireError(f"uplink: {got} of {len(starts)} announced "
-                                            "datagrams arrived")
+                    raise LockstepWireError(f"uplink: an announced datagram (start "
+                                            f"{item[0]} µs) did not arrive")
                 select.select([self.rx], [], [], 0.5)
                 continue
             if not self._paired():
                 self.octo.radio_receive(self.clock.now_us(), d, paired=False)
                 continue
-            self.octo.radio_receive(starts[got], d)
-            got += 1
+            self.octo.radio_receive(item[0], d)
+            return
 
     def wind_down(self) -> None:
         super().wind_down()

@@ -49,13 +49,14 @@ class AnnouncingLink:
     the receiver advances its replica of a shared medium with it (CAN) and schedules the
     deliveries."""
 
-    def __init__(self, link: Link, out: list) -> None:
+    def __init__(self, link: Link, out: list, key: Any) -> None:
         self.link = link
         self.out = out
+        self.key = key  # the key of the sending event (`Runner.current`)
 
     def send(self, now_us: int, nbytes: int) -> list[int]:
         times = self.link.send(now_us, nbytes)
-        self.out.append([now_us, nbytes, times])
+        self.out.append([now_us, nbytes, times, list(self.key())])
         return times
 
     def __getattr__(self, name: str) -> Any:

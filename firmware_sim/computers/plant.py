@@ -82,7 +82,8 @@ class PlantNode(ComputerNode):
                                     f"µs, sooner than its serialisation "
                                     f"({self.imu_lookahead_us} µs, the lockstep lookahead)")
         self.pty.write(data)
-        self.announce("imu", [self.clock.now_us(), t_us, len(data)], (t_us, -1, -1))
+        self.announce("imu", [now, t_us, len(data), list(self.runner.current)],
+                      (t_us, -1, -1))
 
     def _frame(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
                camera_ids: tuple[int, ...]) -> None:
@@ -109,7 +110,7 @@ class PlantNode(ComputerNode):
         if any(t < now for t in rec.starts_us):
             raise LockstepError(f"record {self.seq}: a datagram starts before {now} µs")
         for t in rec.starts_us:
-            self.announce("uplink", int(t), (int(t), -1, -1))
+            self.announce("uplink", [int(t), list(self.runner.current)], (int(t), -1, -1))
         self._uplink_wake.request(rec.next_us)
 
     # -- wires in ----------------------------------------------------------------------------
