@@ -99,6 +99,10 @@ def _commands(out: Path, config: str | None, overrides: list[str], gcs: str,
     }
 
 
+class Interrupted(Exception):
+    """SIGINT/SIGTERM to the supervisor: the session stops where it is."""
+
+
 class PerComputerSession:
     """The four children, the control connections and the coordinator."""
 
@@ -123,6 +127,11 @@ class PerComputerSession:
         self.readers: dict[str, LineReader] = {}
         self.hellos: dict[str, dict] = {}
         self.coord: Coordinator | None = None
+        self.stop: Any = None  # a protocol.shutdown.StopRequest, if the caller has one
+
+    def _check_stop(self) -> None:
+        if self.stop is not None and self.stop.requested:
+            raise Interrupted(self.stop.reason)
 
     # -- children ----------------------------------------------------------------------------
     def _start(self, name: str, extra: list[str] | None = None) -> None:
@@ -153,6 +162,7 @@ class PerComputerSession:
         """One child's control connection and its hello."""
         self.server.settimeout(0.2)
         while True:
+            self._check_stop()
             why = self._dead()
             if why:
                 raise SessionFailed(why)
@@ -203,6 +213,7 @@ class PerComputerSession:
         deadline = time.monotonic() + self.timeout_s
         by_sock = {c: r for r, c in self.conns.items()}
         while True:
+            self._check_stop()
             for role, h, inbox in coord.grantable():
                 try:
                     self.conns[role].sendall(encode({"h": h, "in": inbox}))
@@ -240,6 +251,7 @@ class PerComputerSession:
             self.conns[role].sendall(encode({"start": epoch}))
         deadline = time.monotonic() + lead_s + self.cfg.session.duration_s + self.timeout_s
         while True:
+            self._check_stop()
             why = self._dead()
             if why:
                 raise SessionFailed(why)
@@ -324,6 +336,22 @@ class PerComputerSession:
         return summary
 
 
+    def interrupted(self, why: str) -> dict[str, Any]:
+        """The summary of a session stopped by a signal: what the logs hold."""
+        from tools.logs import last_truth_time_s
+
+        for role, names in OWNED.items():
+            for n in names:
+                if (self.out / role / n).exists():
+                    shutil.move(str(self.out / role / n), self.out / n)
+        for role in ROLES:
+            shutil.rmtree(self.out / role, ignore_errors=True)
+        summary = {"mode": self.mode, "topology": "per_computer", "seed": self.cfg.session.seed,
+                   "ended": "interrupted", "interrupted_by": why, "incomplete": True,
+                   "sim_time_s": last_truth_time_s(self.out / "truth.csv")}
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        return summary
+
     def _merge_timing(self) -> None:
         """timing.json: each process's timing_<role>.json merged (the real-time policy's
         `merge_timing` where this checkout has it; else one block per process)."""
@@ -348,15 +376,19 @@ class PerComputerSession:
 def run_per_computer(out: Path, config: str | None, overrides: list[str], gcs: str = "",
                      signing_key: str = "", timeout_s: float = 3600.0,
                      on_started: Callable[[dict[str, int]], None] | None = None,
-                     mode: str = "lockstep") -> dict[str, Any]:
+                     mode: str = "lockstep", stop: Any = None) -> dict[str, Any]:
     """Run one per-computer lockstep session; the summary; SessionFailed naming the child.
 
-    `on_started(pids)`: called once every computer has said hello (name → pid)."""
+    `on_started(pids)`: called once every computer has said hello (name → pid). `stop` (a
+    `protocol.shutdown.StopRequest`): SIGINT/SIGTERM end the session where it is — the
+    children are stopped, what their logs hold is kept (truth.csv is flushed every 100 ms of
+    session time), the summary says ``"ended": "interrupted"``."""
     out.mkdir(parents=True, exist_ok=True)
     clear_session_dir(out)
     for role in ROLES:
         shutil.rmtree(out / role, ignore_errors=True)
     s = PerComputerSession(out, config, overrides, gcs, signing_key, timeout_s, mode)
+    s.stop = stop
     try:
         s.start()
         if on_started is not None:
@@ -366,6 +398,9 @@ def run_per_computer(out: Path, config: str | None, overrides: list[str], gcs: s
         else:
             s.run_realtime()
         s.finish()
+    except Interrupted as e:
+        s.close()
+        return s.interrupted(str(e))
     finally:
         s.close()
     return s.collect()

@@ -197,7 +197,8 @@ def _check_kind_flags(cfg: Any, args: argparse.Namespace) -> None:
                             "unsigned; not for vehicle.kind = \"landing\"")
 
 
-def _run_per_computer(args: argparse.Namespace, cfg: Any, overrides: list[str]) -> int:
+def _run_per_computer(args: argparse.Namespace, cfg: Any, overrides: list[str],
+                      stop: Any) -> int:
     """`session.topology = "per_computer"`: four processes in lockstep (tools/per_computer.py)."""
     from tools.per_computer import check_per_computer, run_per_computer
     from tools.two_process import SessionFailed
@@ -210,10 +211,14 @@ def _run_per_computer(args: argparse.Namespace, cfg: Any, overrides: list[str]) 
         raise ArgumentError("--truth/--record-frames: not in a per_computer session yet")
     try:
         s = run_per_computer(Path(args.out), args.config, overrides, gcs=args.gcs,
-                             signing_key=args.signing_key or "", mode=args.mode)
+                             signing_key=args.signing_key or "", mode=args.mode, stop=stop)
     except SessionFailed as e:
         print(f"sitl: session failed: {e}", file=sys.stderr)
         return 1
+    if s.get("ended") == "interrupted":
+        print(f"sitl: per_computer session interrupted ({s.get('interrupted_by')}) at "
+              f"{s.get('sim_time_s') or 0.0:.1f} s; {args.out}/ holds it", file=sys.stderr)
+        return stop.exit_status
     h = s.get("hover") or {}
     print(f"session {args.mode} per_computer  seed {s['seed']}  {s['sim_time_s']:.1f} s "
           f"simulated, {s['sync']['grants']} grants; hover rms_xy "
@@ -264,7 +269,7 @@ def _run(args: argparse.Namespace, stop: Any) -> int:
         print("sitl: warning: MAVLink signing is OFF (--signing-key FILE to turn it on)",
               file=sys.stderr)
     if cfg.session.topology == "per_computer":
-        return _run_per_computer(args, cfg, overrides)
+        return _run_per_computer(args, cfg, overrides, stop)
     if args.mode == "inprocess":
         from tools.session import InProcessSession  # the whole vehicle: not for a supervisor
 

@@ -11,7 +11,7 @@ lockstep under the coordinator on `--control` (a Unix stream socket; "@" = abstr
 or with `--mode realtime` on the wall clock from the instant the supervisor gives there.
 `--imu` is a pyserial URL or device (the plant's pty slave path by default; a real serial
 port puts a real IMU on MCU1); `--can` a CAN connection string
-(`protocol.transports.can_bus`: `udp_multicast:GROUP,PORT`, `socketcan:vcan0`).
+(`protocol.transports.can_node`: `udp_multicast:GROUP,PORT`, `socketcan:vcan0`).
 Bad input exits 2 naming the flag or key.
 """
 
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from firmware_sim.vehicle_config import load_vehicle_config
     from protocol.signing import SigningKeyError, load_key_file
-    from protocol.transports.can_bus import parse_can
+    from protocol.transports.can_node import parse_can
 
     name = f"{args.role}"
     try:

@@ -1,7 +1,7 @@
 """MCU1's and MCU2's processes: each program on its own clock view, on real wires.
 
 - MCU1: the IMU line is a serial port (the plant's pty slave path, or any pyserial URL / a
-  real device); CAN through python-can (`protocol.transports.can_bus`); its pulse widths to
+  real device); CAN through python-can (`protocol.transports.can_node`); its pulse widths to
   the plant as `PwmOutput` records; its status to MCU2's radio (`mcu1_status`).
 - MCU2: CAN; its pulse widths; the GCS's calls on MCU1 (arm, land, parameters) as records to
   MCU1's process (`mcu1_commands`); the modem on UDP to the ground station, as the two-process
@@ -46,7 +46,7 @@ from firmware_sim.vehicle_config import VehicleConfig
 from protocol.frame_port import FramePort
 from protocol.pwm_record import PwmOutput
 from protocol.scheduler import PRIO_DELIVERY
-from protocol.transports.can_bus import open_can, send_frame
+from protocol.transports.can_node import open_can, send_frame
 from protocol.transports.record_socket import RecordSocket
 from protocol.wire import CanWire
 

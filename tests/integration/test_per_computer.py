@@ -196,3 +196,36 @@ def test_a_gcs_land_command_reaches_mcu1s_process(tmp_path: Path) -> None:
     d = np.genfromtxt(tmp_path / "truth.csv", delimiter=",", names=True)
     assert d["z_m"][-1] < 0.05  # on the ground
     assert np.all(d["pwm1_us"][-20:] == 1000)  # MCU1 disarmed: its motors at minimum
+
+
+def test_sigint_stops_a_per_computer_session_cleanly(tmp_path: Path) -> None:
+    """`sitl run --topology per_computer` and Ctrl-C: exit 130, the summary says
+    interrupted, truth.csv keeps the flight so far, no child is left."""
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "tools.sitl_cli", "run", "--mode",
+                             "lockstep", "--topology", "per_computer", "--duration", "300",
+                             "--gcs", "", "--no-status", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (out / "truth.csv").exists():
+        time.sleep(0.2)
+    time.sleep(2.0)  # mid-flight
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ended"] == "interrupted" and summary["sim_time_s"] > 0.5
+    assert "interrupted" in err
+    left = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if str(out) in (d / "cmdline").read_bytes().decode(errors="replace"):
+                    left.append(d.name)
+            except OSError:
+                continue
+    assert not left, f"processes of the session still running: {left}"

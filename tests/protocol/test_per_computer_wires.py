@@ -8,7 +8,7 @@ import can
 import pytest
 
 from protocol.pwm_record import PwmOutput
-from protocol.transports.can_bus import open_can, parse_can, send_frame
+from protocol.transports.can_node import open_can, parse_can, send_frame
 from protocol.transports.record_socket import RecordSocket
 
 
