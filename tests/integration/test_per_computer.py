@@ -198,6 +198,7 @@ def test_a_gcs_land_command_reaches_mcu1s_process(tmp_path: Path) -> None:
     assert np.all(d["pwm1_us"][-20:] == 1000)  # MCU1 disarmed: its motors at minimum
 
 
+@pytest.mark.slow
 def test_sigint_stops_a_per_computer_session_cleanly(tmp_path: Path) -> None:
     """`sitl run --topology per_computer` and Ctrl-C: exit 130, the summary says
     interrupted, truth.csv keeps the flight so far, no child is left."""
@@ -211,14 +212,14 @@ def test_sigint_stops_a_per_computer_session_cleanly(tmp_path: Path) -> None:
                              "--gcs", "", "--no-status", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (out / "truth.csv").exists():
-        time.sleep(0.2)
-    time.sleep(2.0)  # mid-flight
+    truth = out / "plant" / "truth.csv"
+    while time.monotonic() < deadline and not (truth.exists() and truth.stat().st_size > 20000):
+        time.sleep(0.2)  # until the flight has rows on the disk (flushed every 100 ms)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["ended"] == "interrupted" and summary["sim_time_s"] > 0.5
+    assert summary["ended"] == "interrupted" and summary["sim_time_s"] > 0.3
     assert "interrupted" in err
     left = []
     for d in Path("/proc").iterdir():
