@@ -13,7 +13,6 @@ in-process session's events of its computer, in their order.
 
 from __future__ import annotations
 
-import gc
 import json
 import select
 import socket
@@ -129,13 +128,12 @@ class ComputerNode:
     def _run_realtime(self) -> None:
         from firmware_sim.computers.realtime import apply_realtime_policy
 
-        self.policy = apply_realtime_policy(self.role, self.cfg)
         msg = self.reader.one()  # {"start": epoch_ns}: session time 0 for every process
         self.realtime_start()
         inputs = self.inputs()
         self.sched.io_wait = lambda timeout_s: _wait_inputs(inputs, timeout_s)
-        gc.collect()
-        gc.freeze()
+        # The process's real-time policy (SCHED_FIFO, pinning, GC): one call, here.
+        self.policy = apply_realtime_policy(self.role, self.cfg, self.sched, self.clock)
         self.clock.start_at(int(msg["start"]))  # type: ignore[union-attr]
         self.sched.run_until(self.t_end_us)
 
@@ -144,7 +142,9 @@ class ComputerNode:
         from firmware_sim.timing_report import build_timing
 
         timing = build_timing(self.mode, self.cfg, self.octo, self.sched)
-        timing["process"] = {"role": self.role, "policy": getattr(self, "policy", None)}
+        policy = getattr(self, "policy", None)
+        timing["process"] = {"role": self.role, **(policy.process_block() or {})} \
+            if policy is not None else {"role": self.role}
         try:  # the per-computer block of the real-time policy's timing (helper C2's)
             from firmware_sim.timing_report import per_computer_timing  # type: ignore
 

@@ -132,8 +132,10 @@ class PlantNode(ComputerNode):
         if self.video is None:
             self.octo.exposure_sink = lambda *a: None
             return
+        kw = {"realtime": self.cfg.realtime} if hasattr(self.cfg, "realtime") else {}
         self.camera = RenderProcess(self.video, self.cfg.cameras, self.octo.rig.options,
-                                    self.cfg.session.seed, self.clock, listener=self.listener)
+                                    self.cfg.session.seed, self.clock, listener=self.listener,
+                                    **kw)
         self.octo.exposure_sink = self.camera
 
     def inputs(self) -> list[tuple[Any, Any]]:
