@@ -407,15 +407,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         stop.restore()
 
 
-def _station_config(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any, Any]:
-    """The station's sections of `--config`/`--set`, its signing key and its calibration
-    (UsageError naming the key or flag: exit 2, nothing started)."""
+def _station_config(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any, Any, Any]:
+    """The station's sections of `--config`/`--set` (with `[realtime]`), its signing key and
+    its calibration (UsageError naming the key or flag: exit 2, nothing started)."""
     from groundstation.config import UplinkParams, VisionParams
     from protocol.config import ConfigError, apply_overrides, build, load_toml
     from protocol.config_aliases import expand_aliases
     from protocol.link import LinkConfig, default_modem
     from protocol.plausibility import PlausibilityLimits
-    from protocol.realtime_policy import RealtimeParams, apply_realtime_policy
+    from protocol.realtime_policy import RealtimeParams
     from protocol.signing import SigningKeyError, load_key_file
 
     try:
@@ -442,7 +442,7 @@ def _station_config(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any, 
             raise UsageError(str(exc)) from None
     elif args.video is None:
         raise UsageError("--cameras and --pairs need --calibration (a stereo rig)")
-    return params, limits, modem_config, uplink, key, calib
+    return params, limits, modem_config, uplink, realtime, key, calib
 
 
 def _station_inputs(args: argparse.Namespace) -> tuple[tuple[str, int] | None, Path | None]:
@@ -492,8 +492,9 @@ def _serve(args: argparse.Namespace, stop: Any) -> int:
     from groundstation.frame_feed import open_local_feed
     from groundstation.run_loop import host_clock_us, run_station
     from protocol.frame_port import FramePort
+    from protocol.realtime_policy import apply_realtime_policy
 
-    params, limits, modem_config, uplink, key, calib = _station_config(args)
+    params, limits, modem_config, uplink, realtime, key, calib = _station_config(args)
     video, out = _station_inputs(args)
     if args.pad_reference:
         return _serve_pad(args, video, out, stop)
