@@ -14,10 +14,15 @@ before sensors sample at t and before controllers use them.
 
 A computer declares its tasks as data — a list of `TaskSpec` (name, period or trigger, phase,
 time budget, priority, its clock), as AP_Scheduler's table does — and `add_table` enters them.
-Every release, whatever the clock and the path, is booked by one method (`_release`): it counts
-an **overrun** when the release ran longer than its budget (end − start, session µs; never on
-SimClock, where a release takes no session time) and, apart from that, a **missed deadline**
-when it started at or after the following one (released a whole period late).
+Every release is booked by `_release` (on SimClock by its reduced form `_release_sim`, and the
+physics step's inline copy of it): it counts an **overrun** when the release ran longer than
+its budget (end − start, session µs; never on SimClock, where a release takes no session time)
+and, apart from that, a **missed deadline** when it started at or after the following one
+(released a whole period late).
+
+The physics step (the one `batch` task) runs on demand on either clock: its releases are not
+queued but run whenever the next one comes before the queue's next event, in the queue's
+order (on SimClock exactly; on a wall clock just before each event, `_run_until_wall`).
 """
 
 from __future__ import annotations
@@ -290,11 +295,25 @@ class Scheduler:
         if not self.simulated:
             self._run_until_wall(t_end_us)
             return
+        lazy = self._take_on_demand()
+        if len(lazy) != 1:  # none, or several plants (their steps interleave in the queue)
+            for entry in lazy:
+                self._push(entry[0], entry[2].priority, entry[2], None)
+            self._run_until_sim(t_end_us)
+            return
+        nxt, _, task = lazy[0]
+        try:
+            nxt = self._run_until_sim_on_demand(t_end_us, task, nxt)
+        finally:
+            self._push(nxt, task.priority, task, None)
+
+    def _run_until_sim(self, t_end_us: int) -> None:
+        """`run_until` on SimClock, every release through the queue (`batch` tasks run back
+        to back while they come first, `_run_batch`)."""
         heap = self._heap
         clock = self.clock
         pop = heapq.heappop
-        release = self._release
-        # SimClock from here on (wall clocks run in _run_until_wall): start == end == planned.
+        release = self._release_sim
         while heap and heap[0][0] <= t_end_us and not self.stopped:
             t, prio, _, item, payload = pop(heap)
             now = clock.sleep_until(t)
@@ -309,6 +328,92 @@ class Scheduler:
                 self._push(nxt, prio, item, None)
         if not self.stopped:
             clock.sleep_until(t_end_us)
+
+    def _run_until_sim_on_demand(self, t_end_us: int, task: Task, nxt: int) -> int:
+        """`run_until` on SimClock with the physics step (the one `batch` task) on demand, as
+        on a wall clock: its releases are not queued; each runs when it comes before the
+        queue's next event — planned earlier, or at the same instant with a lower priority
+        number — exactly the order the queue gives (a thousand heap operations less per
+        simulated second). Returns its next release (for the queue). The other releases are
+        booked by `_release_sim`."""
+        heap = self._heap
+        clock = self.clock
+        pop = heapq.heappop
+        push = heapq.heappush
+        release = self._release_sim
+        perf = time.perf_counter_ns
+        fn = task.fn
+        prio = task.priority
+        period = task.period_us
+        view = task.view
+        fixed_step = view.drift_ppm == 0.0  # consecutive releases exactly `period` apart
+        rec = task.records
+        if rec is not None:
+            a_planned, a_start = rec.planned.append, rec.start.append
+            a_end, a_cpu = rec.end.append, rec.cpu_ns.append
+            planned_arr = rec.planned
+        while not self.stopped:
+            if heap:
+                h = heap[0]
+                ht = h[0]
+                if nxt < ht or (nxt == ht and prio < h[1]):
+                    if nxt > t_end_us:
+                        break
+                elif ht > t_end_us:
+                    break
+                else:
+                    # The queue's next event.
+                    t, hprio, _, item, payload = pop(heap)
+                    now = clock.sleep_until(t)
+                    if type(item) is not Task and not isinstance(item, Task):
+                        item(*payload)
+                        continue
+                    r = release(item, t, now, payload)
+                    if r is not None:
+                        self._seq += 1
+                        push(heap, (r, hprio, self._seq, item, None))
+                    continue
+            elif nxt > t_end_us:
+                break
+            # One physics step, booked as `_release_sim` would (start == end == planned).
+            clock.sleep_until(nxt)
+            c0 = perf()
+            fn(nxt)
+            c1 = perf()
+            task.k += 1
+            if rec is not None:
+                a_planned(nxt)
+                a_start(nxt)
+                a_end(nxt)
+                a_cpu(c1 - c0)
+                if len(planned_arr) >= rec.check_at:
+                    rec.maybe_fold()
+            nxt = nxt + period if fixed_step else task.next_deadline_us()
+        if not self.stopped:
+            clock.sleep_until(t_end_us)
+        return nxt
+
+    def _release_sim(self, task: Task, planned: int, now: int, payload: Any = None
+                     ) -> int | None:
+        """`_release` on SimClock, where a release takes no session time (end == start):
+        it can never overrun its budget, so only the record and a missed deadline are
+        booked. Returns the next deadline of a periodic task (None: triggered)."""
+        c0 = time.perf_counter_ns()
+        if task.period_us is None:
+            task.fn(now, payload)
+            c1 = time.perf_counter_ns()
+            nxt = None
+        else:
+            task.fn(now)
+            c1 = time.perf_counter_ns()
+            task.k += 1
+            nxt = task.next_deadline_us()
+            if now >= nxt:
+                task.missed += 1
+        rec = task.records
+        if rec is not None:
+            rec.add(planned, now, now, c1 - c0)
+        return nxt
 
     def _release(self, task: Task, planned: int, now: int, payload: Any = None,
                  on_demand: bool = False) -> int | None:
