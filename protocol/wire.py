@@ -3,8 +3,11 @@
 A `SerialWire` moves its bytes through a pyserial port when given a URL (`loop://`, a pty, any
 pyserial URL) or hands them over in memory when the URL is empty (pyserial's `loop://` queues
 every byte separately: ~0.5 µs a byte, a tenth of an in-process session's time); a `CanWire`
-moves its frames through a python-can bus (the `virtual` interface by default), at the delivery
-time the `Link` model computes on the scheduler's clock. So the IMU line and the
+moves its frames through a python-can bus, at the delivery time the `Link` model computes on
+the scheduler's clock: by default `protocol.inprocess_can.InProcessCanBus` (a python-can bus
+for one thread, which hands the wire's snapshot of a frame over without python-can
+`virtual`'s per-frame deep copy, wall-clock stamp and locked queue), or any python-can
+interface by name (`interface="virtual"`, …). So the IMU line and the
 CAN bus are real byte/frame paths with modelled timing, deterministic on `SimClock`.
 """
 
@@ -17,6 +20,7 @@ from collections.abc import Callable
 import can
 import serial
 
+from protocol.inprocess_can import InProcessCanBus
 from protocol.link import Link
 from protocol.scheduler import PRIO_DELIVERY, Scheduler
 
@@ -89,29 +93,46 @@ class _WireFrame(can.Message):
 
 
 class CanWire:
-    """One node-to-node direction of a CAN bus; frames are sent on the bus at delivery time."""
+    """One node-to-node direction of a CAN bus; frames are sent on the bus at delivery time.
+
+    `interface`: "inprocess" (`InProcessCanBus`, the default) or a python-can interface name
+    (`can.Bus(interface=...)`). Either way the receiver gets a plain `can.Message` of its own
+    — a copy of the frame as it was when sent — stamped (in-process) with the session time of
+    its delivery in seconds.
+    """
 
     # Standard 11-bit frame: ~47 bits of framing around 8·DLC data bits, ignoring stuffing.
     FRAME_OVERHEAD_BITS = 47
 
     def __init__(self, link: Link, scheduler: Scheduler,
                  on_frame: Callable[[int, can.Message], None],
-                 interface: str = "virtual", channel: str | None = None) -> None:
+                 interface: str = "inprocess", channel: str | None = None) -> None:
         self.link = link
         self.scheduler = scheduler
         self.on_frame = on_frame
         ch = channel if channel is not None else f"sitl-can-{next(_CHANNELS)}"
-        self.tx = can.Bus(interface=interface, channel=ch, receive_own_messages=False)
-        self.rx = can.Bus(interface=interface, channel=ch, receive_own_messages=False)
+        self.inprocess = interface == "inprocess"
+        if self.inprocess:
+            self.tx: can.BusABC = InProcessCanBus(channel=ch)
+            self.rx: can.BusABC = InProcessCanBus(channel=ch)
+        else:
+            self.tx = can.Bus(interface=interface, channel=ch, receive_own_messages=False)
+            self.rx = can.Bus(interface=interface, channel=ch, receive_own_messages=False)
 
     def send(self, now_us: int, msg: can.Message) -> None:
         """Queue a frame on the bus now; the receiver gets it at the modelled time."""
         nbytes = (self.FRAME_OVERHEAD_BITS + 8 * len(msg.data) + 7) // 8
         times = self.link.send(now_us, nbytes)
-        if times:
+        if not times:
+            return
+        at = self.scheduler.at
+        if self.inprocess:
+            for t in times:  # one copy per delivery (a duplicate is a frame of its own)
+                at(t, self._deliver, _snapshot(msg, t / 1e6), priority=PRIO_DELIVERY)
+        else:  # the interface copies what it sends (python-can's virtual: a deep copy)
             frame = _WireFrame.snapshot(msg)
             for t in times:
-                self.scheduler.at(t, self._deliver, frame, priority=PRIO_DELIVERY)
+                at(t, self._deliver, frame, priority=PRIO_DELIVERY)
 
     def _deliver(self, msg: can.Message) -> None:
         self.tx.send(msg)
@@ -122,3 +143,22 @@ class CanWire:
     def close(self) -> None:
         self.tx.shutdown()
         self.rx.shutdown()
+
+
+def _snapshot(msg: can.Message, timestamp: float) -> can.Message:
+    """A plain `can.Message` with every field of `msg` (payload copied), stamped `timestamp`
+    — `Message.__init__`'s checks skipped: `msg` passed them."""
+    f = can.Message.__new__(can.Message)
+    f.timestamp = timestamp
+    f.arbitration_id = msg.arbitration_id
+    f.is_extended_id = msg.is_extended_id
+    f.is_remote_frame = msg.is_remote_frame
+    f.is_error_frame = msg.is_error_frame
+    f.channel = msg.channel
+    f.dlc = msg.dlc
+    f.data = bytearray(msg.data)
+    f.is_fd = msg.is_fd
+    f.is_rx = msg.is_rx
+    f.bitrate_switch = msg.bitrate_switch
+    f.error_state_indicator = msg.error_state_indicator
+    return f
