@@ -10,7 +10,9 @@ takes effect `lag_us` after it was given (the rotors' first-order lag, as a dead
 
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from collections import deque
+from itertools import islice
 
 Vec3 = tuple[float, float, float]
 
@@ -42,12 +44,8 @@ class CommandHistory:
 
     def value_at(self, t_us: int) -> Vec3:
         """The command in effect at `t_us`."""
-        a: Vec3 = (0.0, 0.0, 0.0)
-        for t, v in zip(self._t, self._a, strict=True):
-            if t > t_us:
-                break
-            a = v
-        return a
+        i = bisect_right(self._t, t_us)  # the change times increase (`set`)
+        return self._a[i - 1] if i else (0.0, 0.0, 0.0)
 
     def effect(self, t0_us: int, t1_us: int) -> tuple[Vec3, Vec3]:
         """(Δp, Δv) the commands alone cause over [t0, t1], starting from rest:
@@ -56,7 +54,9 @@ class CommandHistory:
         dpx = dpy = dpz = dvx = dvy = dvz = 0.0
         a = self.value_at(t0_us)
         start = t0_us
-        changes = [(t, v) for t, v in zip(self._t, self._a, strict=True) if t0_us < t < t1_us]
+        lo = bisect_right(self._t, t0_us)
+        hi = bisect_left(self._t, t1_us, lo)
+        changes = list(zip(islice(self._t, lo, hi), islice(self._a, lo, hi)))
         for t_next, a_next in (*changes, (t1_us, a)):
             d = (t_next - start) * 1e-6
             if d > 0:
