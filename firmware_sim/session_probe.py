@@ -61,8 +61,11 @@ class TruthLog:
 
     The file is handed to the OS at least every 100 ms of session time (the `log_flush`
     task, and here by row time), so a killed process leaves every row but the last ≤ 100 ms
-    (the last line may be cut short). The hover figures of summary.json are accumulated row
-    by row (`protocol.stats.HoverAccumulator`): a 1-hour flight keeps no per-row lists.
+    (the last line may be cut short). The rows of one such interval are formatted each in
+    one `%` operation (the floats' repr, the pulse widths' str: the same bytes as joining
+    them one by one, in half the time) and written together at the flush. The hover figures
+    of summary.json are accumulated row by row (`protocol.stats.HoverAccumulator`): a 1-hour
+    flight keeps no per-row lists.
     """
 
     def __init__(self, path: Path | None, flush_every_us: int = 100_000,
@@ -72,16 +75,20 @@ class TruthLog:
         self._last_flush = 0
         self.hover = hover
         self.rows = 0
+        self._pending: list[str] = []  # formatted rows not yet written
+        self._fmt: str | None = None
 
     def row(self, t_us: int, plant: Aircraft) -> None:
         psi, th, ph = plant.euler()
-        vals = [t_us / 1e6, *plant.pos, *plant.vel, psi, th, ph, *plant.rates]
         self.rows += 1
         if self.hover is not None:
             self.hover.add(t_us / 1e6, plant.pos, th, ph)
         if self.log.f:
-            self.log.line(",".join(repr(float(v)) for v in vals) + ","
-                          + ",".join(str(p) for p in plant.pwm))
+            vals = (t_us / 1e6, *plant.pos, *plant.vel, psi, th, ph, *plant.rates)
+            pwm = plant.pwm
+            if self._fmt is None:  # every value's repr(float(v)), then every str(pwm)
+                self._fmt = ",".join(["%r"] * len(vals) + ["%s"] * len(pwm)) + "\n"
+            self._pending.append(self._fmt % (*map(float, vals), *pwm))
             if t_us - self._last_flush >= self.flush_every_us:
                 self.flush()
                 self._last_flush = t_us
@@ -89,9 +96,13 @@ class TruthLog:
     def flush(self) -> None:
         """Hand the buffered rows to the OS (no fsync: a killed process loses nothing
         the OS has; see docs/durable_logs.md)."""
+        if self._pending and self.log.f:
+            self.log.f.write("".join(self._pending))
+            self._pending.clear()
         self.log.flush()
 
     def close(self) -> None:
+        self.flush()
         self.log.close()
 
 
