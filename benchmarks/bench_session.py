@@ -1,26 +1,42 @@
-"""In-process session speed: real-time factor of the IDEAL-SENSOR paper hover, and component costs.
+"""Session speed: stereo and ideal-sensor hovers, in-process and lockstep, and the start-up.
 
-    .venv/bin/python benchmarks/bench_session.py [--runs 5] [--duration 30] [--no-components]
+    .venv/bin/python benchmarks/bench_session.py [--runs 5] [--duration 30]
+        [--baseline CHECKOUT] [--no-lockstep] [--no-startup] [--no-components]
 
-Flies the paper hover with the **ideal position sensor** (`session.position_source = "ideal"`:
-truth + noise every 55 ms, fixed latency; the default source is the stereo vision path, which
-`benchmarks/bench_vision.py` measures) at 1 kHz physics, seed 7, on one core, several times,
-and prints the median (and spread) of the real-time factor (simulated time / wall time, as in
-`summary.json`). The process CPU time of each run is printed beside it: on a shared or
-oversubscribed host the wall figure carries the host's contention, the CPU figure much less.
+Each figure is the median of `--runs` runs (5), each run in a fresh process, with the
+machine's load printed beside it:
 
-Then the cost of the pieces, each replayed alone on the inputs it saw in a recorded hover:
-the plant step, the IMU sample, MCU1's attitude filter update and mixer, MCU2's position
-filter (update + extrapolation) and one CAN frame through the python-can wire.
+- **in-process ideal-sensor hover** (`session.position_source = "ideal"`: truth + noise every
+  55 ms, fixed latency) and **in-process stereo hover** (the default configuration: cameras,
+  rendering, the ground station's vision), seed 7, `--duration` s at 1 kHz physics: the
+  real-time factor on wall time (as `summary.json` reports it) and on the process's CPU time
+  of the flight (on a shared host the wall figure carries the host's contention, the CPU
+  figure much less);
+- **lockstep** stereo (vehicle and ground station as two processes, `tools.two_process`):
+  the wall real-time factor of `summary.json`, and the CPU figure of both processes together
+  *including* their start-up (their rusage). (A lockstep session with the ideal sensor does
+  not run: its station exits when no frames travel the video link.)
+- **start-up**: `sitl run --duration 1` from the launch to the plant's first physics step
+  and to its exit (`benchmarks/bench_startup.py`'s measurement).
+
+`--baseline CHECKOUT` measures the same in another checkout (e.g. a worktree of the previous
+commit) with this interpreter's packages, run for run interleaved with this one, so both
+see the same host: the figures side by side. Then (not with the baseline) the cost of the
+pieces, each replayed alone on the inputs it saw in a recorded ideal-sensor hover: the plant
+step, the IMU sample, MCU1's attitude filter update and mixer, MCU2's position filter
+(update + extrapolation) and one CAN frame through the python-can wire.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -176,75 +192,135 @@ def _steal_share(seconds: float = 1.0) -> float | None:
     return d[7] / sum(d) if sum(d) else None
 
 
+# -- sessions, each in a fresh process -----------------------------------------------------
+_INPROCESS = """
+import json, os, sys, time
+from tools.config import load_config
+from tools.session import InProcessSession
+s = InProcessSession(load_config(overrides=json.loads(sys.argv[1])), None)
+c0 = time.process_time()
+summary = s.run()
+cpu = time.process_time() - c0
+print(json.dumps({"rtf": summary["real_time_factor"], "cpu_rtf": summary["sim_time_s"] / cpu,
+                  "source": summary["position_source"], "load": os.getloadavg()[0]}))
+"""
+
+_LOCKSTEP = """
+import json, os, resource, sys, tempfile, time
+from pathlib import Path
+from tools.two_process import run_two_process
+c0 = time.process_time()
+with tempfile.TemporaryDirectory() as d:
+    summary = run_two_process("lockstep", Path(d), None, json.loads(sys.argv[1]), gcs="")
+ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+cpu = time.process_time() - c0 + ru.ru_utime + ru.ru_stime
+print(json.dumps({"rtf": summary["real_time_factor"], "cpu_rtf": summary["sim_time_s"] / cpu,
+                  "source": summary.get("position_source"), "load": os.getloadavg()[0]}))
+"""
+
+
+def _env(root: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return {**env, "PYTHONPATH": str(root)}
+
+
+def session_run(root: Path, mode: str, kind: str, duration_s: float) -> dict[str, Any]:
+    """One session of `kind` ("ideal" | "stereo") in `mode` ("inprocess" | "lockstep") of
+    the checkout `root`, in a fresh process: {rtf, cpu_rtf, source, load}."""
+    overrides = [f"session.duration_s={duration_s}", "session.seed=7"]
+    if kind == "ideal":
+        overrides.append(IDEAL_SENSOR)
+    code = _INPROCESS if mode == "inprocess" else _LOCKSTEP
+    p = subprocess.run([sys.executable, "-c", code, json.dumps(overrides)], cwd=root,
+                       capture_output=True, text=True, env=_env(root), timeout=900)
+    if p.returncode != 0:
+        raise RuntimeError(f"{mode} {kind} session in {root} failed: {p.stderr[-800:]}")
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert (out["source"] == "ideal") == (kind == "ideal"), out
+    return out
+
+
+def _median_line(label: str, runs: list[dict[str, Any]]) -> str:
+    rtf = [r["rtf"] for r in runs]
+    cpu = [r["cpu_rtf"] for r in runs]
+    load = [r["load"] for r in runs]
+    return (f"{label}: {statistics.median(rtf):5.1f}x wall (runs {min(rtf):.1f}-{max(rtf):.1f}), "
+            f"{statistics.median(cpu):5.1f}x CPU (runs {min(cpu):.1f}-{max(cpu):.1f}); "
+            f"load {min(load):.2f}-{max(load):.2f}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--runs", type=int, default=5, help="runs per figure (median)")
+    ap.add_argument("--duration", type=float, default=30.0, help="session time per run, s")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="another checkout measured side by side (e.g. the previous commit)")
+    ap.add_argument("--no-lockstep", action="store_true", help="skip the lockstep sessions")
+    ap.add_argument("--no-startup", action="store_true", help="skip the start-up runs")
     ap.add_argument("--no-components", action="store_true",
                     help="skip the per-component replays")
-    ap.add_argument("--stereo-runs", type=int, default=0,
-                    help="in-process STEREO (default config) hovers to time; 0 = none")
-    ap.add_argument("--lockstep-runs", type=int, default=3,
-                    help="lockstep two-process sessions (stereo vision) to time; 0 = none")
     args = ap.parse_args()
+    from benchmarks.bench_startup import inprocess_run
+
+    here = Path(__file__).resolve().parent.parent
+    roots = {"this": here}
+    if args.baseline is not None:
+        if not (args.baseline / "tools" / "session.py").is_file():
+            print(f"--baseline: {args.baseline} is not a checkout of this project",
+                  file=sys.stderr)
+            return 2
+        roots = {"baseline": args.baseline.resolve(), "this": here}
     steal = _steal_share()
     print(f"machine: {describe()}"
           + (f", hypervisor steal {steal * 100:.0f}%" if steal is not None else ""))
-    print(f"scenario: paper hover, IDEAL POSITION SENSOR ({IDEAL_SENSOR}), seed 7, "
-          f"{args.duration:.0f} s at 1 kHz physics, pid {os.getpid()}")
-    rtf, cpu_rtf = [], []
-    for i in range(args.runs):
-        s = InProcessSession(hover_config(args.duration), None)
-        c0 = time.process_time()
-        summary = s.run()
-        cpu = time.process_time() - c0
-        assert summary["position_source"] == "ideal"
-        rtf.append(summary["real_time_factor"])
-        cpu_rtf.append(summary["sim_time_s"] / cpu if cpu > 0 else float("inf"))
-        print(f"  run {i + 1}: {rtf[-1]:.1f}x real time (CPU {cpu_rtf[-1]:.1f}x), "
-              f"rms_xy {summary['hover']['rms_xy_m'] * 1000:.1f} mm")
+    print(f"scenario: paper hover, seed 7, {args.duration:.0f} s at 1 kHz physics; ideal = "
+          f"{IDEAL_SENSOR}, stereo = the default configuration; {args.runs} runs per figure, "
+          + ", ".join(f"{k} = {v}" for k, v in roots.items()))
+    cases = [("inprocess", "ideal"), ("inprocess", "stereo")]
+    if not args.no_lockstep:
+        # Lockstep with the ideal sensor does not run (at 4a1dda2: the station process exits
+        # with "video link lost before the vehicle's END" when no frames travel): stereo only.
+        cases.append(("lockstep", "stereo"))
+    results: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    with tempfile.TemporaryDirectory() as d:  # each checkout's bytecode compiled once
+        for name, root in roots.items():
+            inprocess_run(Path(d) / f"warm-{name}", root)
+    for mode, kind in cases:
+        for i in range(args.runs):
+            for name, root in roots.items():  # interleaved: both see the same host
+                r = session_run(root, mode, kind, args.duration)
+                results.setdefault((mode, kind, name), []).append(r)
+                print(f"  {mode} {kind} run {i + 1} ({name}): {r['rtf']:.1f}x wall, "
+                      f"{r['cpu_rtf']:.1f}x CPU, load {r['load']:.2f}", flush=True)
+    startup: dict[str, list[tuple[float, float, float]]] = {}
+    if not args.no_startup:
+        for i in range(args.runs):
+            for name, root in roots.items():
+                with tempfile.TemporaryDirectory() as d:
+                    first, end = inprocess_run(Path(d) / "s", root)
+                startup.setdefault(name, []).append((first, end, os.getloadavg()[0]))
+                print(f"  start-up run {i + 1} ({name}): first physics step {first:.2f} s, "
+                      f"end to end {end:.2f} s", flush=True)
+    print(f"results (median of {args.runs}; wall = summary.json's real-time factor, CPU = "
+          "session time / CPU time of the flight; lockstep CPU: both processes, start-up "
+          "included):")
+    for mode, kind in cases:
+        for name in roots:
+            print("  " + _median_line(f"{mode:9s} {kind:6s} {name:8s}",
+                                      results[(mode, kind, name)]))
+    for name, runs in startup.items():
+        print(f"  start-up {name:8s}: first physics step median "
+              f"{statistics.median(r[0] for r in runs):.2f} s, `sitl run --duration 1` end "
+              f"to end median {statistics.median(r[1] for r in runs):.2f} s; load "
+              f"{min(r[2] for r in runs):.2f}-{max(r[2] for r in runs):.2f}")
     steps = sorted(physics_step_us() for _ in range(3))
-    print(f"inprocess ideal-sensor hover, {args.duration:.0f} s at 1 kHz physics: "
-          f"real-time factor median {statistics.median(rtf):.1f}x "
-          f"(min {min(rtf):.1f}x, max {max(rtf):.1f}x, {args.runs} runs; "
-          f"on process CPU time: median {statistics.median(cpu_rtf):.1f}x)")
     print(f"physics step: {steps[1]:.2f} µs of CPU (median of 3 × 50 000 steps)")
     if not args.no_components:
         print("components (µs of CPU per call, best of 5 replays of a recorded 10 s hover; "
               "ms per 30 s flight):")
         for name, (us, calls) in component_costs().items():
             print(f"  {name:52s} {us:8.2f} µs × {calls:6d} = {us * calls / 1000:6.1f} ms")
-    if args.stereo_runs:
-        srtf, scpu = [], []
-        for _ in range(args.stereo_runs):
-            cfg = load_config(overrides=[f"session.duration_s={args.duration}",
-                                         "session.seed=7"])
-            c0 = time.process_time()
-            s3 = InProcessSession(cfg, None).run()
-            cpu = time.process_time() - c0
-            assert s3["position_source"] != "ideal"
-            srtf.append(s3["real_time_factor"])
-            scpu.append(s3["sim_time_s"] / cpu if cpu > 0 else float("inf"))
-        print(f"inprocess STEREO hover (default config), {args.duration:.0f} s: real-time "
-              f"factor median {statistics.median(srtf):.1f}x "
-              f"({args.stereo_runs} runs: {', '.join(f'{x:.1f}' for x in srtf)}; on process "
-              f"CPU time: median {statistics.median(scpu):.1f}x)")
-    if args.lockstep_runs:
-        import tempfile
-        from pathlib import Path as _P
-
-        from tools.two_process import run_two_process
-
-        lrtf = []
-        for _ in range(args.lockstep_runs):
-            with tempfile.TemporaryDirectory() as d:
-                s2 = run_two_process("lockstep", _P(d), None,
-                                     [f"session.duration_s={args.duration}", "session.seed=7"],
-                                     gcs="")
-            lrtf.append(s2["real_time_factor"])
-        print(f"lockstep (vehicle + ground station, stereo vision, UDP modem), "
-              f"{args.duration:.0f} s: real-time factor median {statistics.median(lrtf):.1f}x "
-              f"({args.lockstep_runs} runs: {', '.join(f'{x:.1f}' for x in lrtf)})")
+    print(f"machine: {describe()}")
     print("MAVLink encode + decode cost per message: benchmarks/bench_mavlink.py")
     return 0
 
