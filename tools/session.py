@@ -58,9 +58,12 @@ class InProcessSession:
         self.clock = SimClock()
         self.sched = Scheduler(self.clock)
         self.station: GroundStation | None = None
+        # The downlink's datagrams reach a ground station only when there is one (the
+        # cameras' frames travel): without, no delivery events are queued for nobody.
         self.vehicle = build_vehicle(cfg, self.sched, self.out,
                                      frame_sink=self._frame_to_station,
-                                     downlink_sink=self._downlink_to_station,
+                                     downlink_sink=self._downlink_to_station
+                                     if cfg.video_streams else None,
                                      signing_key=signing_key)
         # A vehicle that names its own ground side (the landing's pad vision) gets it here.
         self.ground = ground_side(self.vehicle, self.sched)
