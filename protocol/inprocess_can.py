@@ -67,6 +67,7 @@ class InProcessCanBus(can.BusABC):
         super().shutdown()
         if self._open:
             self._open = False
-            self._nodes.remove(self._rx)
+            # By identity: deques compare by content (two empty ones are equal).
+            self._nodes[:] = [rx for rx in self._nodes if rx is not self._rx]
             if not self._nodes:
                 _CHANNELS.pop(self.channel_id, None)
