@@ -348,6 +348,51 @@ def test_batched_physics_releases_keep_order_and_records() -> None:
     assert len(b.tasks["physics"].records) == 10_000
 
 
+def test_physics_on_demand_resumes_across_calls_and_after_a_stop() -> None:
+    """On SimClock the physics step runs on demand (not through the queue) during
+    `run_until`; between calls it is back in the queue, so `next_time_us` sees it and the
+    next call (or a stopped session's resumption) carries on with the very next step."""
+    a, log_a = _busy_table(batch=False)
+    b, log_b = _busy_table(batch=True)
+    lateral = b.tasks["lateral"]
+    stop_at = [0]
+
+    def stopper(t: int, p: object) -> None:  # a triggered release that stops the session
+        log_b.append((t, f"lateral{p}"))
+        if len(log_b) > 400 and not stop_at[0]:
+            stop_at[0] = t
+            b.stop()
+    lateral.fn = stopper
+    b.run_until(5_000_000)
+    assert stop_at[0] and b.clock.now_us() == stop_at[0]  # stopped at the release
+    assert b.next_time_us() is not None and b.next_time_us() <= stop_at[0] + 1_000
+    b.stopped = False
+    for t_end in (stop_at[0] + 777, 3_000_000, 3_000_000, 4_000_001):
+        b.run_until(t_end)
+    a.run_until(4_000_001)
+    assert log_a == log_b
+    assert list(a.tasks["physics"].records.planned) == list(b.tasks["physics"].records.planned)
+    assert a.next_time_us() == b.next_time_us()
+
+
+def test_two_batch_tasks_keep_the_queue_order() -> None:
+    """With two on-demand tasks (not one plant) their steps interleave through the queue:
+    the same order as without `batch`."""
+    logs = []
+    for batch in (False, True):
+        sched = Scheduler(SimClock())
+        log: list[tuple[int, str]] = []
+        sched.add_periodic("p1", 1_000, lambda t, log=log: log.append((t, "p1")),
+                           priority=PRIO_PHYSICS, batch=batch)
+        sched.add_periodic("p2", 700, lambda t, log=log: log.append((t, "p2")),
+                           priority=PRIO_PHYSICS, batch=batch)
+        sched.add_periodic("s", 20_000, lambda t, log=log: log.append((t, "s")),
+                           priority=PRIO_SENSOR)
+        sched.run_until(200_000)
+        logs.append(log)
+    assert logs[0] == logs[1] and len(logs[0]) == 201 + 286 + 11
+
+
 def test_batched_task_stops_with_the_scheduler() -> None:
     sched = Scheduler(SimClock())
     ran: list[int] = []
