@@ -170,7 +170,7 @@ def component_costs(duration_s: float = 10.0) -> dict[str, tuple[float, int]]:
         sched.run_until(len(rec["can"]) * 1000 + 1_000_000)
         wire.close()
     msgs = rec["can"] or [can_frames.lateral_frame(0.0, 0.0)]
-    out["CAN frame (send + python-can virtual bus + receive)"] = (_best_us(
+    out["CAN frame (send + python-can in-process bus + receive)"] = (_best_us(
         can_wire, replay_can, len(msgs)), round(len(rec["can"]) * per30))
     return out
 
