@@ -108,10 +108,10 @@ def parts(paths: list[str]) -> None:
         for line in open(path, encoding="utf-8"):
             stack, n = line.rsplit(" ", 1)
             frames = stack.split(";")
-            if any("InProcessSession.run" in f for f in frames):
+            if any("Scheduler.run_until" in f for f in frames):  # the flight, not the summary
                 counts[part_of(frames)] += int(n)
         total = sum(counts.values())
-        print(f"{path}: {total} samples in the flight")
+        print(f"{path}: {total} samples in the flight (Scheduler.run_until)")
         for name, n in counts.most_common():
             print(f"  {100 * n / total:5.1f} %  {name}")
 
