@@ -56,7 +56,7 @@ class CommandHistory:
         start = t0_us
         lo = bisect_right(self._t, t0_us)
         hi = bisect_left(self._t, t1_us, lo)
-        changes = list(zip(islice(self._t, lo, hi), islice(self._a, lo, hi)))
+        changes = list(zip(islice(self._t, lo, hi), islice(self._a, lo, hi), strict=True))
         for t_next, a_next in (*changes, (t1_us, a)):
             d = (t_next - start) * 1e-6
             if d > 0:

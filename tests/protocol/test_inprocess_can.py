@@ -79,7 +79,8 @@ def test_can_wire_delivers_the_same_frames_at_the_same_times_as_over_virtual(con
     for interface in ("inprocess", "virtual"):
         sched = Scheduler(SimClock())
         got: list[tuple[int, can.Message]] = []
-        wire = CanWire(Link("can", config, seed=3), sched, lambda t, m: got.append((t, m)),
+        wire = CanWire(Link("can", config, seed=3), sched,
+                       lambda t, m, got=got: got.append((t, m)),
                        interface=interface)
         msg = _frame(0)
         for i in range(200):
