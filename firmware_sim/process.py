@@ -28,6 +28,8 @@ import select
 import socket
 import sys
 import time
+from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,13 +44,36 @@ from protocol.modem_sender import WakeTimer
 from protocol.scheduler import PRIO_LOG, Scheduler
 from protocol.shutdown import StopRequest
 from protocol.transports import open_transport
-from protocol.video_link import Done, encode_end, encode_frame, encode_tick, read_record
+from protocol.video_link import (
+    Done,
+    encode_end,
+    encode_tick,
+    read_record,
+    send_frame,
+    tune_stream,
+)
 
 LOCKSTEP_TIMEOUT_S = 60.0
 #: Lockstep with a vehicle that sends no frames (seed 002's quadrotor processes its camera on
 #: board): a TICK this often hands the station the time, so what a GCS sends rides up the
 #: modem within this much session time, as it would ride with the next frame.
 SYNC_PERIOD_US = 50_000
+#: Lockstep: a DONE due later is taken by an event this early at its instant (before every
+#: task and delivery there).
+PRIO_LOCKSTEP = -1
+#: Scheduler insertion places reserved per deferred DONE (`Scheduler.reserve_order`): its
+#: datagrams' deliveries, duplicates and the sender's wake-up, far more than any DONE needs.
+ORDER_PLACES = 1 << 20
+
+
+@dataclass
+class _Awaited:
+    """A record sent in lockstep whose DONE is not taken yet."""
+
+    seq: int
+    sent_us: int  # session time it was sent at (no start may come before)
+    due_us: int  # the DONE must be taken by then (before any event later than this)
+    mark: int  # the scheduler's insertion places reserved when it was sent
 
 
 class LockstepError(RuntimeError):
@@ -94,6 +119,12 @@ class VehicleProcess:
         self.radio_peer = _host_port(radio_peer) if radio_peer else None
         # Lockstep: the station's modem sender wants the time again at this session µs.
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
+        # Lockstep: records sent whose DONE is still to take (oldest first), and the
+        # station's lead (its last DONE's lead_us: None until it gave one).
+        self._awaited: deque[_Awaited] = deque()
+        self.lead_us: int | None = None
+        self.dones_deferred = 0
+        self.done_wait_s = 0.0  # wall time spent waiting for DONE records
         if mode == "lockstep" and not cfg.video_streams and self.vehicle.station_on_video:
             self.sched.add_periodic("ground_sync", SYNC_PERIOD_US, self._uplink_tick,
                                     priority=PRIO_LOG, computer="simulator", record=False)
@@ -115,7 +146,7 @@ class VehicleProcess:
                     raise TimeoutError(f"no ground station connected to the video port "
                                        f"within {timeout_s:.0f} s") from None
         self.listener.settimeout(None)
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        tune_stream(conn)  # TCP_NODELAY; a FRAME fits the send buffer whole
         conn.settimeout(LOCKSTEP_TIMEOUT_S)
         self.video = conn
         return True
@@ -173,29 +204,80 @@ class VehicleProcess:
                camera_ids: tuple[int, ...]) -> None:
         assert self.video is not None
         self.seq += 1
-        self.video.sendall(encode_frame(self.seq, exposure_us, arrival_us, images, camera_ids))
+        send_frame(self.video, self.seq, exposure_us, arrival_us, images, camera_ids)
         self.frames_sent += 1
         if self.mode == "lockstep":
-            self._lockstep_answer()
+            self._await(self._frame_due(arrival_us))
+
+    def _frame_due(self, now: int) -> int:
+        """When the DONE of a FRAME sent now must be in: nothing the station starts for it
+        starts before now + its lead, nor before the wake-up it asked for last (what was
+        queued before may start then) — so no event of the modem model comes before."""
+        if self.lead_us is None:
+            return now
+        due = now + self.lead_us
+        wanted = self._uplink_wake.wanted_us
+        if wanted is not None and wanted >= now:
+            due = min(due, wanted)
+        return due  # (a DONE still out that asks for an earlier wake-up moves it: see
+        #             _lockstep_answer)
 
     def _uplink_tick(self, t_us: int) -> None:
-        """Lockstep: tell the station it is `t_us` and take what its sender starts."""
+        """Lockstep: tell the station it is `t_us` and take what its sender starts (at
+        once: what it starts may start now)."""
         assert self.video is not None
+        self._take_awaited(len(self._awaited))  # (none: each was due by now)
         self.seq += 1
         self.video.sendall(encode_tick(self.seq, t_us))
-        self._lockstep_answer()
+        self._await(t_us)
 
-    def _lockstep_answer(self) -> None:
-        """Simulated time stands still until the station has answered record `seq`: its
-        DONE, then exactly the datagrams it announced, each into the modem model at the
-        start time its sender gave."""
-        assert self.video is not None
-        rec = read_record(self.video)
-        if not (isinstance(rec, Done) and rec.seq == self.seq):
-            raise LockstepError(f"expected DONE for record {self.seq}, got {rec!r}")
+    def _await(self, due_us: int) -> None:
+        """Record `seq` is sent: take its DONE now, or by `due_us` — the vehicle flies on
+        meanwhile, its events ordered as if the DONE had been taken now."""
         now = self.clock.now_us()
-        if any(t < now for t in rec.starts_us):
-            raise LockstepError(f"record {self.seq}: a datagram starts before {now} µs")
+        if due_us <= now and not self._awaited:
+            self._lockstep_answer(self.seq, now)
+            return
+        self._awaited.append(_Awaited(self.seq, now, due_us,
+                                      self.sched.reserve_order(ORDER_PLACES)))
+        self.dones_deferred += 1
+        self.sched.at(due_us, self._take_awaited_until, self.seq, priority=PRIO_LOCKSTEP)
+
+    def _take_awaited_until(self, seq: int) -> None:
+        """The event at a DONE's due time: take it (and every earlier one still out)."""
+        self._take_awaited(sum(1 for a in self._awaited if a.seq <= seq))
+
+    def _take_awaited(self, n: int) -> None:
+        for _ in range(n):
+            a = self._awaited.popleft()
+            with self.sched.inserting_as_of(a.mark, ORDER_PLACES):
+                self._lockstep_answer(a.seq, a.sent_us)
+
+    def finish_lockstep(self) -> None:
+        """After the flight: take the DONEs still out (their datagrams enter the modem model
+        as they would have when sent; what they schedule lies beyond the end)."""
+        self._take_awaited(len(self._awaited))
+
+    def _lockstep_answer(self, seq: int, sent_us: int) -> None:
+        """Simulated time has not passed what the station may start for record `seq`: take
+        its DONE, then exactly the datagrams it announced, each into the modem model at the
+        start time its sender gave (ordered as if taken at `sent_us`)."""
+        assert self.video is not None
+        w0 = time.perf_counter()
+        rec = read_record(self.video)
+        self.done_wait_s += time.perf_counter() - w0
+        if not (isinstance(rec, Done) and rec.seq == seq):
+            raise LockstepError(f"expected DONE for record {seq}, got {rec!r}")
+        now = self.clock.now_us()
+        if any(t < sent_us for t in rec.starts_us):
+            raise LockstepError(f"record {seq}: a datagram starts before {sent_us} µs")
+        if any(t < now for t in rec.starts_us) or (rec.next_us is not None
+                                                   and rec.next_us < now):
+            raise LockstepError(
+                f"record {seq}: the station started a datagram (or asked to be woken) before "
+                f"{now} µs, earlier than its lead of {self.lead_us} µs allowed (is the "
+                f"station's vision.processing_ms the vehicle's?)")
+        self.lead_us = rec.lead_us
         deadline = time.monotonic() + LOCKSTEP_TIMEOUT_S
         n = len(rec.starts_us)
         got = 0
@@ -204,7 +286,7 @@ class VehicleProcess:
             if d is None:
                 left_s = deadline - time.monotonic()
                 if left_s <= 0:
-                    raise LockstepError(f"record {self.seq}: {got} of {n} datagrams arrived")
+                    raise LockstepError(f"record {seq}: {got} of {n} datagrams arrived")
                 select.select([self.rx], [], [], min(left_s, 0.5))
                 continue
             if not self._paired():  # another transmitter: not one of the station's
@@ -213,6 +295,12 @@ class VehicleProcess:
             self.vehicle.radio_receive(rec.starts_us[got], d)
             got += 1
         self._uplink_wake.request(rec.next_us)
+        if rec.next_us is not None:  # a DONE still out must be in by then
+            for a in self._awaited:
+                if a.due_us > rec.next_us:
+                    a.due_us = rec.next_us
+                    self.sched.at(rec.next_us, self._take_awaited_until, a.seq,
+                                  priority=PRIO_LOCKSTEP)
 
 
 def _host_port(s: str) -> tuple[str, int]:
@@ -245,6 +333,8 @@ def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: st
     try:
         if not stop.requested:
             vp.sched.run_until(s_to_us(cfg.session.duration_s))
+            if not stop.requested:
+                vp.finish_lockstep()
     except (LockstepError, OSError):
         if not stop.requested:  # the station went away because it was told to stop too
             raise
@@ -253,6 +343,10 @@ def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: st
     summary = vehicle_summary(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0,
                               ended=stop.summary_block(cfg.session.duration_s))
     summary["frames_sent"] = vp.frames_sent
+    if mode == "lockstep":  # DONEs taken later than their record was sent (the lookahead)
+        summary["lockstep"] = {"records": vp.seq, "dones_deferred": vp.dones_deferred,
+                               "lead_us": vp.lead_us,
+                               "done_wait_s": round(vp.done_wait_s, 4)}
     # Uplink datagrams that reached the radio's socket after the session's end (never in
     # the modem model): what was in flight, not lost — for the fuzz's accounting.
     summary["counters"]["radio_after_end"] = after_end

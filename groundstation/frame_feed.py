@@ -40,6 +40,7 @@ from protocol.video_link import (
     VideoStreamDecoder,
     encode_done,
     read_record_resync,
+    tune_stream,
 )
 
 QUEUE_PAIRS = 2  # pairs a LocalFrameFeed holds before it drops the oldest
@@ -87,8 +88,14 @@ class SimVideoFeed:
         deadline = time.monotonic() + timeout_s
         while not stopped():
             try:
-                s = socket.create_connection((host, port), timeout=2.0)
-                s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+                tune_stream(s)  # before connect: the receive window is set up by it
+                s.settimeout(2.0)
+                try:
+                    s.connect((host, port))
+                except OSError:
+                    s.close()
+                    raise
                 s.settimeout(None)
                 return cls(s, decoder, on_foreign)
             except OSError:
@@ -122,10 +129,13 @@ class SimVideoFeed:
         return [FeedFrame(rec.exposure_us, rec.images, rec.camera_ids, True, rec.seq,
                           rec.arrival_us)]
 
-    def done(self, seq: int, starts_us: list[int], next_us: int | None) -> None:
+    def done(self, seq: int, starts_us: list[int], next_us: int | None,
+             lead_us: int | None = None) -> None:
         """Lockstep: tell the vehicle when each datagram record `seq` caused starts on the
-        modem, and when the sender wants the time again."""
-        self.sock.sendall(encode_done(seq, starts_us, next_us))
+        modem, and when the sender wants the time again; `lead_us`: the station's promise
+        that what it starts for a frame starts no earlier than its arrival + lead_us (or
+        than the last `next_us`) — the vehicle flies on that long (protocol.video_link)."""
+        self.sock.sendall(encode_done(seq, starts_us, next_us, lead_us))
 
     def close(self) -> None:
         self.sock.close()

@@ -10,10 +10,12 @@ it admits from the GCS port go up the modem, each frame when the station's modem
 forwarded to the GCS port. In lockstep the vehicle owns simulated time: each FRAME (session
 time = its arrival + the modelled processing time) and each TICK (the time the sender asked
 to be woken at) is answered by a DONE record on the video stream, after that record's
-datagrams, with each datagram's start time and the next wake-up — so the vehicle knows exactly
-what the station sent and when. In realtime the sender runs on the ground PC's clock and the
-loop wakes for its next release. At the end it writes `groundstation.json` (vision figures,
-what it saw of the telemetry, the sender's per-class figures, how it ended).
+datagrams, with each datagram's start time, the next wake-up and the modelled processing time
+(the lead: the vehicle flies on that long after a frame before it needs the DONE) — so the
+vehicle knows exactly what the station sent and when. In realtime the sender runs on the
+ground PC's clock and the loop wakes for its next release. At the end it writes
+`groundstation.json` (vision figures, what it saw of the telemetry, the sender's per-class
+figures, how it ended).
 
 SIGINT/SIGTERM (`protocol.shutdown`) end the loop: the report is written with ``"ended":
 "interrupted"`` and the process exits 130/143; started by `sitl`, it also stops when `sitl`
@@ -252,7 +254,8 @@ def run_station(calib: StereoCalibration | None, params: VisionParams,
                                 station.gcs_input(rec.t_us, d, rec.t_us)
                             pending_gcs = []
                         station.uplink.advance(rec.t_us)
-                        feed.done(rec.seq, send_released(), station.uplink.next_release_us())
+                        feed.done(rec.seq, send_released(), station.uplink.next_release_us(),
+                                  processing_us)
                     continue
                 if not lockstep and rec.vehicle_clock:
                     last_frame = (rec.arrival_us, host_clock_us())
@@ -265,7 +268,10 @@ def run_station(calib: StereoCalibration | None, params: VisionParams,
                     for d in pending_gcs:
                         station.gcs_input(send_at, d, send_at)
                     pending_gcs = []
-                    feed.done(rec.seq, send_released(), station.uplink.next_release_us())
+                    # lead = processing_us: nothing of this frame starts before send_at, and
+                    # what was queued before starts no earlier than the last next_us given.
+                    feed.done(rec.seq, send_released(), station.uplink.next_release_us(),
+                              processing_us)
                 else:
                     station.queue_own(host_clock_us(), own)
                     send_released()

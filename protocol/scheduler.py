@@ -26,7 +26,8 @@ import heapq
 import time
 from array import array
 from bisect import bisect_left
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -279,6 +280,27 @@ class Scheduler:
     def _push(self, t_us: int, prio: int, item: Any, payload: Any) -> None:
         self._seq += 1
         heapq.heappush(self._heap, (int(t_us), prio, self._seq, item, payload))
+
+    def reserve_order(self, n: int) -> int:
+        """Reserve the next `n` insertion places (the tie-break among events at one instant
+        and priority) for events entered later by `inserting_as_of(mark)`: they then order
+        exactly as if entered now. For lockstep's deferred DONE (`firmware_sim.process`)."""
+        mark = self._seq
+        self._seq += n
+        return mark
+
+    @contextmanager
+    def inserting_as_of(self, mark: int, n: int) -> Iterator[None]:
+        """Events entered inside take the places reserved at `mark` (`reserve_order`)."""
+        saved = self._seq
+        self._seq = mark
+        try:
+            yield
+        finally:
+            used = self._seq - mark
+            self._seq = saved
+        if used > n:
+            raise RuntimeError(f"{used} events entered in {n} reserved places")
 
     # -- running ---------------------------------------------------------------------------
     def next_time_us(self) -> int | None:

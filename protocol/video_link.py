@@ -9,10 +9,12 @@ the rig: the stereo pair is 0 = left, 1 = right) and its own size. Little-endian
            then n × (u8 camera_id, u8 channels, u16 width, u16 height),
            then the n images in that order (width·height·channels each, row-major BGR or
            grey uint8)
-    DONE   "SVA2" u32 seq, u16 n, i64 next_us, then n × i64 start_us
+    DONE   "SVA3" u32 seq, u16 n, i64 next_us, i64 lead_us, then n × i64 start_us
                                                  (ground → vehicle, lockstep only: "for
            record seq my modem sender started n uplink datagrams, the i-th at start_us[i]
-           (I have sent them); ask me again at next_us" — −1: nothing is queued)
+           (I have sent them); ask me again at next_us" — −1: nothing is queued; lead_us:
+           "what I start for a FRAME arriving at a starts at a + lead_us or later, or at
+           the next_us I last gave you" — the modelled processing time; −1: no promise)
     TICK   "SVT1" u32 seq, i64 t_us              (vehicle → ground, lockstep only: "it is
            t_us: start what your modem sender would start by now", at a DONE's next_us)
     END    "SVE1" u32 0                            (vehicle → ground: the session is over)
@@ -20,7 +22,14 @@ the rig: the stereo pair is 0 = left, 1 = right) and its own size. Little-endian
 exposure_us is the camera's exposure time, arrival_us the (session) time the USB link model
 delivered the frame; both are session-clock µs from the vehicle. In lockstep the vehicle owns
 simulated time; a FRAME or a TICK is the only way the station learns what time it is, and
-each is answered by exactly one DONE.
+each is answered by exactly one DONE. A DONE's lead_us lets the vehicle keep simulating
+after a FRAME until arrival + lead_us (or the last next_us, whichever is first) before it
+must have the DONE (`firmware_sim.process`): the station's vision runs while the vehicle
+flies on.
+
+Writing a FRAME (`send_frame`) hands the kernel the header and each image's own buffer in
+one `sendmsg` — the images are not copied into a record first; the receiver
+(`VideoStreamDecoder`) parses a FRAME's header once and waits for the whole body.
 """
 
 from __future__ import annotations
@@ -34,18 +43,34 @@ import numpy as np
 from protocol.rejections import IngressLedger
 
 FRAME = b"SVF2"  # SVF1 was the two-image stereo FRAME (no camera ids): refused now
-DONE = b"SVA2"
+DONE = b"SVA3"  # SVA2 had no lead_us
 TICK = b"SVT1"
 END = b"SVE1"
 _FRAME_HDR = struct.Struct("<4sIqqB3x")
 _IMAGE_HDR = struct.Struct("<BBHH")
-_DONE = struct.Struct("<4sIHq")
+_DONE = struct.Struct("<4sIHqq")
 _START = struct.Struct("<q")
 _TICK = struct.Struct("<4sIq")
 _END = struct.Struct("<4sI")
 MAX_DONE_DATAGRAMS = 4096
 MAX_SIDE = 4096
 MAX_IMAGES = 255
+#: Bytes asked of the socket per read: a whole stereo FRAME (2 × 320 × 240 grey) in one.
+RECV_CHUNK = 1 << 20
+#: Kernel buffer of each end of the video stream: a FRAME fits whole, so writing one does
+#: not wait for the reader (a kernel may give less: it is a request).
+SOCKET_BUFFER = 4 << 20
+
+
+def tune_stream(sock: socket.socket) -> None:
+    """A video stream's socket: no Nagle delay (a DONE or TICK goes at once), buffers that
+    hold a whole FRAME. Call before connect on the connecting side."""
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    for opt in (socket.SO_SNDBUF, socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, SOCKET_BUFFER)
+        except OSError:  # pragma: no cover - a kernel that refuses: its default then
+            pass
 
 
 class VideoLinkError(ConnectionError):
@@ -82,10 +107,11 @@ def _image_header(img: np.ndarray, camera_id: int) -> bytes:
     return _IMAGE_HDR.pack(camera_id, 1 if img.ndim == 2 else img.shape[2], w, h)
 
 
-def encode_frame(seq: int, exposure_us: int, arrival_us: int,
-                 images: tuple[np.ndarray, ...] | list[np.ndarray],
-                 camera_ids: tuple[int, ...] | None = None) -> bytes:
-    """One FRAME record: every camera's image of one exposure (ids: 0..n−1 by default)."""
+def frame_buffers(seq: int, exposure_us: int, arrival_us: int,
+                  images: tuple[np.ndarray, ...] | list[np.ndarray],
+                  camera_ids: tuple[int, ...] | None = None) -> list[bytes | memoryview]:
+    """One FRAME record as buffers to write in order: the headers, then each image's own
+    bytes (no copy of a C-contiguous uint8 image)."""
     ids = tuple(range(len(images))) if camera_ids is None else tuple(camera_ids)
     if not 0 < len(images) <= MAX_IMAGES or len(ids) != len(images):
         raise ValueError(f"a FRAME holds 1..{MAX_IMAGES} images, one id each "
@@ -94,8 +120,34 @@ def encode_frame(seq: int, exposure_us: int, arrival_us: int,
         raise ValueError(f"camera ids are one byte: {ids}")
     hdr = _FRAME_HDR.pack(FRAME, seq & 0xFFFFFFFF, exposure_us, arrival_us, len(images))
     heads = b"".join(_image_header(img, i) for img, i in zip(images, ids, strict=True))
-    body = b"".join(np.ascontiguousarray(img, np.uint8).tobytes() for img in images)
-    return hdr + heads + body
+    return [hdr + heads, *(memoryview(np.ascontiguousarray(img, np.uint8)).cast("B")
+                           for img in images)]
+
+
+def encode_frame(seq: int, exposure_us: int, arrival_us: int,
+                 images: tuple[np.ndarray, ...] | list[np.ndarray],
+                 camera_ids: tuple[int, ...] | None = None) -> bytes:
+    """One FRAME record: every camera's image of one exposure (ids: 0..n−1 by default)."""
+    return b"".join(frame_buffers(seq, exposure_us, arrival_us, images, camera_ids))
+
+
+def send_buffers(sock: socket.socket, buffers: list[bytes | memoryview]) -> None:
+    """Write `buffers` in order, whole (`sendmsg` gathers them: one copy, into the kernel)."""
+    views = [memoryview(b) for b in buffers]
+    while views:
+        sent = sock.sendmsg(views)
+        while views and sent >= views[0].nbytes:
+            sent -= views[0].nbytes
+            views.pop(0)
+        if sent:
+            views[0] = views[0][sent:]
+
+
+def send_frame(sock: socket.socket, seq: int, exposure_us: int, arrival_us: int,
+               images: tuple[np.ndarray, ...] | list[np.ndarray],
+               camera_ids: tuple[int, ...] | None = None) -> None:
+    """Write one FRAME record on `sock` (the bytes of `encode_frame`, without building them)."""
+    send_buffers(sock, frame_buffers(seq, exposure_us, arrival_us, images, camera_ids))
 
 
 Layout = list[tuple[int, tuple[int, ...], int]]
@@ -123,11 +175,13 @@ def _images(layout: Layout, body: bytes) -> tuple[tuple[np.ndarray, ...], tuple[
 
 @dataclass
 class Done:
-    """The station's answer to a FRAME or TICK: its modem sender's starts and next wake."""
+    """The station's answer to a FRAME or TICK: its modem sender's starts and next wake, and
+    its lead (see the module doc; None: no promise)."""
 
     seq: int
     starts_us: tuple[int, ...]
     next_us: int | None
+    lead_us: int | None = None
 
 
 @dataclass
@@ -138,13 +192,15 @@ class Tick:
     t_us: int
 
 
-def encode_done(seq: int, starts_us: list[int], next_us: int | None) -> bytes:
+def encode_done(seq: int, starts_us: list[int], next_us: int | None,
+                lead_us: int | None = None) -> bytes:
     """One DONE record: the start times of the datagrams sent for record `seq`."""
     if len(starts_us) > MAX_DONE_DATAGRAMS:
         raise ValueError(f"{len(starts_us)} datagrams in one DONE (at most "
                          f"{MAX_DONE_DATAGRAMS})")
     return _DONE.pack(DONE, seq & 0xFFFFFFFF, len(starts_us),
-                      -1 if next_us is None else next_us) + \
+                      -1 if next_us is None else next_us,
+                      -1 if lead_us is None else lead_us) + \
         b"".join(_START.pack(t) for t in starts_us)
 
 
@@ -152,9 +208,10 @@ def encode_tick(seq: int, t_us: int) -> bytes:
     return _TICK.pack(TICK, seq & 0xFFFFFFFF, t_us)
 
 
-def _done(seq: int, n: int, next_us: int, body: bytes) -> Done:
-    starts = tuple(_START.unpack_from(body, 8 * i)[0] for i in range(n))
-    return Done(seq, starts, None if next_us < 0 else next_us)
+def _done(seq: int, n: int, next_us: int, lead_us: int, body: bytes) -> Done:
+    starts = struct.unpack_from(f"<{n}q", body) if n else ()
+    return Done(seq, starts, None if next_us < 0 else next_us,
+                None if lead_us < 0 else lead_us)
 
 
 def encode_end() -> bytes:
@@ -186,10 +243,10 @@ def read_record(sock: socket.socket) -> Record:
         images, ids = _images(layout, _recv_exact(sock, sum(sz for _, _, sz in layout)))
         return VideoFrame(seq, exp, arr, images, ids)
     if magic == DONE:
-        _, seq, n, next_us = _DONE.unpack(magic + _recv_exact(sock, _DONE.size - 4))
+        _, seq, n, next_us, lead_us = _DONE.unpack(magic + _recv_exact(sock, _DONE.size - 4))
         if n > MAX_DONE_DATAGRAMS:
             raise VideoLinkError(f"DONE for {n} datagrams")
-        return _done(seq, n, next_us, _recv_exact(sock, 8 * n))
+        return _done(seq, n, next_us, lead_us, _recv_exact(sock, 8 * n))
     if magic == TICK:
         _, seq, t_us = _TICK.unpack(magic + _recv_exact(sock, _TICK.size - 4))
         return Tick(seq, t_us)
@@ -218,6 +275,7 @@ class VideoStreamDecoder:
         self._buf = bytearray()
         self._resyncing = False
         self._last_exposure: int | None = None
+        self._need = 0  # bytes the FRAME at the buffer's start needs (its header parsed)
 
     def _bad(self, cause: str) -> None:
         if not self._resyncing:
@@ -242,8 +300,10 @@ class VideoStreamDecoder:
             return None
         end = heads_end + sum(size for _, _, size in layout)
         if len(buf) < end:
+            self._need = end  # the header is good: wait for the whole body
             return False
-        body = bytes(buf[heads_end:end])
+        self._need = 0
+        body = bytes(memoryview(buf)[heads_end:end])  # one copy (a bytearray slice is two)
         del buf[:end]
         self._resyncing = False
         if exp < 0 or arr < exp:
@@ -262,6 +322,8 @@ class VideoStreamDecoder:
         buf = self._buf
         buf += data
         out: list[Record] = []
+        if len(buf) < self._need:  # the body of a FRAME still coming: nothing to parse
+            return out
         while len(buf) >= 4:
             magic = bytes(buf[:4])
             if magic == FRAME:
@@ -273,14 +335,14 @@ class VideoStreamDecoder:
             elif magic == DONE:
                 if len(buf) < _DONE.size:
                     break
-                _, seq, n_dg, next_us = _DONE.unpack_from(buf)
+                _, seq, n_dg, next_us, lead_us = _DONE.unpack_from(buf)
                 if n_dg > MAX_DONE_DATAGRAMS:
                     self._bad("bad_frame")
                     continue
                 size = _DONE.size + 8 * n_dg
                 if len(buf) < size:
                     break
-                rec = _done(seq, n_dg, next_us, bytes(buf[_DONE.size:size]))
+                rec = _done(seq, n_dg, next_us, lead_us, bytes(buf[_DONE.size:size]))
                 del buf[:size]
                 self._resyncing = False
                 self.ledger.accept()
@@ -313,7 +375,7 @@ def read_record_resync(sock: socket.socket, decoder: VideoStreamDecoder,
     """Like `read_record`, through `decoder` (bad records counted and skipped); `pending`
     holds records decoded but not yet returned (keep one list per stream)."""
     while not pending:
-        chunk = sock.recv(1 << 16)
+        chunk = sock.recv(RECV_CHUNK)
         if not chunk:
             raise VideoLinkError("video link closed by the peer")
         pending.extend(decoder.feed(chunk))
