@@ -29,11 +29,13 @@ import socket
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from firmware_sim.parts.cameras import Cameras
 from firmware_sim.render_worker import RenderProcess
 from firmware_sim.summary import vehicle_summary, write_summary, write_timing
 from firmware_sim.vehicle_config import VehicleConfig
@@ -71,7 +73,7 @@ class _Awaited:
     """A record sent in lockstep whose DONE is not taken yet."""
 
     seq: int
-    sent_us: int  # session time it was sent at (no start may come before)
+    t_us: int  # its session time (arrival, TICK time): no start may come before
     due_us: int  # the DONE must be taken by then (before any event later than this)
     mark: int  # the scheduler's insertion places reserved when it was sent
 
@@ -125,6 +127,14 @@ class VehicleProcess:
         self.lead_us: int | None = None
         self.dones_deferred = 0
         self.done_wait_s = 0.0  # wall time spent waiting for DONE records
+        # Lockstep frames sent at their exposure (send_frames_at_exposure): the one on its
+        # way (exposure µs, seq) and the rendered ones held for their arrival.
+        self._cams: Cameras | None = None
+        self._observe_arrival: Callable[[int, int], None] | None = None
+        self._sent_early: tuple[int, int] | None = None
+        self._held: dict[int, list] = {}
+        self.frames_sent_at_exposure = 0
+        self._end_us = s_to_us(cfg.session.duration_s)
         if mode == "lockstep" and not cfg.video_streams and self.vehicle.station_on_video:
             self.sched.add_periodic("ground_sync", SYNC_PERIOD_US, self._uplink_tick,
                                     priority=PRIO_LOG, computer="simulator", record=False)
@@ -200,14 +210,74 @@ class VehicleProcess:
                                     renderer=renderer)
         self.vehicle.exposure_sink = self.camera
 
-    def _frame(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
-               camera_ids: tuple[int, ...]) -> None:
+    def send_frames_at_exposure(self) -> None:
+        """Lockstep with the octorotor's in-line cameras: render at the exposure (as in line:
+        the same code, pose and random stream) and, when nothing else can reach the station
+        before the frame's modelled arrival, send it at once, stamped with that arrival —
+        the station's vision then runs while the vehicle flies the USB link's delay and the
+        station's lead. Otherwise (and for any other camera) the frame goes at its arrival."""
+        cams = getattr(self.vehicle, "cameras", None)
+        if not (isinstance(cams, Cameras) and cams.exposure_sink is None
+                and getattr(self.vehicle, "frame_renderer", None) is None):
+            return
+        self._cams = cams
+        self._observe_arrival = cams.on_arrival
+        cams.exposure_sink = self._exposed
+        cams.on_arrival = self._arrived
+
+    def _exposed(self, t_us: int, rotation: np.ndarray, position: tuple[float, ...],
+                 blank: bool, arrivals: list[int]) -> None:
+        """The cameras' exposure (`Cameras.expose` with an exposure sink): render in line."""
+        cams = self._cams
+        images = cams.rig.render(np.array(rotation), np.array(position), cams.rng)
+        if blank:  # injected: lens covered
+            images = tuple(np.zeros_like(im) for im in images)
+        if not arrivals:
+            return  # lost on the USB link (rendered all the same: the random stream)
+        if (len(arrivals) == 1 and arrivals[0] <= self._end_us and not self._held
+                and not self._awaited and self._sent_early is None
+                and (self._uplink_wake.wanted_us is None
+                     or self._uplink_wake.wanted_us > arrivals[0])):
+            # Nothing goes to the station before this arrival: no DONE is out, no frame
+            # is on its way, no wake-up comes first, and the frame arrives in the session.
+            self._send(t_us, arrivals[0], images)
+            self._sent_early = (t_us, self.seq)
+            self.frames_sent_at_exposure += 1
+            return
+        self._held[t_us] = [images, len(arrivals)]
+
+    def _arrived(self, exposure_us: int, t_us: int) -> None:
+        """A frame's modelled arrival (`Cameras._arrives`): where an in-line camera hands
+        the frame to the session — sent now, or (sent at its exposure) its DONE awaited
+        from now."""
+        if self._observe_arrival is not None:
+            self._observe_arrival(exposure_us, t_us)
+        if self._sent_early is not None and self._sent_early[0] == exposure_us:
+            seq = self._sent_early[1]
+            self._sent_early = None
+            self._await(seq, t_us, self._frame_due(t_us))
+            return
+        held = self._held.get(exposure_us)
+        if held is None:
+            return
+        held[1] -= 1
+        if not held[1]:
+            del self._held[exposure_us]
+        self._frame(exposure_us, t_us, held[0], self._cams.rig.camera_ids)
+
+    def _send(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
+              camera_ids: tuple[int, ...] | None = None) -> None:
         assert self.video is not None
         self.seq += 1
-        send_frame(self.video, self.seq, exposure_us, arrival_us, images, camera_ids)
+        send_frame(self.video, self.seq, exposure_us, arrival_us, images,
+                   camera_ids if camera_ids is not None else self._cams.rig.camera_ids)
         self.frames_sent += 1
+
+    def _frame(self, exposure_us: int, arrival_us: int, images: tuple[np.ndarray, ...],
+               camera_ids: tuple[int, ...]) -> None:
+        self._send(exposure_us, arrival_us, images, camera_ids)
         if self.mode == "lockstep":
-            self._await(self._frame_due(arrival_us))
+            self._await(self.seq, arrival_us, self._frame_due(arrival_us))
 
     def _frame_due(self, now: int) -> int:
         """When the DONE of a FRAME sent now must be in: nothing the station starts for it
@@ -229,19 +299,20 @@ class VehicleProcess:
         self._take_awaited(len(self._awaited))  # (none: each was due by now)
         self.seq += 1
         self.video.sendall(encode_tick(self.seq, t_us))
-        self._await(t_us)
+        self._await(self.seq, t_us, t_us)
 
-    def _await(self, due_us: int) -> None:
-        """Record `seq` is sent: take its DONE now, or by `due_us` — the vehicle flies on
-        meanwhile, its events ordered as if the DONE had been taken now."""
+    def _await(self, seq: int, t_us: int, due_us: int) -> None:
+        """Record `seq` (of session time `t_us`: nothing it starts may start earlier) is
+        sent and, in the session, handed over now: take its DONE now, or by `due_us` — the
+        vehicle flies on meanwhile, its events ordered as if the DONE had been taken now."""
         now = self.clock.now_us()
         if due_us <= now and not self._awaited:
-            self._lockstep_answer(self.seq, now)
+            self._lockstep_answer(seq, t_us)
             return
-        self._awaited.append(_Awaited(self.seq, now, due_us,
+        self._awaited.append(_Awaited(seq, t_us, due_us,
                                       self.sched.reserve_order(ORDER_PLACES)))
         self.dones_deferred += 1
-        self.sched.at(due_us, self._take_awaited_until, self.seq, priority=PRIO_LOCKSTEP)
+        self.sched.at(due_us, self._take_awaited_until, seq, priority=PRIO_LOCKSTEP)
 
     def _take_awaited_until(self, seq: int) -> None:
         """The event at a DONE's due time: take it (and every earlier one still out)."""
@@ -251,17 +322,17 @@ class VehicleProcess:
         for _ in range(n):
             a = self._awaited.popleft()
             with self.sched.inserting_as_of(a.mark, ORDER_PLACES):
-                self._lockstep_answer(a.seq, a.sent_us)
+                self._lockstep_answer(a.seq, a.t_us)
 
     def finish_lockstep(self) -> None:
         """After the flight: take the DONEs still out (their datagrams enter the modem model
         as they would have when sent; what they schedule lies beyond the end)."""
         self._take_awaited(len(self._awaited))
 
-    def _lockstep_answer(self, seq: int, sent_us: int) -> None:
+    def _lockstep_answer(self, seq: int, t_us: int) -> None:
         """Simulated time has not passed what the station may start for record `seq`: take
         its DONE, then exactly the datagrams it announced, each into the modem model at the
-        start time its sender gave (ordered as if taken at `sent_us`)."""
+        start time its sender gave (none may start before the record's time `t_us`)."""
         assert self.video is not None
         w0 = time.perf_counter()
         rec = read_record(self.video)
@@ -269,8 +340,8 @@ class VehicleProcess:
         if not (isinstance(rec, Done) and rec.seq == seq):
             raise LockstepError(f"expected DONE for record {seq}, got {rec!r}")
         now = self.clock.now_us()
-        if any(t < sent_us for t in rec.starts_us):
-            raise LockstepError(f"record {seq}: a datagram starts before {sent_us} µs")
+        if any(t < t_us for t in rec.starts_us):
+            raise LockstepError(f"record {seq}: a datagram starts before {t_us} µs")
         if any(t < now for t in rec.starts_us) or (rec.next_us is not None
                                                    and rec.next_us < now):
             raise LockstepError(
@@ -330,6 +401,7 @@ def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: st
     stop.on_stop(vp.sched.stop)
     _connect(vp, stop)
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     try:
         if not stop.requested:
             vp.sched.run_until(s_to_us(cfg.session.duration_s))
@@ -339,6 +411,7 @@ def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: st
         if not stop.requested:  # the station went away because it was told to stop too
             raise
     finally:
+        cpu_s = time.process_time() - cpu0
         after_end = _wind_down(vp)
     summary = vehicle_summary(mode, cfg, vp.vehicle, vp.sched, time.perf_counter() - wall0,
                               ended=stop.summary_block(cfg.session.duration_s))
@@ -346,7 +419,9 @@ def run_vehicle(cfg: VehicleConfig, mode: str, out: Path, radio: str, ground: st
     if mode == "lockstep":  # DONEs taken later than their record was sent (the lookahead)
         summary["lockstep"] = {"records": vp.seq, "dones_deferred": vp.dones_deferred,
                                "lead_us": vp.lead_us,
-                               "done_wait_s": round(vp.done_wait_s, 4)}
+                               "frames_sent_at_exposure": vp.frames_sent_at_exposure,
+                               "done_wait_s": round(vp.done_wait_s, 4),
+                               "vehicle_cpu_s": round(cpu_s, 4)}
     # Uplink datagrams that reached the radio's socket after the session's end (never in
     # the modem model): what was in flight, not lost — for the fuzz's accounting.
     summary["counters"]["radio_after_end"] = after_end
@@ -373,8 +448,11 @@ def _connect(vp: VehicleProcess, stop: StopRequest) -> None:
         # ground station; the camera task only keeps its bookkeeping, nothing is rendered.
         vp.vehicle.exposure_sink = lambda *a: None
     elif vp.cfg.video_streams or getattr(vp.vehicle, "frame_renderer", None) is not None:
-        if vp.accept_ground_station(stop=stop) and vp.mode == "realtime":
-            vp.start_camera_process()
+        if vp.accept_ground_station(stop=stop):
+            if vp.mode == "realtime":
+                vp.start_camera_process()
+            else:
+                vp.send_frames_at_exposure()
     elif vp.vehicle.station_on_video:
         # No frames, but the station follows the session on the video stream: the TICKs of
         # lockstep (`SYNC_PERIOD_US`) and the END.
