@@ -242,9 +242,17 @@ def main() -> int:
                                      [f"session.duration_s={args.duration}", "session.seed=7"],
                                      gcs="")
             lrtf.append(s2["real_time_factor"])
+            ls = s2.get("lockstep")  # the lookahead's figures (issue 17), when reported
+            if ls:
+                print(f"  lockstep run: {lrtf[-1]:.1f}x real time; the vehicle's CPU "
+                      f"{ls['vehicle_cpu_s']:.2f} s ({s2['sim_time_s'] / ls['vehicle_cpu_s']:.1f}x"
+                      f"), waiting for DONEs {ls['done_wait_s']:.2f} s; "
+                      f"{ls['dones_deferred']} of {ls['records']} DONEs deferred; "
+                      f"load {os.getloadavg()[0]:.1f}")
         print(f"lockstep (vehicle + ground station, stereo vision, UDP modem), "
               f"{args.duration:.0f} s: real-time factor median {statistics.median(lrtf):.1f}x "
-              f"({args.lockstep_runs} runs: {', '.join(f'{x:.1f}' for x in lrtf)})")
+              f"({args.lockstep_runs} runs: {', '.join(f'{x:.1f}' for x in lrtf)}; "
+              f"load {os.getloadavg()[0]:.1f})")
     print("MAVLink encode + decode cost per message: benchmarks/bench_mavlink.py")
     return 0
 

@@ -12,7 +12,12 @@ Two clocks:
   the DONE's `next_us` (the sender still holds frames) the vehicle sends a TICK with the
   session time and takes the DONE that answers it the same way. So the flight, and the
   vehicle-side modem tlog, are the same bit for bit as in-process, however slow or paused
-  the host or the ground station is.
+  the host or the ground station is. Lookahead: a frame's DONE is needed only by its
+  arrival + the station's lead (its modelled processing time) or the last wake-up it asked
+  for, whichever is first — the vehicle flies on until then while the station's vision runs
+  (the DONE's events take scheduler places reserved at the arrival, so they order as if it
+  had been taken then); the in-line cameras' frames are written at their exposure when
+  nothing else can reach the station first (`send_frames_at_exposure`).
 - `realtime`: `WallClock`; frames go out as they arrive, uplink datagrams enter the modem
   model when they are received (the scheduler waits on the radio's socket).
 
@@ -346,8 +351,7 @@ class VehicleProcess:
                                                    and rec.next_us < now):
             raise LockstepError(
                 f"record {seq}: the station started a datagram (or asked to be woken) before "
-                f"{now} µs, earlier than its lead of {self.lead_us} µs allowed (is the "
-                f"station's vision.processing_ms the vehicle's?)")
+                f"{now} µs, earlier than its lead of {self.lead_us} µs allowed")
         self.lead_us = rec.lead_us
         deadline = time.monotonic() + LOCKSTEP_TIMEOUT_S
         n = len(rec.starts_us)
