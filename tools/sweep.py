@@ -77,12 +77,35 @@ def build_specs(axes: list[GridAxis], seeds: int, duration_s: float | None,
     return specs
 
 
-def local_cluster(n_workers: int | None = None) -> Any:
-    """A dask LocalCluster of worker processes, one thread each (a session is single-threaded)."""
-    from distributed import LocalCluster
+#: What a sweep worker imports to fly a run: loaded once, in the fork server the workers are
+#: forked from (`local_cluster`), instead of in every worker at its first run.
+WORKER_PRELOAD = ("tools.sweep_run", "tools.config", "tools.session")
+#: One thread per worker for the numeric libraries (a session is single-threaded and the
+#: cluster has a worker per core): set before the fork server starts, so its workers have it.
+SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
-    return LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                        processes=True, dashboard_address=None)
+
+def local_cluster(n_workers: int | None = None) -> Any:
+    """A dask LocalCluster of worker processes, one thread each (a session is single-threaded).
+
+    The workers are forked from a fork server that has imported the session's code
+    (`WORKER_PRELOAD`) — not spawned fresh, each importing numpy, OpenCV, pymavlink, filterpy
+    and the project at its first run; they also stop at once at the end (a spawned worker
+    takes ~2 s)."""
+    import multiprocessing
+
+    import dask
+    from distributed import LocalCluster
+    from distributed.utils import get_mp_context
+
+    for k, v in SINGLE_THREADED.items():
+        os.environ.setdefault(k, v)
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+        get_mp_context()  # distributed's own preload list (then extended here)
+        preload = ["distributed", *WORKER_PRELOAD]
+        multiprocessing.get_context("forkserver").set_forkserver_preload(preload)
+        return LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                            processes=True, dashboard_address=None)
 
 
 @contextmanager
@@ -136,9 +159,14 @@ def _evaluate_dask(specs: list[RunSpec], client: Any,
     from distributed import as_completed
 
     token = uuid.uuid4().hex[:8]
-    futures = client.map(run_one, specs, pure=False,
-                         key=[f"sitl-run-{token}-{s.run_id}" for s in specs])
-    index = {f.key: i for i, f in enumerate(futures)}
+    client.run(_one_opencv_thread)
+    # Longest runs first (the last runs to finish then are short ones: less time with a
+    # worker idle at the end); the rows keep the grid's order.
+    order = sorted(specs, key=run_cost, reverse=True)
+    futures = client.map(run_one, order, pure=False,
+                         key=[f"sitl-run-{token}-{s.run_id}" for s in order])
+    position = {s.run_id: i for i, s in enumerate(specs)}
+    index = {f.key: position[s.run_id] for f, s in zip(futures, order, strict=True)}
     rows: list[dict[str, Any] | None] = [None] * len(specs)
     for fut in as_completed(futures):
         i = index[fut.key]
@@ -149,6 +177,23 @@ def _evaluate_dask(specs: list[RunSpec], client: Any,
         on_done()
         fut.release()
     return [r for r in rows if r is not None]
+
+
+def _one_opencv_thread() -> None:
+    """On a worker: OpenCV's own thread pool off (a run is single-threaded and the cluster
+    has a worker per core: more threads only contend; the results do not depend on it)."""
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+def run_cost(spec: RunSpec) -> float:
+    """A run's relative cost, for the order runs start in: its duration, × 4 when it flies
+    the stereo vision path (rendering and vision: ≈ 4× the ideal sensor's CPU time)."""
+    ideal = any(o.replace(" ", "") in ("session.position_source=ideal",
+                                       "session.position_source=\"ideal\"")
+                for o in spec.overrides())
+    return spec.duration_s * (1.0 if ideal else 4.0)
 
 
 def columns(keys: list[str]) -> list[str]:
