@@ -60,9 +60,16 @@ def test_lockstep_and_inprocess_give_bit_identical_modem_tlogs(tmp_path):
     a = tmp_path / "a"
     b = tmp_path / "b"
     c = tmp_path / "c"
-    run_two_process("lockstep", a, None, args)
+    s = run_two_process("lockstep", a, None, args)
     run_two_process("lockstep", b, None, args)
     InProcessSession(load_config(overrides=args), c).run()
+    # The lookahead was at work (issue 17): every frame but the first handed over at its
+    # exposure, its DONE taken later than the frame was sent; the station's lead is the
+    # modelled processing time.
+    ls = s["lockstep"]
+    assert ls["lead_us"] == 10_000
+    assert ls["frames_sent_at_exposure"] >= s["frames_sent"] - 1 > 50
+    assert ls["dones_deferred"] >= s["frames_sent"] - 1
     hashes = {sha(d / "modem.tlog") for d in (a, b, c)}
     assert len(hashes) == 1, "modem tlogs differ between lockstep and inprocess runs"
     assert sha(a / "truth.csv") == sha(c / "truth.csv")

@@ -447,3 +447,25 @@ def test_over_budget_and_released_late_are_counted_apart() -> None:
     # The late task's second release came after its following deadline: missed, and never
     # an overrun (12 ms is within its 50 ms budget).
     assert late.missed >= 1 and late.overruns == 0
+
+
+def test_events_entered_later_take_the_places_reserved_earlier() -> None:
+    """Lockstep's deferred DONE (issue 17): events entered after other events, in places
+    reserved before them, break ties at one instant as if they had been entered then."""
+    order: list[str] = []
+    s = Scheduler(SimClock())
+    s.at(100, order.append, "before")
+    mark = s.reserve_order(4)
+    s.at(100, order.append, "after")  # entered later, but outside the reserved places
+    with s.inserting_as_of(mark, 4):
+        s.at(100, order.append, "reserved-1")
+        s.at(100, order.append, "reserved-2")
+    s.at(100, order.append, "last")
+    s.run_until(200)
+    assert order == ["before", "reserved-1", "reserved-2", "after", "last"]
+    # More events than places reserved is an error, not a silent reordering.
+    mark = s.reserve_order(1)
+    with pytest.raises(RuntimeError, match="2 events entered in 1 reserved places"):
+        with s.inserting_as_of(mark, 1):
+            s.at(300, order.append, "x")
+            s.at(300, order.append, "y")

@@ -33,6 +33,7 @@ from protocol.video_link import (
     encode_frame,
     encode_tick,
     read_record,
+    send_frame,
 )
 
 FAST = settings(max_examples=200, deadline=None,
@@ -205,13 +206,14 @@ def test_lockstep_records_round_trip_and_resync() -> None:
     lockstep exchange with the station's modem sender — through both readers."""
     import socket
 
-    stream = (encode_done(7, [1_000, 9_334, 13_000], 20_000) + encode_tick(8, 20_000)
+    stream = (encode_done(7, [1_000, 9_334, 13_000], 20_000, 10_000) + encode_tick(8, 20_000)
               + encode_done(8, [], None) + encode_end())
     dec = VideoStreamDecoder()
     recs = []
     for i in range(0, len(stream), 5):
         recs += dec.feed(stream[i:i + 5])
-    want = [Done(7, (1_000, 9_334, 13_000), 20_000), Tick(8, 20_000), Done(8, (), None), None]
+    want = [Done(7, (1_000, 9_334, 13_000), 20_000, 10_000), Tick(8, 20_000),
+            Done(8, (), None, None), None]
     assert recs == want and dec.ledger.rejected_total == 0
     a, b = socket.socketpair()
     with a, b:
@@ -220,3 +222,38 @@ def test_lockstep_records_round_trip_and_resync() -> None:
     # A TICK before session time 0 is refused and counted; the decoder carries on.
     recs = dec.feed(encode_tick(9, -5) + encode_end())
     assert recs == [None] and dec.ledger.rejected == {"out_of_range": 1}
+
+
+def test_a_frame_written_from_its_images_buffers_is_the_encoded_record() -> None:
+    """`send_frame` (one sendmsg of the header and each image's own buffer, issue 17) puts
+    the bytes of `encode_frame` on the stream — also for a non-contiguous image — and a
+    frame fed a few bytes at a time decodes once, whole."""
+    import socket
+    import threading
+
+    rng = np.random.default_rng(3)
+    left = rng.integers(0, 255, (240, 320), dtype=np.uint8)
+    right = rng.integers(0, 255, (240, 640), dtype=np.uint8)[:, ::2]  # a strided view
+    want = encode_frame(5, 1_000, 9_400, [left, right]) + encode_done(6, [1], None, 0)
+    got = bytearray()
+
+    def read(sock: socket.socket) -> None:
+        while len(got) < len(want) and (chunk := sock.recv(1 << 20)):
+            got.extend(chunk)
+
+    a, b = socket.socketpair()
+    with a, b:
+        reader = threading.Thread(target=read, args=(b,))
+        reader.start()  # (the record may not fit the socket's buffer: read meanwhile)
+        send_frame(a, 5, 1_000, 9_400, (left, right))
+        a.sendall(encode_done(6, [1], None, 0))
+        reader.join(10)
+    assert bytes(got) == want
+    dec = VideoStreamDecoder()
+    recs = []
+    for i in range(0, len(want), 4093):
+        recs += dec.feed(want[i:i + 4093])
+    assert len(recs) == 2 and dec.ledger.rejected_total == 0
+    frame, done = recs
+    assert np.array_equal(frame.left, left) and np.array_equal(frame.right, right)
+    assert frame.arrival_us == 9_400 and done == Done(6, (1,), None, 0)
