@@ -2,13 +2,14 @@
 
     .venv/bin/python benchmarks/bench_timing.py [--topology vehicle_process|per_computer|both]
         [--duration 60] [--runs 3] [--set KEY=VALUE ...] [--repo PATH] [--baseline PATH]
-        [--variant LABEL:KEY=VALUE[,KEY=VALUE...] ...] [--keep DIR]
+        [--variant LABEL[@TOPOLOGY]:KEY=VALUE[,KEY=VALUE...] ...] [--keep DIR]
 
 Each run is one `sitl run --mode realtime` session (seed 7, no GCS) of `--repo`'s code (this
 checkout by default; `--baseline PATH` runs that checkout's vehicle-process sessions
 interleaved with this one's, for a before/after on the same host in the same minutes).
-`--variant` adds this checkout's vehicle-process sessions with more overrides, interleaved
-too (e.g. `--variant normal:realtime.scheduler=normal` for the policy's effect alone).
+`--variant` adds this checkout's sessions with more overrides, interleaved too (e.g.
+`--variant normal:realtime.scheduler=normal` for the policy's effect alone; a label
+`spin600@per_computer` runs the per-computer topology).
 `vehicle_process` is today's topology (the plant, MCU1 and MCU2 in the vehicle process),
 `per_computer` the four-process one (`session.topology = "per_computer"`; refused with exit
 status 2 where the checkout has no such topology). Prints, per topology, the table of issue
@@ -150,8 +151,9 @@ def main() -> int:
     ap.add_argument("--baseline", type=Path,
                     help="also run this checkout's vehicle-process sessions, interleaved")
     ap.add_argument("--variant", action="append", default=[],
-                    help="LABEL:KEY=VALUE[,KEY=VALUE…]: also vehicle-process sessions of this "
-                         "checkout with these overrides, interleaved")
+                    help="LABEL[@TOPOLOGY]:KEY=VALUE[,KEY=VALUE…]: also sessions of this "
+                         "checkout with these overrides (vehicle_process unless @per_computer),"
+                         " interleaved")
     ap.add_argument("--keep", type=Path, help="keep each session directory under DIR")
     args = ap.parse_args()
     if args.duration <= 0 or args.runs < 1:
@@ -169,11 +171,17 @@ def main() -> int:
         variants.insert(0, ("baseline vehicle_process", args.baseline, "vehicle_process", []))
     for v in args.variant:
         label, sep, sets = v.partition(":")
-        if not sep or not label or "=" not in sets:
-            print(f"bench_timing: --variant must be LABEL:KEY=VALUE[,…], not {v!r}",
-                  file=sys.stderr)
+        name, _, topo = label.partition("@")
+        topo = topo or "vehicle_process"
+        if not sep or not name or "=" not in sets or topo not in TOPOLOGIES:
+            print(f"bench_timing: --variant must be LABEL[@TOPOLOGY]:KEY=VALUE[,…] (TOPOLOGY "
+                  f"one of {', '.join(TOPOLOGIES)}), not {v!r}", file=sys.stderr)
             return 2
-        variants.append((label, args.repo, "vehicle_process", sets.split(",")))
+        why = topology_available(args.repo, topo)
+        if why:
+            print(f"bench_timing: {why}", file=sys.stderr)
+            return 2
+        variants.append((label, args.repo, topo, sets.split(",")))
     print(f"machine: {describe()}")
     print(f"code: {args.repo}{f' (baseline {args.baseline})' if args.baseline else ''}; sets: "
           f"{args.overrides or 'none'}; {args.runs} × {args.duration:g} s realtime each")

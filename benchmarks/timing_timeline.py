@@ -5,16 +5,21 @@
 
 Reads each session directory's `timing_samples.npz` — `releases_us/<task>` (planned, start,
 end of every release, session µs) and, where the process recorded them, `gc_passes_us`
-(start, end, generation of each cyclic-GC pass) — and, for every release of the timed tasks
-(IMU, attitude loop, camera, telemetry) that started more than the threshold after its
-deadline, looks at what occupied the vehicle process's thread between the deadline and the
-start:
+(start, end, generation of each cyclic-GC pass), `events_us` (the wires' deliveries) and
+`long_waits_us` (coarse waits whose input handling came back late) — and, for every release
+of the timed tasks (IMU, attitude loop, camera, telemetry, lateral loop) that started more
+than the threshold after its deadline, looks at what occupied *its own process's* thread
+between the deadline and the start (the vehicle process; in the per-computer topology the
+plant's, MCU1's or MCU2's, whose events are stored as `<name>@<role>` beside `tasks@<role>`):
     held by <task>   another recorded release ran there (e.g. MCU2's lateral loop) for at
                      least half the lateness
+    held by deliveries / input_handling
+                     a wire's delivery (for the lateral loop: the decoding of the very fix
+                     that triggers it) / the handling of input after a coarse wait
     gc               a garbage-collector pass did
     unrecorded       nothing recorded did: the OS ran something else (another process, an
                      interrupt, the hypervisor), the wake-up from the coarse wait was late,
-                     or an unrecorded event (a wire's delivery) ran
+                     or an unrecorded event ran
 Prints the count per cause and task; `--plot` draws each session's release error against
 time and the thread's timeline around its worst attitude-loop release.
 """
@@ -28,19 +33,42 @@ from pathlib import Path
 
 import numpy as np
 
-TIMED = ("imu", "attitude_loop", "camera", "telemetry")
+TIMED = ("imu", "attitude_loop", "camera", "telemetry", "lateral_loop")
+EVENTS = {"events_us": "deliveries", "long_waits_us": "input_handling"}
+NO_GC = np.zeros((0, 3), np.int64)
+
+
+def load_processes(d: Path) -> dict[str, tuple[dict[str, np.ndarray], np.ndarray]]:
+    """Process → (task → releases [n, 3] planned/start/end, with its deliveries and late
+    input handling as pseudo-tasks; its GC passes [m, 3]) of one session: one process
+    ("vehicle") in the vehicle-process topology, plant / mcu1 / mcu2 in the per-computer
+    one."""
+    z = np.load(d / "timing_samples.npz")
+    releases = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("releases_us/")}
+    roles = [k.split("@", 1)[1] for k in z.files if k.startswith("tasks@")]
+    if not roles:
+        rel = dict(releases)
+        for key, name in EVENTS.items():
+            if key in z.files:
+                rel[name] = z[key]
+        return {"vehicle": (rel, z["gc_passes_us"] if "gc_passes_us" in z.files else NO_GC)}
+    out = {}
+    for role in roles:
+        rel = {t: releases[t] for t in z[f"tasks@{role}"] if t in releases}
+        for key, name in EVENTS.items():
+            if f"{key}@{role}" in z.files:
+                rel[name] = z[f"{key}@{role}"]
+        gc_key = f"gc_passes_us@{role}"
+        out[role] = (rel, z[gc_key] if gc_key in z.files else NO_GC)
+    return out
 
 
 def load(d: Path) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """(task → releases [n, 3] planned/start/end, GC passes [m, 3]) of one session."""
-    z = np.load(d / "timing_samples.npz")
-    rel = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("releases_us/")}
-    if "events_us" in z.files:  # one-shot events: the wires' deliveries
-        rel["deliveries"] = z["events_us"]
-    if "long_waits_us" in z.files:  # coarse waits whose input handling came back late
-        rel["input_handling"] = z["long_waits_us"]
-    gcp = z["gc_passes_us"] if "gc_passes_us" in z.files else np.zeros((0, 3), np.int64)
-    return rel, gcp
+    """(task → releases, GC passes) of the process that runs the attitude loop."""
+    for rel, gcp in load_processes(d).values():
+        if "attitude_loop" in rel:
+            return rel, gcp
+    raise ValueError(f"{d}: no attitude_loop releases in timing_samples.npz")
 
 
 def _overlap(a0: np.ndarray, a1: np.ndarray, b0: int, b1: int) -> np.ndarray:
@@ -73,18 +101,21 @@ def classify(rel: dict[str, np.ndarray], gcp: np.ndarray, task: str,
 
 
 def report(d: Path, threshold_us: int) -> dict[str, Counter]:
-    rel, gcp = load(d)
+    procs = load_processes(d)
+    n_gc = sum(len(g) for _, g in procs.values())
     print(f"\n{d}: releases later than {threshold_us} µs, by cause "
-          f"({len(gcp)} GC passes recorded)")
+          f"({n_gc} GC passes recorded)")
     causes: dict[str, Counter] = {}
-    for task in TIMED:
-        if task not in rel:
-            continue
-        c = Counter(cause for _, _, cause in classify(rel, gcp, task, threshold_us))
-        causes[task] = c
-        total = len(rel[task])
-        parts = ", ".join(f"{k} {v}" for k, v in c.most_common()) or "none"
-        print(f"  {task:14} {sum(c.values()):4} of {total:5}: {parts}")
+    for role, (rel, gcp) in procs.items():
+        for task in TIMED:
+            if task not in rel:
+                continue
+            c = Counter(cause for _, _, cause in classify(rel, gcp, task, threshold_us))
+            causes[task] = c
+            total = len(rel[task])
+            parts = ", ".join(f"{k} {v}" for k, v in c.most_common()) or "none"
+            where = f" ({role})" if len(procs) > 1 else ""
+            print(f"  {task + where:22} {sum(c.values()):4} of {total:5}: {parts}")
     return causes
 
 

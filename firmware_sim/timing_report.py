@@ -180,8 +180,10 @@ def end_to_end_timing(paths: list[tuple[int, int, int, int, int, int]]) -> dict[
     }
 
 
-def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
-    """The raw samples behind timing.json (for histograms): release errors, latencies, stages."""
+def release_samples(sched: Scheduler) -> dict[str, np.ndarray]:
+    """Every recorded task's release errors (`release_error_us/<task>`) and the raw window's
+    timeline (`releases_us/<task>`: planned, start, end; session µs): what ran when — e.g.
+    which task was still running when a late release was due."""
     out: dict[str, np.ndarray] = {}
     for name, task in sched.tasks.items():
         rec = task.records
@@ -190,11 +192,43 @@ def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
                 np.frombuffer(rec.start, dtype=np.int64) - np.frombuffer(rec.planned,
                                                                          dtype=np.int64)) \
                 if rec.folded is None else release_error_histogram(rec).samples()
-            # The raw window's timeline (planned, start, end; session µs): what ran when —
-            # e.g. which task was still running when a late release was due.
             out[f"releases_us/{name}"] = np.stack(
                 [np.frombuffer(a, dtype=np.int64) for a in (rec.planned, rec.start, rec.end)],
                 axis=1)
+    return out
+
+
+def process_samples(parts: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """One timing_samples.npz from each process's arrays (role → `release_samples` plus
+    the real-time policy's `samples`) of the per-computer topology: each task's arrays under
+    their usual names (a task name two processes share kept as `<task>@<role>` for each, as
+    `merge_timing` does), each process's deliveries, late coarse waits and GC passes as
+    `<name>@<role>`, and `tasks@<role>` naming its tasks — so that
+    `benchmarks/timing_timeline.py` looks for what held a release up in its own process."""
+    seen: dict[str, int] = {}
+    for arrays in parts.values():
+        for key in arrays:
+            seen[key] = seen.get(key, 0) + 1
+    out: dict[str, np.ndarray] = {}
+    for role, arrays in parts.items():
+        tasks = []
+        for key, a in arrays.items():
+            kind, _, task = key.partition("/")
+            if not task:
+                out[f"{key}@{role}"] = a
+                continue
+            if seen[key] > 1:
+                task = f"{task}@{role}"
+            out[f"{kind}/{task}"] = a
+            if kind == "releases_us":
+                tasks.append(task)
+        out[f"tasks@{role}"] = np.array(sorted(tasks), dtype=str)
+    return out
+
+
+def timing_samples(vehicle: Any, sched: Scheduler) -> dict[str, np.ndarray]:
+    """The raw samples behind timing.json (for histograms): release errors, latencies, stages."""
+    out = release_samples(sched)
     for name, lk in vehicle.links.items():
         out[f"latency_us/{name}"] = lk.latencies_us()
     out.update(vehicle.timing_arrays())

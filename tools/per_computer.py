@@ -355,21 +355,33 @@ class PerComputerSession:
     def _merge_timing(self) -> None:
         """timing.json: each process's timing_<role>.json merged (the real-time policy's
         `merge_timing` where this checkout has it; else one block per process)."""
+        from firmware_sim.timing_report import merge_timing
+
         parts = [self.out / f"timing_{r}.json" for r in ROLES]
         timings = [json.loads(p.read_text()) for p in parts if p.exists()]
-        if not timings:
-            return
-        try:
-            from firmware_sim.timing_report import merge_timing  # type: ignore[attr-defined]
-
+        if timings:
             timing = merge_timing(timings)
-        except ImportError:
-            timing = {"schema": timings[0].get("schema"), "mode": self.mode,
-                      "topology": "per_computer",
-                      "sim_time_s": max(t.get("sim_time_s") or 0.0 for t in timings),
-                      "per_process": {t["process"]["role"]: t for t in timings}}
-        (self.out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
+            (self.out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
         for p in parts:
+            p.unlink(missing_ok=True)
+        self._merge_samples()
+
+    def _merge_samples(self) -> None:
+        """timing_samples.npz: each process's timing_samples_<role>.npz in one file, each
+        process's events apart (`firmware_sim.timing_report.process_samples`)."""
+        import numpy as np
+
+        from firmware_sim.timing_report import process_samples
+
+        paths = {r: self.out / f"timing_samples_{r}.npz" for r in ROLES}
+        parts = {}
+        for role, p in paths.items():
+            if p.exists():
+                with np.load(p) as z:
+                    parts[role] = {k: z[k] for k in z.files}
+        if parts:
+            np.savez_compressed(self.out / "timing_samples.npz", **process_samples(parts))
+        for p in paths.values():
             p.unlink(missing_ok=True)
 
 

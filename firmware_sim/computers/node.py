@@ -139,21 +139,31 @@ class ComputerNode:
 
     def _write_timing(self) -> None:
         """timing_<role>.json: this process's tasks on its clock (the supervisor merges)."""
-        from firmware_sim.timing_report import build_timing
+        from firmware_sim.timing_report import build_timing, per_computer_timing
 
         timing = build_timing(self.mode, self.cfg, self.octo, self.sched)
         policy = getattr(self, "policy", None)
         timing["process"] = {"role": self.role, **(policy.process_block() or {})} \
             if policy is not None else {"role": self.role}
-        try:  # the per-computer block of the real-time policy's timing (helper C2's)
-            from firmware_sim.timing_report import per_computer_timing  # type: ignore
-
-            timing["per_computer"] = per_computer_timing(self.sched, timing["tasks"],
-                                                         timing["process"])
-        except ImportError:
-            pass
+        timing["per_computer"] = per_computer_timing(self.sched, timing["tasks"],
+                                                     timing["process"])
         (self.out / f"timing_{self.role}.json").write_text(json.dumps(timing, indent=2)
                                                            + "\n")
+        self._write_samples(policy)
+
+    def _write_samples(self, policy: Any) -> None:
+        """timing_samples_<role>.npz: this process's release timelines (planned, start, end
+        of every release of its tasks) and, realtime, its deliveries, late coarse waits and
+        GC passes — what held a late release up happened in the same process, so the
+        supervisor keeps them apart per process when it merges (`process_samples`)."""
+        import numpy as np
+
+        from firmware_sim.timing_report import release_samples
+
+        arrays = release_samples(self.sched)
+        if policy is not None and isinstance(self.clock, WallClock):
+            arrays.update(policy.samples(self.clock.epoch_monotonic_us))
+        np.savez_compressed(self.out / f"timing_samples_{self.role}.npz", **arrays)
 
     # -- what a role adds --------------------------------------------------------------------
     def absorb(self, inbox: dict[str, list]) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from benchmarks.timing_timeline import load_processes
 from tools.config import load_config
 from tools.per_computer import run_per_computer
 from tools.session import InProcessSession
@@ -144,6 +145,19 @@ def test_per_computer_realtime_flies_on_the_wall_clock(tmp_path: Path) -> None:
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert timing["mode"] == "realtime" and timing["topology"] == "per_computer"
     assert (tmp_path / "modem.tlog").stat().st_size > 0
+    # The release timelines, each process's events apart (benchmarks/timing_timeline.py).
+    procs = load_processes(tmp_path)
+    assert {r: sorted(t for t in rel if t in ("imu", "camera", "attitude_loop",
+                                              "lateral_loop", "telemetry"))
+            for r, (rel, _) in procs.items()} == {
+        "plant": ["camera", "imu"], "mcu1": ["attitude_loop"],
+        "mcu2": ["lateral_loop", "telemetry"]}
+    for role, (rel, _) in procs.items():
+        assert len(rel["deliveries"]) > 0, role  # every process takes a wire's input
+    att = procs["mcu1"][0]["attitude_loop"]
+    assert len(att) == tasks["mcu1"]["attitude_loop"]["releases"]
+    assert (att[:, 1] >= att[:, 0]).all() and (att[:, 2] >= att[:, 1]).all()
+    assert not list(tmp_path.glob("timing_samples_*.npz"))  # merged, not left beside it
 
 
 @pytest.mark.slow

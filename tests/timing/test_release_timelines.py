@@ -53,3 +53,34 @@ def test_a_blocking_input_handler_long_task_and_event_are_each_named():
     assert blocked and late[1][1] == "held by input_handling" and late[1][0] > 5_000
     assert late[2][1] == "held by long" and late[2][0] > 2_000
     assert late[3][1] == "held by deliveries" and late[3][0] > 1_000
+
+
+def test_a_per_computer_release_is_held_only_by_its_own_process(tmp_path):
+    """In the per-computer topology each computer has a thread of its own: MCU2's lateral
+    loop running across MCU1's deadline does not hold MCU1 up, MCU1's own late coarse wait
+    does — and a task name two processes share is kept once per process."""
+    from benchmarks.timing_timeline import load_processes
+    from firmware_sim.timing_report import process_samples
+
+    att = np.array([[20_000, 20_008, 20_300], [40_000, 41_500, 41_800]], np.int64)
+    lateral = np.array([[39_000, 39_100, 42_000]], np.int64)
+    parts = {
+        "mcu1": {"releases_us/attitude_loop": att, "release_error_us/attitude_loop":
+                 att[:, 1] - att[:, 0], "long_waits_us": np.array([[39_800, 37_900, 41_490]]),
+                 "events_us": np.zeros((0, 3), np.int64),
+                 "gc_passes_us": np.zeros((0, 3), np.int64)},
+        "mcu2": {"releases_us/lateral_loop": lateral,
+                 "events_us": np.array([[38_900, 38_900, 39_090]], np.int64)},
+    }
+    np.savez(tmp_path / "timing_samples.npz", **process_samples(parts))
+    procs = load_processes(tmp_path)
+    assert set(procs) == {"mcu1", "mcu2"}
+    rel, gcp = procs["mcu1"]
+    assert set(rel) == {"attitude_loop", "input_handling", "deliveries"}
+    late = classify(rel, gcp, "attitude_loop", 50)
+    assert late == [(40_000, 1_500, "held by input_handling")]
+    rel2, gcp2 = procs["mcu2"]
+    assert classify(rel2, gcp2, "lateral_loop", 50) == [(39_000, 100, "held by deliveries")]
+    both = process_samples({"a": {"releases_us/x": att}, "b": {"releases_us/x": lateral}})
+    assert sorted(both) == ["releases_us/x@a", "releases_us/x@b", "tasks@a", "tasks@b"]
+    assert list(both["tasks@b"]) == ["x@b"] and (both["releases_us/x@b"] == lateral).all()
