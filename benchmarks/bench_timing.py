@@ -102,7 +102,9 @@ def policies(timing: dict) -> list[str]:
         csw = p.get("context_switches") or {}
         gcp = p.get("gc_passes") or {}
         lines.append(f"{role} ({', '.join(comps)}): {what}, cpus {p.get('cpus') or 'any'}, gc"
-                     f" {p.get('gc')}, spin {p.get('spin_us')} µs; involuntary context switches "
+                     f" {p.get('gc')}, spin {p.get('spin_us')} µs"
+                     + (f", idle pollers on CPUs {p['idle_poll']}" if p.get("idle_poll") else "")
+                     + "; involuntary context switches "
                      f"{csw.get('involuntary')}, GC passes {gcp.get('passes')} (max "
                      f"{gcp.get('max_us')} µs)"
                      + "".join(f"\n      WARNING {w}" for w in p.get("warnings", [])))
@@ -206,8 +208,8 @@ def main() -> int:
         runs, loads, pols = results[label]
         print_table(label, runs, loads)
         print("processes (last run): " + "\n  ".join(["", *pols[-1]]))
-    print(f"\nmachine: {describe()}  (1-minute load after the runs; a shared host: the "
-          "quiet-host figures are measured again by the lead)")
+    print(f"\nmachine: {describe()}  (1-minute load after the runs; the idle pollers, while "
+          "they run, count in it: one per CPU)")
     return 0
 
 

@@ -482,6 +482,7 @@ def _connect(vp: VehicleProcess, stop: StopRequest) -> None:
 def _wind_down(vp: VehicleProcess) -> dict[str, int]:
     """After the flight: the camera process stopped, END to the station, the logs and
     sockets closed; the uplink datagrams that came after the end (`drain_after_end`)."""
+    vp.policy.stop()  # the idle pollers (realtime)
     if vp.camera is not None:
         camera_stats = vp.camera.close()
         vp.frames_sent = int(camera_stats.get("frames_sent", 0))

@@ -40,6 +40,9 @@ from typing import Any
 
 #: Roles whose tasks are released on a wall clock (MCU programs, sensors): SCHED_FIFO.
 TIMED_ROLES = ("vehicle", "plant", "mcu1", "mcu2")
+#: The roles that start the session's idle pollers (one set per session: the process that
+#: owns the simulated world).
+IDLE_POLL_ROLES = ("vehicle", "plant")
 #: Roles that run below them.
 BACKGROUND_ROLES = ("render", "ground_station")
 ROLES = TIMED_ROLES + BACKGROUND_ROLES
@@ -69,6 +72,10 @@ class RealtimeParams:
     gc                   "freeze" (start-up objects frozen), "manual" (and automatic
                          collection off, the youngest generation collected at safe points),
                          "default" (Python's own)
+    idle_poll            keep the session's CPUs from halting when idle (a SCHED_IDLE
+                         spinner per CPU, `protocol.idle_poll`), started by the vehicle or
+                         plant process when it got SCHED_FIFO: on a VM a halted vCPU wakes
+                         a sleeping FIFO process ~ms late
     """
 
     scheduler: str = "fifo"
@@ -78,6 +85,7 @@ class RealtimeParams:
     ground_station_nice: int = 0
     spin_us: int | None = None
     gc: str = "freeze"
+    idle_poll: bool = True
 
     def __post_init__(self) -> None:
         if self.scheduler not in SCHEDULERS:
@@ -116,6 +124,7 @@ class AppliedPolicy:
     spin_us: int = DEFAULT_SPIN_NORMAL_US
     warnings: list[str] = field(default_factory=list)
     pid: int = 0
+    idle_poll_cpus: list[int] = field(default_factory=list)
 
     @property
     def fifo(self) -> bool:
@@ -124,7 +133,8 @@ class AppliedPolicy:
     def as_dict(self) -> dict[str, Any]:
         return {"role": self.role, "pid": self.pid, "scheduler": self.scheduler,
                 "priority": self.priority, "cpus": self.cpus, "nice": self.nice,
-                "gc": self.gc, "spin_us": self.spin_us, "warnings": list(self.warnings)}
+                "gc": self.gc, "spin_us": self.spin_us, "idle_poll": self.idle_poll_cpus,
+                "warnings": list(self.warnings)}
 
 
 def role_priority(role: str, params: RealtimeParams) -> int:
@@ -290,13 +300,27 @@ class TimedProcess:
         self.gc_monitor: GcMonitor | None = None
         self._csw0: dict[str, int] = {}
         self._sched: Any = None
+        self.pollers: Any = None  # protocol.idle_poll.IdlePollers, when started
 
     def start(self, sched: Any, clock: Any, **hooks: Any) -> AppliedPolicy:
         """Apply the policy to this process and hook it into `sched` and `clock` (a
-        WallClock: its `spin_us`); `hooks`: `apply_realtime_policy`'s stand-ins (tests)."""
+        WallClock: its `spin_us`); `hooks`: `apply_realtime_policy`'s stand-ins and
+        `idle_pollers` (the `IdlePollers` class's: tests).
+
+        A vehicle or plant process that got SCHED_FIFO starts the session's idle pollers
+        (`idle_poll`) on the CPUs the timed processes use: its pinned set, else every CPU
+        it may run on."""
         import sys
 
+        from protocol.idle_poll import IdlePollers
+
+        start_pollers = hooks.pop("idle_pollers", IdlePollers)
         got = self.policy = apply_realtime_policy(self.role, self.params, **hooks)
+        if self.params.idle_poll and got.fifo and self.role in IDLE_POLL_ROLES:
+            cpus = got.cpus or sorted(os.sched_getaffinity(0))
+            self.pollers = start_pollers(cpus)
+            got.idle_poll_cpus = list(self.pollers.cpus)
+            got.warnings.extend(self.pollers.warnings)
         for w in got.warnings:
             print(f"{self.log_name}: WARNING: {w}", file=sys.stderr, flush=True)
         clock.spin_us = got.spin_us
@@ -307,8 +331,15 @@ class TimedProcess:
         self._csw0 = context_switches()
         print(f"{self.log_name}: realtime policy {got.scheduler}"
               f"{f' priority {got.priority}' if got.fifo else ''}, cpus {got.cpus or 'any'}, "
-              f"gc {got.gc}, spin {got.spin_us} µs", file=sys.stderr, flush=True)
+              f"gc {got.gc}, spin {got.spin_us} µs"
+              f"{f', idle pollers on CPUs {got.idle_poll_cpus}' if got.idle_poll_cpus else ''}",
+              file=sys.stderr, flush=True)
         return got
+
+    def stop(self) -> None:
+        """The session's timed loop is over: end the idle pollers this process started."""
+        if self.pollers is not None:
+            self.pollers.stop()
 
     def process_block(self) -> dict[str, Any] | None:
         """timing.json's `per_computer.*.process`: the policy got, the context switches and

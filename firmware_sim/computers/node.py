@@ -184,6 +184,9 @@ class ComputerNode:
         """Realtime: just before session time 0 (e.g. the plant's camera process)."""
 
     def wind_down(self) -> None:
+        policy = getattr(self, "policy", None)
+        if policy is not None:
+            policy.stop()  # the idle pollers (realtime)
         self.octo.close()
 
     def report(self) -> dict[str, Any]:
