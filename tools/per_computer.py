@@ -330,10 +330,34 @@ class PerComputerSession:
                  for r, rep in reps.items()}
         (self.out / "wires.json").write_text(json.dumps(wires) + "\n")
         self._merge_timing()
+        summary.update(self._flight_figures(summary["sim_time_s"], reps))
         with open(self.out / "summary.json", "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
             f.write("\n")
         return summary
+
+    def _flight_figures(self, sim_time_s: float, reps: dict[str, Any]) -> dict[str, Any]:
+        """The keys a vehicle-process summary has that `sitl report` and sweeps read: how
+        the session ended, what it flew to, its speed (session time over the slowest
+        computer's wall time of the flight) and the headline rates (timing.json's)."""
+        cfg = self.cfg
+        wall_s = max(float(rep.get("wall_s") or 0.0) for rep in reps.values())
+        tasks = {}
+        timing_file = self.out / "timing.json"
+        if timing_file.exists():
+            tasks = json.loads(timing_file.read_text()).get("tasks", {})
+        rates = {n: tasks[n]["achieved_rate_hz"] for n in
+                 ("physics", "imu", "attitude_loop", "lateral_loop", "camera") if n in tasks}
+        if "camera" in rates:  # the stereo topology's position source is its cameras
+            rates["position_source"] = rates["camera"]
+        return {
+            "ended": "completed", "planned_duration_s": cfg.session.duration_s,
+            "position_source": cfg.session.position_source,
+            "setpoint_m": list(cfg.scenario.setpoint_m),
+            "wall_time_s": round(wall_s, 3),
+            "real_time_factor": sim_time_s / wall_s if wall_s > 0 else None,
+            "rates_hz": rates,
+        }
 
 
     def interrupted(self, why: str) -> dict[str, Any]:

@@ -15,10 +15,12 @@ import threading
 from pathlib import Path
 
 import pytest
+from rich.console import Console
 
 from benchmarks.timing_timeline import load_processes
 from tools.config import load_config
 from tools.per_computer import run_per_computer
+from tools.report import report
 from tools.session import InProcessSession
 from tools.two_process import SessionFailed
 
@@ -48,6 +50,18 @@ def test_per_computer_lockstep_is_the_inprocess_flight(tmp_path: Path) -> None:
     for role in ("plant", "mcu1", "mcu2"):
         assert summary["computers"][role]["ended"] == "completed"
         assert (tmp_path / "pc" / f"{role}.log").exists()
+    # `sitl report` reads it as the finished session it is, with the in-process one's keys.
+    ip = json.loads((tmp_path / "ip" / "summary.json").read_text())
+    assert summary["ended"] == "completed" and summary["real_time_factor"] > 0
+    rates = summary["rates_hz"]
+    assert set(rates) == set(ip["rates_hz"]) - {"vision"}  # the station's own process
+    assert rates == pytest.approx({k: ip["rates_hz"][k] for k in rates}, rel=1e-6)
+    for key in ("position_source", "setpoint_m", "planned_duration_s"):
+        assert summary[key] == ip[key], key
+    con = Console(record=True, width=200)
+    report(tmp_path / "pc", False, console=con)
+    text = con.export_text()
+    assert "session lockstep · seed 7 · 3.0 s · stereo" in text and "INCOMPLETE" not in text
 
 
 @pytest.mark.slow
