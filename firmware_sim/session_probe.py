@@ -138,6 +138,9 @@ class SessionProbe:
         self.attitude_errors = AxisErrors(("psi", "theta", "phi"))  # rad
         self._truth_at_imu: tuple[int, tuple[float, float, float]] | None = None
         self.truth_at_exposure: dict[int, tuple[tuple[float, float, float], np.ndarray]] = {}
+        # Every exposure's true position, (t_us, x, y, z), when a process other than this
+        # one scores the fixes (the per-computer topology's plant: MCU2 has the fixes).
+        self.exposure_log: list[tuple[int, float, float, float]] | None = None
         # End-to-end timing of each fix (timing.json).
         self.frame_arrival_us: dict[int, int] = {}
         self._fix_path: dict[int, tuple[int, int, int, int]] = {}
@@ -176,6 +179,8 @@ class SessionProbe:
 
     def on_exposure(self, t_us: int, plant: Aircraft) -> None:
         self.truth_at_exposure[t_us] = (tuple(plant.pos), np.array(plant.rotation()))
+        if self.exposure_log is not None:
+            self.exposure_log.append((t_us, *self.truth_at_exposure[t_us][0]))
         if len(self.truth_at_exposure) > KEPT:  # fixes that never came back
             del self.truth_at_exposure[min(self.truth_at_exposure)]
 

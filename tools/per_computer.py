@@ -323,9 +323,14 @@ class PerComputerSession:
             "computers": {r: {k: v for k, v in rep.items() if k != "wires"
                               and k != "received"} for r, rep in reps.items()},
         }
+        summary.update(self._vision_block())
         gs_file = self.out / "groundstation.json"
         if gs_file.exists():
-            summary["groundstation"] = json.loads(gs_file.read_text())
+            from tools.session import merge_station
+
+            gs = json.loads(gs_file.read_text())
+            merge_station(summary, gs)  # vision's frames and processing; the ingresses
+            summary["groundstation"] = gs
         wires = {r: {"sent": rep.get("wires", {}), "received": rep.get("received", {})}
                  for r, rep in reps.items()}
         (self.out / "wires.json").write_text(json.dumps(wires) + "\n")
@@ -335,6 +340,22 @@ class PerComputerSession:
             json.dump(summary, f, indent=2)
             f.write("\n")
         return summary
+
+    def _vision_block(self) -> dict[str, Any]:
+        """summary.json's `vision`: MCU2's fixes (fixes.csv) scored against the plant's
+        exposures (`firmware_sim.computers.vision_scoring`), as one process scores them."""
+        from firmware_sim.computers.vision_scoring import EXPOSURE_TRUTH, vision_errors
+
+        truth, fixes = self.out / EXPOSURE_TRUTH, self.out / "fixes.csv"
+        if not truth.exists():
+            return {}
+        try:
+            if not fixes.exists():
+                return {}
+            return {"vision": {"frames": None, "located": None, "not_found": {},
+                               "processing_ms": None, **vision_errors(fixes, truth)}}
+        finally:
+            truth.unlink()
 
     def _flight_figures(self, sim_time_s: float, reps: dict[str, Any]) -> dict[str, Any]:
         """The keys a vehicle-process summary has that `sitl report` and sweeps read: how
@@ -370,6 +391,7 @@ class PerComputerSession:
                     shutil.move(str(self.out / role / n), self.out / n)
         for role in ROLES:
             shutil.rmtree(self.out / role, ignore_errors=True)
+        (self.out / "exposure_truth.npz").unlink(missing_ok=True)  # scored only at the end
         summary = {"mode": self.mode, "topology": "per_computer", "seed": self.cfg.session.seed,
                    "ended": "interrupted", "interrupted_by": why, "incomplete": True,
                    "sim_time_s": last_truth_time_s(self.out / "truth.csv")}

@@ -18,6 +18,11 @@ SESSION_FILES = (
     "image_points.csv",
     "modem.tlog", "calibration.yaml", "vehicle.log", "groundstation.log",
     "groundstation.json", "status.json", "status.tmp", "replay.csv",
+    # the per-computer topology (tools/per_computer.py)
+    "plant.json", "mcu1.json", "mcu2.json", "plant.log", "mcu1.log", "mcu2.log",
+    "wires.json", "exposure_truth.npz",
+    *(f"{stem}_{role}.{ext}" for role in ("plant", "mcu1", "mcu2")
+      for stem, ext in (("timing", "json"), ("timing_samples", "npz"))),
     # sitl report --plots
     "release_error.png", "link_latency.png", "latency_decomposition.png",
     "flight_attitude.png", "flight_position.png", "flight_velocity.png",

@@ -183,10 +183,14 @@ class ComputerNode:
     def realtime_start(self) -> None:
         """Realtime: just before session time 0 (e.g. the plant's camera process)."""
 
-    def wind_down(self) -> None:
+    def stop_policy(self) -> None:
+        """The timed loop is over: end what the real-time policy started (idle pollers)."""
         policy = getattr(self, "policy", None)
         if policy is not None:
-            policy.stop()  # the idle pollers (realtime)
+            policy.stop()
+
+    def wind_down(self) -> None:
+        self.stop_policy()
         self.octo.close()
 
     def report(self) -> dict[str, Any]:

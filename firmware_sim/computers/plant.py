@@ -24,6 +24,7 @@ from firmware_sim.computers.node import (
     WireScheduler,
     wire_figures,
 )
+from firmware_sim.computers.vision_scoring import EXPOSURE_TRUTH, write_exposure_truth
 from firmware_sim.process import LockstepError
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol.modem_sender import WakeTimer
@@ -52,6 +53,8 @@ class PlantNode(ComputerNode):
         self.frames_sent = 0
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
         self.camera: Any = None
+        if cfg.session.position_source == "stereo":  # MCU2's process scores the fixes
+            self.octo.probe.exposure_log = []
 
     def own_parts(self) -> list[object]:
         o = self.octo
@@ -154,6 +157,7 @@ class PlantNode(ComputerNode):
                           rec.pulse_us, priority=PRIO_DELIVERY)
 
     def wind_down(self) -> None:
+        self.stop_policy()
         if self.camera is not None:
             stats = self.camera.close()
             self.frames_sent = int(stats.get("frames_sent", 0))
@@ -173,6 +177,8 @@ class PlantNode(ComputerNode):
 
     def report(self) -> dict[str, Any]:
         probe = self.octo.probe
+        if probe.exposure_log is not None:
+            write_exposure_truth(self.out / EXPOSURE_TRUTH, probe.exposure_log)
         return {"frames_sent": self.frames_sent, "truth_rows": probe.truth.rows,
                 "hover": probe.truth.hover.figures() if probe.truth.hover else None,
                 "wires": {"imu_serial": wire_figures(self.octo.links["imu_serial"]),
