@@ -141,6 +141,10 @@ class SessionProbe:
         # Every exposure's true position, (t_us, x, y, z), when a process other than this
         # one scores the fixes (the per-computer topology's plant: MCU2 has the fixes).
         self.exposure_log: list[tuple[int, float, float, float]] | None = None
+        # Likewise every IMU sample's (t_us, stamp, ψ, θ, φ) true attitude (the plant's) and
+        # every estimate's (loop t_us, stamp, ψ, θ, φ) (MCU1's: firmware_sim/computers).
+        self.imu_log: list[tuple[int, int, float, float, float]] | None = None
+        self.estimate_log: list[tuple[int, int, float, float, float]] | None = None
         # End-to-end timing of each fix (timing.json).
         self.frame_arrival_us: dict[int, int] = {}
         self._fix_path: dict[int, tuple[int, int, int, int]] = {}
@@ -168,11 +172,15 @@ class SessionProbe:
 
     # -- hooks: the instants the vehicle's parts observe -----------------------------------
     def on_imu_sample(self, t_us: int, plant: Aircraft) -> None:
-        self._truth_at_imu = (t_us & 0xFFFFFFFF, plant.euler())  # the frame's 32-bit stamp
+        stamp, euler = self._truth_at_imu = (t_us & 0xFFFFFFFF, plant.euler())  # 32-bit
+        if self.imu_log is not None:
+            self.imu_log.append((t_us, stamp, *euler))
 
     def on_attitude_estimate(self, est: AttitudeEstimate | None) -> None:
         """MCU1's estimate after a loop, against the truth at its IMU sample's instant."""
         truth = self._truth_at_imu
+        if est is not None and self.estimate_log is not None:
+            self.estimate_log.append((self.now_us(), est.t_us, *est.euler_rad))
         if est is not None and truth is not None and est.t_us == truth[0]:
             self.attitude_errors.add([wrap_pi(e - t) for e, t in
                                       zip(est.euler_rad, truth[1], strict=True)])

@@ -323,7 +323,7 @@ class PerComputerSession:
             "computers": {r: {k: v for k, v in rep.items() if k != "wires"
                               and k != "received"} for r, rep in reps.items()},
         }
-        summary.update(self._vision_block())
+        summary.update(self._truth_scores())
         gs_file = self.out / "groundstation.json"
         if gs_file.exists():
             from tools.session import merge_station
@@ -341,21 +341,29 @@ class PerComputerSession:
             f.write("\n")
         return summary
 
-    def _vision_block(self) -> dict[str, Any]:
-        """summary.json's `vision`: MCU2's fixes (fixes.csv) scored against the plant's
-        exposures (`firmware_sim.computers.vision_scoring`), as one process scores them."""
-        from firmware_sim.computers.vision_scoring import EXPOSURE_TRUTH, vision_errors
+    def _truth_scores(self) -> dict[str, Any]:
+        """summary.json's `attitude_error_deg` and `vision`: MCU1's estimates and MCU2's
+        fixes scored against the plant's truth (`firmware_sim.computers.truth_scoring`), as
+        one process scores them."""
+        from firmware_sim.computers.truth_scoring import (
+            ATTITUDE_ESTIMATES,
+            EXPOSURE_TRUTH,
+            IMU_TRUTH,
+            attitude_errors,
+            vision_errors,
+        )
 
         truth, fixes = self.out / EXPOSURE_TRUTH, self.out / "fixes.csv"
-        if not truth.exists():
-            return {}
-        try:
-            if not fixes.exists():
-                return {}
-            return {"vision": {"frames": None, "located": None, "not_found": {},
-                               "processing_ms": None, **vision_errors(fixes, truth)}}
-        finally:
-            truth.unlink()
+        imu, estimates = self.out / IMU_TRUTH, self.out / ATTITUDE_ESTIMATES
+        out: dict[str, Any] = {}
+        if imu.exists() and estimates.exists():
+            out["attitude_error_deg"] = attitude_errors(imu, estimates)
+        if truth.exists() and fixes.exists():
+            out["vision"] = {"frames": None, "located": None, "not_found": {},
+                             "processing_ms": None, **vision_errors(fixes, truth)}
+        for p in (truth, imu, estimates):
+            p.unlink(missing_ok=True)
+        return out
 
     def _flight_figures(self, sim_time_s: float, reps: dict[str, Any]) -> dict[str, Any]:
         """The keys a vehicle-process summary has that `sitl report` and sweeps read: how
@@ -391,7 +399,8 @@ class PerComputerSession:
                     shutil.move(str(self.out / role / n), self.out / n)
         for role in ROLES:
             shutil.rmtree(self.out / role, ignore_errors=True)
-        (self.out / "exposure_truth.npz").unlink(missing_ok=True)  # scored only at the end
+        for name in ("exposure_truth.npz", "imu_truth.npz", "attitude_estimates.npz"):
+            (self.out / name).unlink(missing_ok=True)  # scored only at the end
         summary = {"mode": self.mode, "topology": "per_computer", "seed": self.cfg.session.seed,
                    "ended": "interrupted", "interrupted_by": why, "incomplete": True,
                    "sim_time_s": last_truth_time_s(self.out / "truth.csv")}

@@ -20,7 +20,7 @@ SESSION_FILES = (
     "groundstation.json", "status.json", "status.tmp", "replay.csv",
     # the per-computer topology (tools/per_computer.py)
     "plant.json", "mcu1.json", "mcu2.json", "plant.log", "mcu1.log", "mcu2.log",
-    "wires.json", "exposure_truth.npz",
+    "wires.json", "exposure_truth.npz", "imu_truth.npz", "attitude_estimates.npz",
     *(f"{stem}_{role}.{ext}" for role in ("plant", "mcu1", "mcu2")
       for stem, ext in (("timing", "json"), ("timing_samples", "npz"))),
     # sitl report --plots

@@ -42,6 +42,7 @@ from firmware_sim.computers.node import (
     read_exactly,
     wire_figures,
 )
+from firmware_sim.computers.truth_scoring import ATTITUDE_ESTIMATES, write_rows
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol.frame_port import FramePort
 from protocol.pwm_record import PwmOutput
@@ -175,6 +176,7 @@ class Mcu1Node(McuNode):
         self.status_out = RecordSocket(status, listen=False)
         self.imu_latency_us: list[int] = []
         self._events_sent = 0
+        self.octo.probe.estimate_log = []  # scored against the plant's truth at the end
         if self.realtime:  # MCU1's status to MCU2's radio after every loop
             loop = self.tasks["attitude_loop"]
             inner = loop.fn
@@ -259,6 +261,7 @@ class Mcu1Node(McuNode):
         rep = super().report()
         rep["received"]["imu"] = {"frames": len(self.imu_latency_us),
                                   "latency_us": self.imu_latency_us}
+        write_rows(self.out / ATTITUDE_ESTIMATES, self.octo.probe.estimate_log or [])
         return rep
 
 

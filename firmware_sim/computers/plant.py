@@ -24,7 +24,12 @@ from firmware_sim.computers.node import (
     WireScheduler,
     wire_figures,
 )
-from firmware_sim.computers.vision_scoring import EXPOSURE_TRUTH, write_exposure_truth
+from firmware_sim.computers.truth_scoring import (
+    EXPOSURE_TRUTH,
+    IMU_TRUTH,
+    write_exposure_truth,
+    write_rows,
+)
 from firmware_sim.process import LockstepError
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol.modem_sender import WakeTimer
@@ -53,7 +58,9 @@ class PlantNode(ComputerNode):
         self.frames_sent = 0
         self._uplink_wake = WakeTimer(self.sched, self._uplink_tick)
         self.camera: Any = None
-        if cfg.session.position_source == "stereo":  # MCU2's process scores the fixes
+        # What the supervisor scores MCU2's fixes and MCU1's estimates against.
+        self.octo.probe.imu_log = []
+        if cfg.session.position_source == "stereo":
             self.octo.probe.exposure_log = []
 
     def own_parts(self) -> list[object]:
@@ -179,6 +186,8 @@ class PlantNode(ComputerNode):
         probe = self.octo.probe
         if probe.exposure_log is not None:
             write_exposure_truth(self.out / EXPOSURE_TRUTH, probe.exposure_log)
+        if probe.imu_log is not None:
+            write_rows(self.out / IMU_TRUTH, probe.imu_log)
         return {"frames_sent": self.frames_sent, "truth_rows": probe.truth.rows,
                 "hover": probe.truth.hover.figures() if probe.truth.hover else None,
                 "wires": {"imu_serial": wire_figures(self.octo.links["imu_serial"]),

@@ -58,11 +58,14 @@ def test_per_computer_lockstep_is_the_inprocess_flight(tmp_path: Path) -> None:
     assert rates == pytest.approx({k: ip["rates_hz"][k] for k in rates}, rel=1e-6)
     for key in ("position_source", "setpoint_m", "planned_duration_s"):
         assert summary[key] == ip[key], key
-    # Vision's error, scored across two processes (fixes in MCU2's, truth in the plant's),
-    # is the in-process figure exactly; the station's frame counts are merged in.
+    # Vision's and the attitude estimate's errors, scored across processes (fixes in MCU2's,
+    # estimates in MCU1's, truth in the plant's), are the in-process figures exactly; the
+    # station's frame counts are merged in.
     for key in ("rms_error_m", "p99_error_m", "frames", "located"):
         assert summary["vision"][key] == ip["vision"][key], key
-    assert not (tmp_path / "pc" / "exposure_truth.npz").exists()
+    assert summary["attitude_error_deg"] == ip["attitude_error_deg"]  # MCU1's vs the plant's
+    for leftover in ("exposure_truth.npz", "imu_truth.npz", "attitude_estimates.npz"):
+        assert not (tmp_path / "pc" / leftover).exists(), leftover
     con = Console(record=True, width=200)
     report(tmp_path / "pc", False, console=con)
     text = con.export_text()
