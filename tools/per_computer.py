@@ -388,7 +388,6 @@ class PerComputerSession:
             "rates_hz": rates,
         }
 
-
     def interrupted(self, why: str) -> dict[str, Any]:
         """The summary of a session stopped by a signal: what the logs hold."""
         from tools.logs import last_truth_time_s
@@ -399,7 +398,9 @@ class PerComputerSession:
                     shutil.move(str(self.out / role / n), self.out / n)
         for role in ROLES:
             shutil.rmtree(self.out / role, ignore_errors=True)
-        for name in ("exposure_truth.npz", "imu_truth.npz", "attitude_estimates.npz"):
+        from firmware_sim.computers.truth_scoring import HALVES
+
+        for name in HALVES:
             (self.out / name).unlink(missing_ok=True)  # scored only at the end
         summary = {"mode": self.mode, "topology": "per_computer", "seed": self.cfg.session.seed,
                    "ended": "interrupted", "interrupted_by": why, "incomplete": True,
@@ -408,8 +409,8 @@ class PerComputerSession:
         return summary
 
     def _merge_timing(self) -> None:
-        """timing.json: each process's timing_<role>.json merged (the real-time policy's
-        `merge_timing` where this checkout has it; else one block per process)."""
+        """timing.json: each process's timing_<role>.json merged (`merge_timing`), and
+        timing_samples.npz likewise."""
         from firmware_sim.timing_report import merge_timing
 
         parts = [self.out / f"timing_{r}.json" for r in ROLES]

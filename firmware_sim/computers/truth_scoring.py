@@ -27,6 +27,8 @@ from protocol.stats import AxisErrors, FoldingFloats
 EXPOSURE_TRUTH = "exposure_truth.npz"
 IMU_TRUTH = "imu_truth.npz"
 ATTITUDE_ESTIMATES = "attitude_estimates.npz"
+#: Every file a computer leaves for the supervisor to score (and remove).
+HALVES = (EXPOSURE_TRUTH, IMU_TRUTH, ATTITUDE_ESTIMATES)
 
 
 def write_rows(path: Path, rows: list[tuple], times: int = 2) -> None:
