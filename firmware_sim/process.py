@@ -36,6 +36,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -173,11 +174,7 @@ class VehicleProcess:
         self.port.write(frame)
 
     def _paired(self) -> bool:
-        """Did the datagram just read come from the paired ground radio?"""
-        if self.radio_peer is None:
-            return True
-        sender = getattr(self.rx, "last_sender", None)
-        return sender is not None and tuple(sender[:2]) == self.radio_peer
+        return from_paired_radio(self.rx, self.radio_peer)
 
     def _wait_radio(self, timeout_s: float) -> None:
         """Wait up to `timeout_s` for uplink frames; hand each to the radio on arrival."""
@@ -379,6 +376,15 @@ class VehicleProcess:
                     a.due_us = rec.next_us
                     self.sched.at(rec.next_us, self._take_awaited_until, a.seq,
                                   priority=PRIO_LOCKSTEP)
+
+
+def from_paired_radio(rx: Any, radio_peer: tuple[str, int] | None) -> bool:
+    """Did the datagram just read from `rx` come from the paired ground radio (`radio_peer`,
+    None: any sender is)?"""
+    if radio_peer is None:
+        return True
+    sender = getattr(rx, "last_sender", None)
+    return sender is not None and tuple(sender[:2]) == radio_peer
 
 
 def _host_port(s: str) -> tuple[str, int]:

@@ -67,20 +67,7 @@ class _WireFrame(can.Message):
     @classmethod
     def snapshot(cls, msg: can.Message) -> _WireFrame:
         """Every field of `msg`, its payload copied (later changes to `msg` do not travel)."""
-        f = cls.__new__(cls)
-        f.timestamp = msg.timestamp
-        f.arbitration_id = msg.arbitration_id
-        f.is_extended_id = msg.is_extended_id
-        f.is_remote_frame = msg.is_remote_frame
-        f.is_error_frame = msg.is_error_frame
-        f.channel = msg.channel
-        f.dlc = msg.dlc
-        f.data = bytearray(msg.data)
-        f.is_fd = msg.is_fd
-        f.is_rx = msg.is_rx
-        f.bitrate_switch = msg.bitrate_switch
-        f.error_state_indicator = msg.error_state_indicator
-        return f
+        return _snapshot(msg, msg.timestamp, cls)  # type: ignore[return-value]
 
     def __deepcopy__(self, memo: dict | None) -> can.Message:
         return can.Message(
@@ -145,10 +132,11 @@ class CanWire:
         self.rx.shutdown()
 
 
-def _snapshot(msg: can.Message, timestamp: float) -> can.Message:
-    """A plain `can.Message` with every field of `msg` (payload copied), stamped `timestamp`
-    — `Message.__init__`'s checks skipped: `msg` passed them."""
-    f = can.Message.__new__(can.Message)
+def _snapshot(msg: can.Message, timestamp: float,
+              cls: type[can.Message] = can.Message) -> can.Message:
+    """A `cls` (a plain `can.Message`) with every field of `msg` (payload copied), stamped
+    `timestamp` — `Message.__init__`'s checks skipped: `msg` passed them."""
+    f = cls.__new__(cls)
     f.timestamp = timestamp
     f.arbitration_id = msg.arbitration_id
     f.is_extended_id = msg.is_extended_id

@@ -334,8 +334,9 @@ class PerComputerSession:
         wires = {r: {"sent": rep.get("wires", {}), "received": rep.get("received", {})}
                  for r, rep in reps.items()}
         (self.out / "wires.json").write_text(json.dumps(wires) + "\n")
-        self._merge_timing()
-        summary.update(self._flight_figures(summary["sim_time_s"], reps))
+        timing = self._merge_timing()
+        summary.update(self._flight_figures(summary["sim_time_s"], reps,
+                                            timing.get("tasks", {})))
         with open(self.out / "summary.json", "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
             f.write("\n")
@@ -365,16 +366,13 @@ class PerComputerSession:
             p.unlink(missing_ok=True)
         return out
 
-    def _flight_figures(self, sim_time_s: float, reps: dict[str, Any]) -> dict[str, Any]:
+    def _flight_figures(self, sim_time_s: float, reps: dict[str, Any],
+                        tasks: dict[str, Any]) -> dict[str, Any]:
         """The keys a vehicle-process summary has that `sitl report` and sweeps read: how
         the session ended, what it flew to, its speed (session time over the slowest
         computer's wall time of the flight) and the headline rates (timing.json's)."""
         cfg = self.cfg
         wall_s = max(float(rep.get("wall_s") or 0.0) for rep in reps.values())
-        tasks = {}
-        timing_file = self.out / "timing.json"
-        if timing_file.exists():
-            tasks = json.loads(timing_file.read_text()).get("tasks", {})
         rates = {n: tasks[n]["achieved_rate_hz"] for n in
                  ("physics", "imu", "attitude_loop", "lateral_loop", "camera") if n in tasks}
         if "camera" in rates:  # the stereo topology's position source is its cameras
@@ -408,19 +406,20 @@ class PerComputerSession:
         (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         return summary
 
-    def _merge_timing(self) -> None:
+    def _merge_timing(self) -> dict[str, Any]:
         """timing.json: each process's timing_<role>.json merged (`merge_timing`), and
-        timing_samples.npz likewise."""
+        timing_samples.npz likewise; the merged timing ({} when no process wrote one)."""
         from firmware_sim.timing_report import merge_timing
 
         parts = [self.out / f"timing_{r}.json" for r in ROLES]
         timings = [json.loads(p.read_text()) for p in parts if p.exists()]
-        if timings:
-            timing = merge_timing(timings)
+        timing: dict[str, Any] = merge_timing(timings) if timings else {}
+        if timing:
             (self.out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
         for p in parts:
             p.unlink(missing_ok=True)
         self._merge_samples()
+        return timing
 
     def _merge_samples(self) -> None:
         """timing_samples.npz: each process's timing_samples_<role>.npz in one file, each

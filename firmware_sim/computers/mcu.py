@@ -43,6 +43,7 @@ from firmware_sim.computers.node import (
     wire_figures,
 )
 from firmware_sim.computers.truth_scoring import ATTITUDE_ESTIMATES, write_rows
+from firmware_sim.process import from_paired_radio
 from firmware_sim.vehicle_config import VehicleConfig
 from protocol.frame_port import FramePort
 from protocol.pwm_record import PwmOutput
@@ -80,10 +81,18 @@ class McuNode(ComputerNode):
         raise NotImplementedError
 
     def program(self) -> Any:
-        raise NotImplementedError
+        """This MCU's program (`Octorotor.mcu1` / `.mcu2`)."""
+        return getattr(self.octo, self.role)
+
+    def computer(self) -> Any:
+        """Its computer: the program's tasks and inputs (`Octorotor.mcu1_computer` / …)."""
+        return getattr(self.octo, f"{self.role}_computer")
+
+    def own_parts(self) -> list[object]:
+        return [self.computer()]
 
     def on_can(self, t_us: int, msg: can.Message) -> None:
-        raise NotImplementedError
+        self.computer().on_can(t_us, msg)
 
     def outbox_list(self, wire: str) -> list:
         """The announcements of `wire` (the same list across grants: taken and replaced)."""
@@ -190,14 +199,6 @@ class Mcu1Node(McuNode):
     def can_wires(self) -> tuple[CanWire, CanWire]:
         return self.octo.can_1to2, self.octo.can_2to1
 
-    def program(self) -> Any:
-        return self.octo.mcu1
-
-    def own_parts(self) -> list[object]:
-        return [self.octo.mcu1_computer]
-
-    def on_can(self, t_us: int, msg: can.Message) -> None:
-        self.octo.mcu1_computer.on_can(t_us, msg)
 
     def arrivals(self, inbox: dict[str, list]) -> list[tuple[list, Any, Any]]:
         return [*((item[3], self._take_imu, item) for item in inbox.get("imu", ())),
@@ -298,14 +299,6 @@ class Mcu2Node(McuNode):
     def can_wires(self) -> tuple[CanWire, CanWire]:
         return self.octo.can_2to1, self.octo.can_1to2
 
-    def program(self) -> Any:
-        return self.octo.mcu2
-
-    def own_parts(self) -> list[object]:
-        return [self.octo.mcu2_computer]
-
-    def on_can(self, t_us: int, msg: can.Message) -> None:
-        self.octo.mcu2_computer.on_can(t_us, msg)
 
     def _downlink(self, t_us: int, frame: bytes) -> None:
         self.port.write(frame)
@@ -321,10 +314,7 @@ class Mcu2Node(McuNode):
             self.announce("cmd", [t, prio, 1], (t, prio, 0))
 
     def _paired(self) -> bool:
-        if self.radio_peer is None:
-            return True
-        sender = getattr(self.rx, "last_sender", None)
-        return sender is not None and tuple(sender[:2]) == self.radio_peer
+        return from_paired_radio(self.rx, self.radio_peer)
 
     def _status(self, data: bytes) -> None:
         snap = Mcu1Snapshot.decode(data)
